@@ -1,0 +1,1 @@
+//! Connection surfaces (placeholder).

@@ -1,0 +1,95 @@
+//! The skeleton stage: the 1-D input model (positions, a radius per vertex, edges), its readers,
+//! validation, branch decomposition and resampling.
+//!
+//! Input: bytes or a file in one of the supported formats. Output: a validated [`Skeleton`].
+
+mod branches;
+pub mod read;
+mod resample;
+mod validate;
+
+pub use branches::{Branch, branches};
+pub use read::{ReadOptions, SkeletonError, SkeletonFormat, parse_skeleton, read_skeleton};
+pub use resample::{ResampleOptions, resample};
+pub use validate::{RawSkeleton, Source, validate};
+
+use glam::DVec3;
+
+/// A curve skeleton: vertex positions with a radius each, joined by undirected edges.
+///
+/// Invariants after [`validate`]: every coordinate and radius is finite, every radius is > 0,
+/// edges index existing vertices, no self-loop, no duplicate edge, no isolated vertex, and the
+/// two ends of every edge are at distinct positions.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Skeleton {
+    /// Vertex positions.
+    pub positions: Vec<DVec3>,
+    /// Radius of the tube at each vertex.
+    pub radii: Vec<f64>,
+    /// Undirected edges, as pairs of vertex indices.
+    pub edges: Vec<[u32; 2]>,
+}
+
+impl Skeleton {
+    /// Number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// For each vertex, its incident edges (indices into `edges`), in edge order.
+    pub fn incident_edges(&self) -> Vec<Vec<u32>> {
+        let mut inc = vec![Vec::new(); self.positions.len()];
+        for (e, &[a, b]) in self.edges.iter().enumerate() {
+            inc[a as usize].push(e as u32);
+            inc[b as usize].push(e as u32);
+        }
+        inc
+    }
+
+    /// Degree of each vertex.
+    pub fn degrees(&self) -> Vec<u32> {
+        let mut deg = vec![0u32; self.positions.len()];
+        for &[a, b] in &self.edges {
+            deg[a as usize] += 1;
+            deg[b as usize] += 1;
+        }
+        deg
+    }
+
+    /// Number of connected components (isolated vertices count as components).
+    pub fn component_count(&self) -> usize {
+        let mut parent: Vec<u32> = (0..self.positions.len() as u32).collect();
+        fn find(p: &mut [u32], mut x: u32) -> u32 {
+            while p[x as usize] != x {
+                p[x as usize] = p[p[x as usize] as usize];
+                x = p[x as usize];
+            }
+            x
+        }
+        let mut count = self.positions.len();
+        for &[a, b] in &self.edges {
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            if ra != rb {
+                parent[ra as usize] = rb;
+                count -= 1;
+            }
+        }
+        count
+    }
+
+    /// Number of independent cycles (first Betti number): E − V + C.
+    pub fn cycle_count(&self) -> usize {
+        self.edges.len() + self.component_count() - self.positions.len()
+    }
+
+    /// Length of the diagonal of the axis-aligned bounding box of the positions.
+    pub fn bbox_diagonal(&self) -> f64 {
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for p in &self.positions {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        if self.positions.is_empty() { 0.0 } else { (hi - lo).length() }
+    }
+}
