@@ -17,6 +17,8 @@
 //! Dependencies run `pipeline → stages → core types`, never back; the mesher knows nothing of
 //! HTTP or the command line.
 #![warn(missing_docs)]
+// Index loops mirror the formulas of the geometry code; iterator chains would hide them.
+#![allow(clippy::needless_range_loop)]
 
 pub mod connection;
 pub mod frames;

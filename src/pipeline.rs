@@ -1,1 +1,310 @@
-//! Pipeline (placeholder).
+//! The pipeline: the stages run in order on one skeleton, with timings and a report.
+//!
+//! `resample → connections (per vertex, in parallel) → frames → chunks → quality`.
+//! Callers follow progress and request cancellation through an [`Observer`].
+
+use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
+use crate::frames::compute_frames;
+use crate::hexmesh::{HexMesh, build_hex_mesh};
+use crate::quality::{QualitySummary, scaled_jacobians, summarize};
+use crate::skeleton::{ResampleOptions, Skeleton, branches, resample};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Options of the whole pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeshOptions {
+    /// Resample the skeleton first. Default value: true.
+    #[serde(default = "yes")]
+    pub resample: bool,
+    /// Resampling parameters.
+    pub resampling: ResampleOptions,
+    /// Connection-surface parameters.
+    pub connection: ConnectionOptions,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl MeshOptions {
+    /// The defaults.
+    pub const DEFAULT: MeshOptions = MeshOptions {
+        resample: true,
+        resampling: ResampleOptions::DEFAULT,
+        connection: ConnectionOptions::DEFAULT,
+    };
+}
+
+/// Follows a pipeline run: told when each stage starts, asked whether to stop.
+pub trait Observer: Sync {
+    /// Stage `name` (the `index`-th of `count`) starts.
+    fn stage(&self, _name: &'static str, _index: usize, _count: usize) {}
+    /// Whether the run should stop at the next check.
+    fn canceled(&self) -> bool {
+        false
+    }
+}
+
+/// An observer that does nothing.
+pub struct Silent;
+impl Observer for Silent {}
+
+/// Why a run stopped without a mesh.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The observer asked to stop.
+    #[error("canceled during stage {stage}")]
+    Canceled {
+        /// The stage that was about to start.
+        stage: &'static str,
+    },
+    /// The skeleton has nothing to mesh.
+    #[error("the skeleton has no edges")]
+    EmptySkeleton,
+}
+
+/// How a branching point was connected.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BranchingPointReport {
+    /// Vertex index in the resampled skeleton.
+    pub vertex: u32,
+    /// Its position.
+    pub position: [f64; 3],
+    /// Number of incident branches.
+    pub degree: usize,
+    /// The construction it got.
+    pub kind: ConnectionKind,
+    /// The kinds that were applicable.
+    pub candidates: Vec<ConnectionKind>,
+    /// Entry points outside their quad.
+    pub entry_points_outside: usize,
+    /// Minimum scaled Jacobian of the local mesh (its chunks) with the chosen kind.
+    pub local_min_scaled_jacobian: f64,
+}
+
+/// Time spent in one stage.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StageTiming {
+    /// Stage name.
+    pub stage: String,
+    /// Wall-clock milliseconds.
+    pub ms: f64,
+}
+
+/// Everything a run reports besides the mesh.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MeshReport {
+    /// Input skeleton vertices.
+    pub input_vertices: usize,
+    /// Input skeleton edges.
+    pub input_edges: usize,
+    /// Skeleton vertices after resampling.
+    pub skeleton_vertices: usize,
+    /// Skeleton edges after resampling.
+    pub skeleton_edges: usize,
+    /// Independent cycles of the skeleton.
+    pub skeleton_cycles: usize,
+    /// Hexes in the mesh.
+    pub hex_count: usize,
+    /// Vertices in the mesh.
+    pub vertex_count: usize,
+    /// Boundary quads in the mesh.
+    pub boundary_quad_count: usize,
+    /// Scaled-Jacobian summary.
+    pub quality: QualitySummary,
+    /// Every branching point (degree ≥ 3) with its construction.
+    pub branching_points: Vec<BranchingPointReport>,
+    /// Total entry points outside their quad.
+    pub entry_points_outside: usize,
+    /// Per-stage timings, in order.
+    pub timings_ms: Vec<StageTiming>,
+}
+
+/// The result of a run.
+#[derive(Debug, Clone)]
+pub struct MeshOutput {
+    /// The resampled skeleton the mesh was built on.
+    pub skeleton: Skeleton,
+    /// The hex mesh.
+    pub mesh: HexMesh,
+    /// Per-hex scaled Jacobian.
+    pub scaled_jacobian: Vec<f64>,
+    /// The report.
+    pub report: MeshReport,
+}
+
+const STAGES: [&str; 5] = ["resample", "connections", "frames", "chunks", "quality"];
+
+struct Clock<'a> {
+    observer: &'a dyn Observer,
+    timings: Vec<StageTiming>,
+    started: Option<(&'static str, Instant)>,
+    index: usize,
+}
+
+impl Clock<'_> {
+    fn start(&mut self, stage: &'static str) -> Result<(), PipelineError> {
+        self.stop();
+        if self.observer.canceled() {
+            return Err(PipelineError::Canceled { stage });
+        }
+        self.observer.stage(stage, self.index, STAGES.len());
+        self.index += 1;
+        self.started = Some((stage, Instant::now()));
+        Ok(())
+    }
+    fn stop(&mut self) {
+        if let Some((stage, t)) = self.started.take() {
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            self.timings.push(StageTiming {
+                stage: stage.to_string(),
+                ms,
+            });
+        }
+    }
+}
+
+/// Meshes a validated skeleton.
+pub fn mesh_skeleton(
+    input: &Skeleton,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+) -> Result<MeshOutput, PipelineError> {
+    if input.edges.is_empty() {
+        return Err(PipelineError::EmptySkeleton);
+    }
+    let mut clock = Clock {
+        observer,
+        timings: Vec::new(),
+        started: None,
+        index: 0,
+    };
+    clock.start("resample")?;
+    let skeleton = if opts.resample {
+        resample(input, &opts.resampling)
+    } else {
+        input.clone()
+    };
+    clock.start("connections")?;
+    let incident = skeleton.incident_edges();
+    let choices: Vec<(Connection, Vec<ConnectionKind>, f64)> = (0..skeleton.positions.len())
+        .into_par_iter()
+        .map(|v| choose_connection(&skeleton, &incident, v, &opts.connection))
+        .collect();
+    let branching_points = choices
+        .iter()
+        .enumerate()
+        .filter(|(v, _)| incident[*v].len() >= 3)
+        .map(|(v, (c, kinds, local))| BranchingPointReport {
+            vertex: v as u32,
+            position: skeleton.positions[v].to_array(),
+            degree: incident[v].len(),
+            kind: c.kind(),
+            candidates: kinds.clone(),
+            entry_points_outside: c.entry_points_outside(),
+            local_min_scaled_jacobian: *local,
+        })
+        .collect::<Vec<_>>();
+    let connections: Vec<Connection> = choices.into_iter().map(|(c, _, _)| c).collect();
+    clock.start("frames")?;
+    let branch_list = branches(&skeleton);
+    let frames = compute_frames(&skeleton, &branch_list, &connections, &incident);
+    clock.start("chunks")?;
+    let (mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
+    clock.start("quality")?;
+    let scaled_jacobian = scaled_jacobians(&mesh);
+    let quality = summarize(&scaled_jacobian);
+    clock.stop();
+    let report = MeshReport {
+        input_vertices: input.positions.len(),
+        input_edges: input.edges.len(),
+        skeleton_vertices: skeleton.positions.len(),
+        skeleton_edges: skeleton.edges.len(),
+        skeleton_cycles: skeleton.cycle_count(),
+        hex_count: mesh.hexes.len(),
+        vertex_count: mesh.positions.len(),
+        boundary_quad_count: mesh.boundary_quads.len(),
+        quality,
+        entry_points_outside: branching_points
+            .iter()
+            .map(|b| b.entry_points_outside)
+            .sum(),
+        branching_points,
+        timings_ms: clock.timings,
+    };
+    Ok(MeshOutput {
+        skeleton,
+        mesh,
+        scaled_jacobian,
+        report,
+    })
+}
+
+/// The connection of vertex `v`: with `choose_best`, the applicable kind whose local mesh
+/// (the vertex and its incident chunks) has the best minimum scaled Jacobian. Also returns the
+/// applicable kinds and the local minimum of the chosen one (NaN for joints and extremities).
+fn choose_connection(
+    skeleton: &Skeleton,
+    incident: &[Vec<u32>],
+    v: usize,
+    opts: &ConnectionOptions,
+) -> (Connection, Vec<ConnectionKind>, f64) {
+    let x = skeleton.positions[v];
+    let neighbours: Vec<u32> = incident[v]
+        .iter()
+        .map(|&e| {
+            let [a, b] = skeleton.edges[e as usize];
+            if a as usize == v { b } else { a }
+        })
+        .collect();
+    let dirs: Vec<DVec3> = neighbours
+        .iter()
+        .map(|&w| (skeleton.positions[w as usize] - x).normalize_or_zero())
+        .collect();
+    let mut cands = connection::candidates(&dirs, opts);
+    let kinds: Vec<ConnectionKind> = cands.iter().map(Connection::kind).collect();
+    if dirs.len() < 3 {
+        return (cands.swap_remove(0), kinds, f64::NAN);
+    }
+    let scored: Vec<f64> = if opts.choose_best || cands.len() == 1 {
+        cands
+            .iter()
+            .map(|c| local_min_sj(skeleton, v, &neighbours, c))
+            .collect()
+    } else {
+        vec![local_min_sj(skeleton, v, &neighbours, &cands[0])]
+    };
+    // Prefer the better minimum; on ties keep the paper's priority order.
+    let mut best = 0;
+    for i in 1..scored.len() {
+        if scored[i] > scored[best] + 1e-9 {
+            best = i;
+        }
+    }
+    let local = scored[best];
+    (cands.swap_remove(best), kinds, local)
+}
+
+/// Minimum scaled Jacobian of the chunks around vertex `v` with connection `c`, the neighbours
+/// standing in as extremities.
+fn local_min_sj(skeleton: &Skeleton, v: usize, neighbours: &[u32], c: &Connection) -> f64 {
+    let mut star = Skeleton::default();
+    star.positions.push(skeleton.positions[v]);
+    star.radii.push(skeleton.radii[v]);
+    for (i, &w) in neighbours.iter().enumerate() {
+        star.positions.push(skeleton.positions[w as usize]);
+        star.radii.push(skeleton.radii[w as usize]);
+        star.edges.push([0, i as u32 + 1]);
+    }
+    let incident = star.incident_edges();
+    let mut connections = vec![c.clone()];
+    connections.extend(std::iter::repeat_n(Connection::Cap, neighbours.len()));
+    let frames = compute_frames(&star, &branches(&star), &connections, &incident);
+    let (mesh, _) = build_hex_mesh(&star, &connections, &frames, &incident);
+    scaled_jacobians(&mesh)
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+}

@@ -1,1 +1,199 @@
-//! Quality (placeholder).
+//! The quality stage: the per-hex scaled Jacobian, exactly as VTK's Verdict defines it, and the
+//! summaries reported to users (min, mean, 1st percentile, a fixed-bin histogram, inversions).
+//!
+//! Input: a [`HexMesh`]. Output: one value per hex, then a [`QualitySummary`].
+
+use crate::hexmesh::HexMesh;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Verdict's corner triads: for corner `c`, the edges towards `a`, `b`, `d` (VTK node order).
+const CORNERS: [[usize; 4]; 8] = [
+    [0, 1, 3, 4],
+    [1, 2, 0, 5],
+    [2, 3, 1, 6],
+    [3, 0, 2, 7],
+    [4, 7, 5, 0],
+    [5, 4, 6, 1],
+    [6, 5, 7, 2],
+    [7, 6, 4, 3],
+];
+
+/// Edges of one hex shorter than this fraction of its longest edge count as degenerate.
+const DEGENERATE_EDGE_REL: f64 = 1e-12;
+
+/// Scaled Jacobian of one hex (Verdict / VTK / HexaLab definition): the minimum over the 8
+/// corners and the centre of det(â, b̂, ĉ). 1 for a cube, negative when inverted. A hex with a
+/// (near) zero-length edge gets −1: Verdict's "1e30" would call it perfect.
+pub fn scaled_jacobian(p: &[DVec3; 8]) -> f64 {
+    let mut longest2 = 0.0f64;
+    for c in &CORNERS {
+        for &o in &c[1..] {
+            longest2 = longest2.max((p[o] - p[c[0]]).length_squared());
+        }
+    }
+    let tiny2 = longest2 * DEGENERATE_EDGE_REL * DEGENERATE_EDGE_REL;
+    if longest2 == 0.0 || !longest2.is_finite() {
+        return -1.0;
+    }
+    let mut best = f64::INFINITY;
+    let mut triad = |a: DVec3, b: DVec3, c: DVec3| -> bool {
+        let (la, lb, lc) = (a.length_squared(), b.length_squared(), c.length_squared());
+        if la <= tiny2 || lb <= tiny2 || lc <= tiny2 {
+            return false;
+        }
+        let v = a.dot(b.cross(c)) / (la * lb * lc).sqrt();
+        best = best.min(v);
+        true
+    };
+    for c in &CORNERS {
+        let o = p[c[0]];
+        if !triad(p[c[1]] - o, p[c[2]] - o, p[c[3]] - o) {
+            return -1.0;
+        }
+    }
+    let x = (p[1] + p[2] + p[5] + p[6]) - (p[0] + p[3] + p[4] + p[7]);
+    let y = (p[2] + p[3] + p[6] + p[7]) - (p[0] + p[1] + p[4] + p[5]);
+    let z = (p[4] + p[5] + p[6] + p[7]) - (p[0] + p[1] + p[2] + p[3]);
+    if !triad(x, y, z) {
+        return -1.0;
+    }
+    best.clamp(-1.0, 1.0)
+}
+
+/// Scaled Jacobian of every hex of a mesh, in hex order (computed in parallel).
+pub fn scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
+    mesh.hexes
+        .par_iter()
+        .map(|h| scaled_jacobian(&h.map(|v| mesh.positions[v as usize])))
+        .collect()
+}
+
+/// Edges of the fixed histogram bins: 40 bins of width 0.05 over [−1, 1], so that dashboards
+/// can stack the histograms of different jobs.
+pub fn histogram_edges() -> Vec<f64> {
+    (0..=40).map(|i| -1.0 + 0.05 * i as f64).collect()
+}
+
+/// A histogram with fixed bin edges; `counts[i]` counts values in `[edges[i], edges[i+1])`,
+/// the last bin being closed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Histogram {
+    /// Bin edges (one more than bins).
+    pub edges: Vec<f64>,
+    /// Count per bin.
+    pub counts: Vec<u64>,
+}
+
+/// Summary of the scaled Jacobian of a mesh.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct QualitySummary {
+    /// Number of hexes.
+    pub hex_count: usize,
+    /// Minimum scaled Jacobian.
+    pub min: f64,
+    /// Mean scaled Jacobian.
+    pub mean: f64,
+    /// 1st percentile (the value below which 1 % of the hexes lie).
+    pub p01: f64,
+    /// Number of hexes with a scaled Jacobian ≤ 0.
+    pub inverted_count: usize,
+    /// Fixed-bin histogram.
+    pub histogram: Histogram,
+}
+
+/// Summarizes per-hex scaled Jacobians. An empty input gives NaN statistics and zero counts.
+pub fn summarize(sj: &[f64]) -> QualitySummary {
+    let edges = histogram_edges();
+    let bins = edges.len() - 1;
+    let mut counts = vec![0u64; bins];
+    let mut min = f64::INFINITY;
+    let mut sum = 0.0;
+    let mut inverted = 0;
+    for &q in sj {
+        min = min.min(q);
+        sum += q;
+        if q <= 0.0 {
+            inverted += 1;
+        }
+        let b = (((q + 1.0) / 0.05).floor() as isize).clamp(0, bins as isize - 1) as usize;
+        counts[b] += 1;
+    }
+    let p01 = if sj.is_empty() {
+        f64::NAN
+    } else {
+        let mut sorted = sj.to_vec();
+        let k = ((sj.len() - 1) as f64 * 0.01).floor() as usize;
+        let (_, v, _) = sorted.select_nth_unstable_by(k, f64::total_cmp);
+        *v
+    };
+    QualitySummary {
+        hex_count: sj.len(),
+        min: if sj.is_empty() { f64::NAN } else { min },
+        mean: if sj.is_empty() {
+            f64::NAN
+        } else {
+            sum / sj.len() as f64
+        },
+        p01,
+        inverted_count: inverted,
+        histogram: Histogram { edges, counts },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit_cube() -> [DVec3; 8] {
+        [
+            DVec3::new(0., 0., 0.),
+            DVec3::new(1., 0., 0.),
+            DVec3::new(1., 1., 0.),
+            DVec3::new(0., 1., 0.),
+            DVec3::new(0., 0., 1.),
+            DVec3::new(1., 0., 1.),
+            DVec3::new(1., 1., 1.),
+            DVec3::new(0., 1., 1.),
+        ]
+    }
+
+    #[test]
+    fn cube_is_one_and_mirrored_cube_is_minus_one() {
+        let c = unit_cube();
+        assert!((scaled_jacobian(&c) - 1.0).abs() < 1e-15);
+        let m = [c[4], c[5], c[6], c[7], c[0], c[1], c[2], c[3]];
+        assert!((scaled_jacobian(&m) + 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn sheared_hex_matches_hand_value() {
+        // Shear the top face by 1 in x: the corner at node 0 has edges (1,0,0), (0,1,0),
+        // (1,0,1)/√2, so det = 1/√2.
+        let mut c = unit_cube();
+        for p in &mut c[4..] {
+            p.x += 1.0;
+        }
+        let sj = scaled_jacobian(&c);
+        assert!((sj - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12, "{sj}");
+    }
+
+    #[test]
+    fn degenerate_edge_is_minus_one() {
+        let mut c = unit_cube();
+        c[1] = c[0];
+        assert_eq!(scaled_jacobian(&c), -1.0);
+    }
+
+    #[test]
+    fn summary_statistics() {
+        let sj = [1.0, 0.5, -0.2, 0.9];
+        let s = summarize(&sj);
+        assert_eq!(s.min, -0.2);
+        assert!((s.mean - 0.55).abs() < 1e-12);
+        assert_eq!(s.inverted_count, 1);
+        assert_eq!(s.histogram.counts.iter().sum::<u64>(), 4);
+        assert_eq!(s.histogram.counts[39], 1); // 1.0 goes into the last, closed bin
+        assert_eq!(s.p01, -0.2);
+    }
+}

@@ -1,1 +1,184 @@
-//! Connection surfaces (placeholder).
+//! The connection stage: for every skeleton vertex, how the chunks of its incident edges are
+//! glued — a [`Connection`]. Each vertex is handled independently (and in parallel).
+//!
+//! Input: a skeleton vertex's branch directions. Output: the candidate connections, among
+//! which the pipeline keeps one per vertex:
+//! - degree 1: a cap (the single quad of a dihedron, the other one being boundary);
+//! - degree 2: a dihedron (two quads sewn along their four edges);
+//! - degree ≥ 3: the generic [`sphere_partition`], the [`orange_slice`] when the branches are
+//!   nearly coplanar, the subdivided [`cube`](fit_cube) when they are orthogonal or aligned.
+
+mod cube;
+mod orange_slice;
+mod sphere_partition;
+mod surface;
+
+pub use cube::{CubeFrame, fit_cube};
+pub use orange_slice::{best_plane, orange_slice};
+pub use sphere_partition::sphere_partition;
+pub use surface::{ConnectionSurface, tangent_basis, winds_once_around};
+
+use glam::DVec3;
+
+/// Which construction a vertex got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConnectionKind {
+    /// Degree 1: a boundary cap.
+    Cap,
+    /// Degree 2: a dihedron.
+    Dihedron,
+    /// The generic sphere partition.
+    SpherePartition,
+    /// The orange slice of a flat branching point.
+    OrangeSlice,
+    /// The subdivided cube of an orthogonal branching point.
+    Cube,
+}
+
+impl ConnectionKind {
+    /// Lower-case name, as in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            ConnectionKind::Cap => "cap",
+            ConnectionKind::Dihedron => "dihedron",
+            ConnectionKind::SpherePartition => "sphere_partition",
+            ConnectionKind::OrangeSlice => "orange_slice",
+            ConnectionKind::Cube => "cube",
+        }
+    }
+}
+
+/// How the chunks of a vertex's incident edges meet there.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Connection {
+    /// Degree 1: the section closes the tube.
+    Cap,
+    /// Degree 2: the two chunks share the section.
+    Dihedron,
+    /// A quad partition of the sphere (sphere partition or orange slice).
+    Surface {
+        /// Sphere partition or orange slice.
+        kind: ConnectionKind,
+        /// The partition; quad i belongs to incident edge i.
+        surface: ConnectionSurface,
+    },
+    /// A subdivided cube.
+    Cube(CubeFrame),
+}
+
+impl Connection {
+    /// The kind of this connection.
+    pub fn kind(&self) -> ConnectionKind {
+        match self {
+            Connection::Cap => ConnectionKind::Cap,
+            Connection::Dihedron => ConnectionKind::Dihedron,
+            Connection::Surface { kind, .. } => *kind,
+            Connection::Cube(_) => ConnectionKind::Cube,
+        }
+    }
+
+    /// Entry points (branch directions) that fall outside their quad.
+    pub fn entry_points_outside(&self) -> usize {
+        match self {
+            Connection::Surface { surface, .. } => surface.outside.len(),
+            _ => 0,
+        }
+    }
+
+    /// For a branching point, a unit direction (orthogonal to the branch, up to projection) to
+    /// which the first ring vertex of `slot`'s port points: the frames along the branch start
+    /// from it. `None` for caps and dihedra, whose frames come from the branch.
+    pub fn port_reference(&self, slot: usize) -> Option<DVec3> {
+        match self {
+            Connection::Surface { surface, .. } => {
+                let q = surface.quads.get(slot)?;
+                Some(surface.vertices[q[0] as usize])
+            }
+            Connection::Cube(c) => {
+                let f = c.faces.iter().position(|s| *s == Some(slot as u32))?;
+                Some(c.axes[cube_face_axes(f).1])
+            }
+            _ => None,
+        }
+    }
+}
+
+/// For cube face `f` (+X, −X, +Y, −Y, +Z, −Z): its axis, and the two in-face axes (U, W) with
+/// U × W along the outward normal.
+pub fn cube_face_axes(f: usize) -> (usize, usize, usize) {
+    let a = f / 2;
+    let (u, w) = ((a + 1) % 3, (a + 2) % 3);
+    if f.is_multiple_of(2) {
+        (a, u, w)
+    } else {
+        (a, w, u)
+    }
+}
+
+/// Options of the connection stage.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct ConnectionOptions {
+    /// A branching point is flat (orange slice) when every branch direction is within this
+    /// distance of the least-squares plane (unit sphere). Default value: 0.15.
+    pub flat_threshold: f64,
+    /// The cube case applies when every branch is within this angle of a cube face normal, in
+    /// degrees. Default value: 30.
+    pub cube_angle_deg: f64,
+    /// Build every applicable kind and keep the one whose local mesh has the best minimum
+    /// scaled Jacobian; otherwise the paper's priority (cube, orange slice, sphere partition).
+    /// Default value: true.
+    pub choose_best: bool,
+}
+
+impl ConnectionOptions {
+    /// The defaults.
+    pub const DEFAULT: ConnectionOptions = ConnectionOptions {
+        flat_threshold: 0.15,
+        cube_angle_deg: 30.0,
+        choose_best: true,
+    };
+}
+
+impl Default for ConnectionOptions {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// The applicable connections for a vertex with branch directions `dirs` (unit vectors, in
+/// incident-edge order), in the paper's priority order. Never empty for `dirs.len() >= 1`.
+pub fn candidates(dirs: &[DVec3], opts: &ConnectionOptions) -> Vec<Connection> {
+    match dirs.len() {
+        0 => return Vec::new(),
+        1 => return vec![Connection::Cap],
+        2 => return vec![Connection::Dihedron],
+        _ => {}
+    }
+    let mut out = Vec::new();
+    if let Some(c) = fit_cube(dirs, opts.cube_angle_deg.to_radians()) {
+        out.push(Connection::Cube(c));
+    }
+    let (normal, flatness) = best_plane(dirs);
+    let orange = || {
+        orange_slice(dirs, normal).map(|surface| Connection::Surface {
+            kind: ConnectionKind::OrangeSlice,
+            surface,
+        })
+    };
+    if flatness <= opts.flat_threshold {
+        out.extend(orange());
+    }
+    if let Some(surface) = sphere_partition(dirs) {
+        out.push(Connection::Surface {
+            kind: ConnectionKind::SpherePartition,
+            surface,
+        });
+    }
+    if out.is_empty() {
+        // Always valid: slices around the normal of the best plane.
+        out.extend(orange());
+    }
+    out
+}

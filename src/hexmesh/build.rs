@@ -1,6 +1,350 @@
-//! Chunks and gluing (placeholder).
-/// Build statistics.
-#[derive(Debug, Clone, Default)]
-pub struct BuildStats;
-/// Builds.
-pub fn build_hex_mesh() {}
+//! Chunks and gluing: four hexes per skeleton edge, joined through the ports that each
+//! vertex's connection exposes.
+//!
+//! Every vertex contributes its own mesh vertices — the skeleton vertex, then the vertices of
+//! its connection (ring vertices of its section for joints and extremities; surface vertices
+//! and edge points on the sphere of radius r for branching points; the 27 lattice points of a
+//! cube) — and, for each incident edge, a *port*: a centre and a ring of 8 vertices,
+//! counter-clockwise seen from that edge, whose quadrants (centre, ring[2i], ring[2i+1],
+//! ring[2i+2]) face the edge's chunk. A chunk joins the ports at its two ends with the quarter
+//! turn that best aligns them, so all sharing happens through ports: the mesh is conforming by
+//! construction, without merging or searching duplicate vertices.
+//!
+//! Input: a skeleton, a connection and a frame per vertex. Output: a [`HexMesh`].
+
+use super::{BoundaryTag, HexMesh};
+use crate::connection::{Connection, cube_face_axes};
+use crate::frames::Frame;
+use crate::skeleton::Skeleton;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Counts of what [`build_hex_mesh`] made.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct BuildStats {
+    /// Hexes of the edge chunks (4 per edge).
+    pub chunk_hexes: usize,
+    /// Hexes of cube branching points (8 each).
+    pub cube_hexes: usize,
+}
+
+/// A port: where a chunk attaches, as mesh vertex ids.
+#[derive(Debug, Clone, Copy, Default)]
+struct Port {
+    center: u32,
+    ring: [u32; 8],
+}
+
+/// What one skeleton vertex contributes, with vertex ids local to the vertex.
+#[derive(Default)]
+struct Block {
+    positions: Vec<DVec3>,
+    hexes: Vec<[u32; 8]>,
+    walls: Vec<[u32; 4]>,
+    caps: Vec<[u32; 4]>,
+    ports: Vec<Port>,
+}
+
+/// Number of mesh vertices a vertex with this connection contributes.
+fn block_size(c: &Connection) -> usize {
+    match c {
+        Connection::Cap | Connection::Dihedron => 9,
+        Connection::Surface { surface, .. } => {
+            1 + surface.vertices.len() + surface.edge_points.len()
+        }
+        Connection::Cube(_) => 27,
+    }
+}
+
+const RING_ANGLES: usize = 8;
+
+/// Vertices per work group of the parallel passes: large enough to amortize allocations.
+const GROUP: usize = 2048;
+
+/// Builds the coarse hex mesh.
+///
+/// `incident[v]` lists the edges of vertex v in the order its connection's quads follow
+/// (as given by [`Skeleton::incident_edges`]).
+pub fn build_hex_mesh(
+    skeleton: &Skeleton,
+    connections: &[Connection],
+    frames: &[Frame],
+    incident: &[Vec<u32>],
+) -> (HexMesh, BuildStats) {
+    let nv = skeleton.positions.len();
+    let mut offsets = Vec::with_capacity(nv + 1);
+    offsets.push(0u32);
+    for c in connections {
+        let last = *offsets.last().unwrap_or(&0);
+        offsets.push(last + block_size(c) as u32);
+    }
+    let groups: Vec<Block> = (0..nv.div_ceil(GROUP))
+        .into_par_iter()
+        .map(|g| {
+            let mut block = Block::default();
+            for v in g * GROUP..((g + 1) * GROUP).min(nv) {
+                vertex_block(
+                    skeleton,
+                    connections,
+                    frames,
+                    incident,
+                    v,
+                    offsets[v],
+                    &mut block,
+                );
+            }
+            block
+        })
+        .collect();
+    // Ports in the order of (vertex, slot); their offsets follow the incidence lists.
+    let mut port_offsets = Vec::with_capacity(nv + 1);
+    port_offsets.push(0usize);
+    for inc in incident {
+        port_offsets.push(port_offsets[port_offsets.len() - 1] + inc.len());
+    }
+    let mut mesh = HexMesh::default();
+    let mut ports = Vec::with_capacity(port_offsets[nv]);
+    let total_vertices = offsets[nv] as usize;
+    mesh.positions.reserve_exact(total_vertices);
+    let mut extra_hexes = Vec::new();
+    for g in groups {
+        mesh.positions.extend_from_slice(&g.positions);
+        ports.extend_from_slice(&g.ports);
+        extra_hexes.extend_from_slice(&g.hexes);
+        mesh.boundary_quads.extend_from_slice(&g.walls);
+        mesh.boundary_tags
+            .extend(std::iter::repeat_n(BoundaryTag::Wall, g.walls.len()));
+        for (i, cap) in g.caps.chunks(4).enumerate() {
+            let _ = i;
+            let tag = BoundaryTag::Cap(mesh.caps.len() as u32);
+            mesh.caps.push(u32::MAX); // filled below
+            mesh.boundary_quads.extend_from_slice(cap);
+            mesh.boundary_tags
+                .extend(std::iter::repeat_n(tag, cap.len()));
+        }
+    }
+    // Caps were pushed in vertex order: name their skeleton vertices.
+    let extremities = connections
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| matches!(c, Connection::Cap));
+    for (cap, (v, _)) in mesh.caps.iter_mut().zip(extremities) {
+        *cap = v as u32;
+    }
+    // Slot of each edge at both its ends.
+    let ne = skeleton.edges.len();
+    let mut slots = vec![[0u32; 2]; ne];
+    for (v, inc) in incident.iter().enumerate() {
+        for (s, &e) in inc.iter().enumerate() {
+            let end = usize::from(skeleton.edges[e as usize][0] as usize != v);
+            slots[e as usize][end] = s as u32;
+        }
+    }
+    let mut chunk_hexes = vec![[0u32; 8]; 4 * ne];
+    let mut walls = vec![[0u32; 4]; 8 * ne];
+    let positions = &mesh.positions;
+    chunk_hexes
+        .par_chunks_mut(4)
+        .zip(walls.par_chunks_mut(8))
+        .enumerate()
+        .for_each(|(e, (hexes, walls))| {
+            let [a, b] = skeleton.edges[e];
+            let pa = ports[port_offsets[a as usize] + slots[e][0] as usize];
+            let pb = ports[port_offsets[b as usize] + slots[e][1] as usize];
+            chunk(positions, pa, pb, hexes, walls);
+        });
+    let stats = BuildStats {
+        chunk_hexes: chunk_hexes.len(),
+        cube_hexes: extra_hexes.len(),
+    };
+    mesh.hexes = chunk_hexes;
+    mesh.hexes.extend_from_slice(&extra_hexes);
+    mesh.boundary_tags
+        .extend(std::iter::repeat_n(BoundaryTag::Wall, walls.len()));
+    mesh.boundary_quads.extend_from_slice(&walls);
+    (mesh, stats)
+}
+
+/// The four hexes (and eight wall quads) of the chunk joining ports `a` and `b`.
+fn chunk(positions: &[DVec3], a: Port, b: Port, hexes: &mut [[u32; 8]], walls: &mut [[u32; 4]]) {
+    let p = |v: u32| positions[v as usize];
+    let axis = p(b.center) - p(a.center);
+    let dir = |c: u32, r: u32| {
+        let d = p(r) - p(c);
+        (d - axis * (axis.dot(d) / axis.length_squared().max(f64::MIN_POSITIVE)))
+            .normalize_or_zero()
+    };
+    let da: [DVec3; 4] = std::array::from_fn(|k| dir(a.center, a.ring[2 * k]));
+    let db: [DVec3; 4] = std::array::from_fn(|k| dir(b.center, b.ring[2 * k]));
+    // a.ring[k] meets b.ring[s - k]: b's ring runs the other way round the shared axis.
+    let mut best = (f64::NEG_INFINITY, 0usize);
+    for s in 0..4 {
+        let score: f64 = (0..4).map(|k| da[k].dot(db[(s + 4 - k) % 4])).sum();
+        if score > best.0 {
+            best = (score, s);
+        }
+    }
+    let s = 2 * best.1;
+    let rb = |k: usize| b.ring[(s + 16 - k) % RING_ANGLES];
+    for i in 0..4 {
+        let k = 2 * i;
+        let h = [
+            a.center,
+            a.ring[k],
+            a.ring[k + 1],
+            a.ring[(k + 2) % 8],
+            b.center,
+            rb(k),
+            rb(k + 1),
+            rb(k + 2),
+        ];
+        hexes[i] = h;
+        walls[2 * i] = [h[1], h[2], h[6], h[5]];
+        walls[2 * i + 1] = [h[2], h[3], h[7], h[6]];
+    }
+}
+
+/// Appends vertex `v`'s positions, ports, own hexes and boundary quads to `out`, with global
+/// ids starting at `base`.
+fn vertex_block(
+    skeleton: &Skeleton,
+    connections: &[Connection],
+    frames: &[Frame],
+    incident: &[Vec<u32>],
+    v: usize,
+    base: u32,
+    out: &mut Block,
+) {
+    let x = skeleton.positions[v];
+    let r = skeleton.radii[v];
+    let neighbour = |e: u32| {
+        let [a, b] = skeleton.edges[e as usize];
+        skeleton.positions[if a as usize == v { b } else { a } as usize]
+    };
+    match &connections[v] {
+        Connection::Cap | Connection::Dihedron => {
+            let f = frames[v];
+            let w = f.tangent.cross(f.normal);
+            out.positions.push(x);
+            for k in 0..RING_ANGLES {
+                let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                out.positions
+                    .push(x + r * (a.cos() * f.normal + a.sin() * w));
+            }
+            let forward: [u32; 8] = std::array::from_fn(|k| base + 1 + k as u32);
+            let backward: [u32; 8] = std::array::from_fn(|k| forward[(8 - k) % 8]);
+            let inc = &incident[v];
+            // The slot whose neighbour lies furthest along the tangent gets the forward ring.
+            let along: Vec<f64> = inc
+                .iter()
+                .map(|&e| (neighbour(e) - x).dot(f.tangent))
+                .collect();
+            let fwd = (0..inc.len())
+                .max_by(|&i, &j| along[i].total_cmp(&along[j]))
+                .unwrap_or(0);
+            for (slot, _) in inc.iter().enumerate() {
+                let ahead = slot == fwd && (inc.len() == 2 || along[slot] >= 0.0);
+                let ring = if ahead { forward } else { backward };
+                out.ports.push(Port { center: base, ring });
+                if inc.len() == 1 {
+                    // The cap closes the tube: its quadrants, outward (away from the edge).
+                    for i in 0..4 {
+                        let k = 2 * i;
+                        out.caps
+                            .push([base, ring[(k + 2) % 8], ring[k + 1], ring[k]]);
+                    }
+                }
+            }
+        }
+        Connection::Surface { surface, .. } => {
+            let nsv = surface.vertices.len() as u32;
+            out.positions.push(x);
+            out.positions
+                .extend(surface.vertices.iter().map(|d| x + r * *d));
+            out.positions
+                .extend(surface.edge_points.iter().map(|d| x + r * *d));
+            for (q, qe) in surface.quads.iter().zip(&surface.quad_edges) {
+                let mut ring = [0u32; 8];
+                for k in 0..4 {
+                    ring[2 * k] = base + 1 + q[k];
+                    ring[2 * k + 1] = base + 1 + nsv + qe[k];
+                }
+                out.ports.push(Port { center: base, ring });
+            }
+        }
+        Connection::Cube(cube) => {
+            // Lattice point (i, j, k) in {−1, 0, 1}³; corners pushed out towards the sphere.
+            let id = |l: [i32; 3]| base + ((l[0] + 1) + 3 * (l[1] + 1) + 9 * (l[2] + 1)) as u32;
+            for k in -1i32..=1 {
+                for j in -1i32..=1 {
+                    for i in -1i32..=1 {
+                        let d = cube.axes[0] * i as f64
+                            + cube.axes[1] * j as f64
+                            + cube.axes[2] * k as f64;
+                        let scale = [0.0, 1.0, 1.05, 1.15][(i.abs() + j.abs() + k.abs()) as usize];
+                        out.positions.push(x + r * scale * d.normalize_or_zero());
+                    }
+                }
+            }
+            for k0 in -1..=0 {
+                for j0 in -1..=0 {
+                    for i0 in -1..=0 {
+                        let c = |di: i32, dj: i32, dk: i32| id([i0 + di, j0 + dj, k0 + dk]);
+                        out.hexes.push([
+                            c(0, 0, 0),
+                            c(1, 0, 0),
+                            c(1, 1, 0),
+                            c(0, 1, 0),
+                            c(0, 0, 1),
+                            c(1, 0, 1),
+                            c(1, 1, 1),
+                            c(0, 1, 1),
+                        ]);
+                    }
+                }
+            }
+            let mut face_ports = [Port::default(); 6];
+            for (f, port) in face_ports.iter_mut().enumerate() {
+                let (a, u, w) = cube_face_axes(f);
+                let sign = if f.is_multiple_of(2) { 1 } else { -1 };
+                let at = |cu: i32, cw: i32| {
+                    let mut l = [0i32; 3];
+                    l[a] = sign;
+                    l[u] = cu;
+                    l[w] = cw;
+                    id(l)
+                };
+                const RING: [(i32, i32); 8] = [
+                    (1, 0),
+                    (1, 1),
+                    (0, 1),
+                    (-1, 1),
+                    (-1, 0),
+                    (-1, -1),
+                    (0, -1),
+                    (1, -1),
+                ];
+                *port = Port {
+                    center: at(0, 0),
+                    ring: RING.map(|(cu, cw)| at(cu, cw)),
+                };
+                if cube.faces[f].is_none() {
+                    for i in 0..4 {
+                        let k = 2 * i;
+                        let ring = port.ring;
+                        out.walls
+                            .push([port.center, ring[k], ring[k + 1], ring[(k + 2) % 8]]);
+                    }
+                }
+            }
+            for slot in 0..incident[v].len() {
+                let f = cube
+                    .faces
+                    .iter()
+                    .position(|s| *s == Some(slot as u32))
+                    .unwrap_or(0);
+                out.ports.push(face_ports[f]);
+            }
+        }
+    }
+}

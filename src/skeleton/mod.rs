@@ -90,6 +90,10 @@ impl Skeleton {
             lo = lo.min(*p);
             hi = hi.max(*p);
         }
-        if self.positions.is_empty() { 0.0 } else { (hi - lo).length() }
+        if self.positions.is_empty() {
+            0.0
+        } else {
+            (hi - lo).length()
+        }
     }
 }

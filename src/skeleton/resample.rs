@@ -1,8 +1,226 @@
-//! Resampling (placeholder).
-/// Resampling options.
-#[derive(Debug, Clone)]
-pub struct ResampleOptions;
-/// Resamples.
-pub fn resample(s: &super::Skeleton, _o: &ResampleOptions) -> super::Skeleton {
-    s.clone()
+//! Resampling: edge lengths follow the local radius.
+//!
+//! Input: a validated [`Skeleton`]. Output: a new skeleton with the same branching points and
+//! extremities (same order, first in the vertex list) and new joints along each branch, spaced
+//! so that each edge is about `sampling × radius` long. Too dense branches are decimated by the
+//! same rule, since joints are placed anew along the original polyline. Radii are interpolated.
+
+use super::{Skeleton, branches};
+use glam::DVec3;
+use std::collections::HashMap;
+
+/// Options of [`resample`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct ResampleOptions {
+    /// Target edge length in units of the local radius. Default value: 1.0.
+    pub sampling: f64,
+    /// Minimum distance from a branching point to its first joint, in units of the branching
+    /// point's radius: nearer joints are dropped, so that the chunk leaving a branching point
+    /// starts outside its connection sphere. Default value: 1.25.
+    pub clearance: f64,
+}
+
+impl ResampleOptions {
+    /// The defaults.
+    pub const DEFAULT: ResampleOptions = ResampleOptions {
+        sampling: 1.0,
+        clearance: 1.25,
+    };
+}
+
+impl Default for ResampleOptions {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// Resamples every branch of `skeleton` (see the module documentation).
+pub fn resample(skeleton: &Skeleton, opts: &ResampleOptions) -> Skeleton {
+    let degrees = skeleton.degrees();
+    let branch_list = branches(skeleton);
+    // Keep the branch ends, renumbered in their original order.
+    let mut new_index = vec![u32::MAX; skeleton.positions.len()];
+    let mut out = Skeleton::default();
+    for (v, &d) in degrees.iter().enumerate() {
+        if d != 2 {
+            new_index[v] = out.positions.len() as u32;
+            out.positions.push(skeleton.positions[v]);
+            out.radii.push(skeleton.radii[v]);
+        }
+    }
+    // Branches sharing both ends need two edges at least, or they would become one edge twice.
+    let mut end_pairs: HashMap<(u32, u32), usize> = HashMap::new();
+    for b in &branch_list {
+        let (a, z) = (b.vertices[0], b.vertices[b.vertices.len() - 1]);
+        *end_pairs.entry((a.min(z), a.max(z))).or_default() += 1;
+    }
+    let sampling = if opts.sampling.is_finite() && opts.sampling > 0.0 {
+        opts.sampling
+    } else {
+        1.0
+    };
+    for b in &branch_list {
+        let pts: Vec<DVec3> = b
+            .vertices
+            .iter()
+            .map(|&v| skeleton.positions[v as usize])
+            .collect();
+        let rad: Vec<f64> = b
+            .vertices
+            .iter()
+            .map(|&v| skeleton.radii[v as usize])
+            .collect();
+        let (a, z) = (b.vertices[0], b.vertices[b.vertices.len() - 1]);
+        let min_edges = if b.closed || a == z {
+            3
+        } else if end_pairs[&(a.min(z), a.max(z))] > 1 {
+            2
+        } else {
+            1
+        };
+        let joints = place_joints(&pts, &rad, sampling, min_edges);
+        // Drop joints too close to a branching end (only when that keeps enough edges).
+        let branching = |v: u32| !b.closed && degrees[v as usize] > 2;
+        let mut joints = joints;
+        let keep_min = min_edges.saturating_sub(1);
+        if branching(a) {
+            let limit = opts.clearance * rad[0];
+            while joints.len() > keep_min && (joints[0].0 - pts[0]).length() < limit {
+                joints.remove(0);
+            }
+        }
+        if branching(z) {
+            let limit = opts.clearance * rad[rad.len() - 1];
+            let end = pts[pts.len() - 1];
+            while joints.len() > keep_min
+                && joints.last().is_some_and(|j| (j.0 - end).length() < limit)
+            {
+                joints.pop();
+            }
+        }
+        let start = if b.closed {
+            // A pure cycle has no kept vertex: its first joint plays that role.
+            new_index[a as usize] = out.positions.len() as u32;
+            out.positions.push(pts[0]);
+            out.radii.push(rad[0]);
+            new_index[a as usize]
+        } else {
+            new_index[a as usize]
+        };
+        let mut prev = start;
+        for (p, r) in joints {
+            let id = out.positions.len() as u32;
+            out.positions.push(p);
+            out.radii.push(r);
+            out.edges.push([prev, id]);
+            prev = id;
+        }
+        out.edges.push([prev, new_index[z as usize]]);
+    }
+    out
+}
+
+/// Joints (position, radius) strictly inside the polyline, evenly spaced in ∫ ds / (s·r).
+fn place_joints(pts: &[DVec3], rad: &[f64], sampling: f64, min_edges: usize) -> Vec<(DVec3, f64)> {
+    // Cumulative measure at each polyline vertex; r is linear along each segment.
+    let mut measure = vec![0.0; pts.len()];
+    for i in 1..pts.len() {
+        let len = (pts[i] - pts[i - 1]).length();
+        let (r0, r1) = (rad[i - 1], rad[i]);
+        let m = if (r1 - r0).abs() <= 1e-9 * r0.max(r1) {
+            len / r0
+        } else {
+            len * (r1 / r0).ln() / (r1 - r0)
+        };
+        measure[i] = measure[i - 1] + m / sampling;
+    }
+    let total = measure[pts.len() - 1];
+    let n = (total.round() as usize).max(min_edges).max(1);
+    let mut out = Vec::with_capacity(n.saturating_sub(1));
+    let mut seg = 1;
+    for k in 1..n {
+        let target = total * k as f64 / n as f64;
+        while seg < pts.len() - 1 && measure[seg] < target {
+            seg += 1;
+        }
+        let (m0, m1) = (measure[seg - 1], measure[seg]);
+        let t = if m1 > m0 {
+            ((target - m0) / (m1 - m0)).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        let (r0, r1) = (rad[seg - 1], rad[seg]);
+        // Invert the measure within the segment: with r linear, m(t) is logarithmic in r.
+        let t = if (r1 - r0).abs() <= 1e-9 * r0.max(r1) {
+            t
+        } else {
+            let r = r0 * (r1 / r0).powf(t);
+            (r - r0) / (r1 - r0)
+        };
+        out.push((pts[seg - 1].lerp(pts[seg], t), r0 + (r1 - r0) * t));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(n: usize, len: f64, r: f64) -> Skeleton {
+        Skeleton {
+            positions: (0..=n)
+                .map(|i| DVec3::new(len * i as f64 / n as f64, 0.0, 0.0))
+                .collect(),
+            radii: vec![r; n + 1],
+            edges: (0..n as u32).map(|i| [i, i + 1]).collect(),
+        }
+    }
+
+    #[test]
+    fn dense_line_is_decimated() {
+        let s = resample(&line(200, 10.0, 1.0), &ResampleOptions::DEFAULT);
+        assert_eq!(s.edges.len(), 10);
+        for &[a, b] in &s.edges {
+            let l = (s.positions[a as usize] - s.positions[b as usize]).length();
+            assert!((l - 1.0).abs() < 1e-9, "{l}");
+        }
+    }
+
+    #[test]
+    fn sparse_line_is_refined_with_sampling() {
+        let s = resample(
+            &line(1, 10.0, 1.0),
+            &ResampleOptions {
+                sampling: 0.5,
+                ..ResampleOptions::DEFAULT
+            },
+        );
+        assert_eq!(s.edges.len(), 20);
+    }
+
+    #[test]
+    fn radius_varying_spacing_follows_radius() {
+        let mut s = line(1, 10.0, 1.0);
+        s.radii = vec![0.5, 2.0];
+        let r = resample(&s, &ResampleOptions::DEFAULT);
+        // Edge length over mean radius stays about the same everywhere.
+        for &[a, b] in &r.edges {
+            let l = (r.positions[a as usize] - r.positions[b as usize]).length();
+            let rr = 0.5 * (r.radii[a as usize] + r.radii[b as usize]);
+            assert!((l / rr - 1.0).abs() < 0.25, "{}", l / rr);
+        }
+    }
+
+    #[test]
+    fn cycle_keeps_at_least_three_edges() {
+        let s = Skeleton {
+            positions: vec![DVec3::X, DVec3::Y, -DVec3::X, -DVec3::Y],
+            radii: vec![5.0; 4],
+            edges: vec![[0, 1], [1, 2], [2, 3], [3, 0]],
+        };
+        let r = resample(&s, &ResampleOptions::DEFAULT);
+        assert_eq!(r.edges.len(), 3);
+        assert_eq!(r.cycle_count(), 1);
+    }
 }

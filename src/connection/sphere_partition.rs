@@ -1,0 +1,477 @@
+//! The generic connection surface: a quad partition of the sphere for any number of branches.
+//!
+//! Following Viville et al. (section 3.2): the convex hull of the entry points (their spherical
+//! Delaunay triangulation) is remeshed until every entry point has degree 4 — first deleting
+//! edges between two vertices of degree > 4, then between a vertex of degree > 4 and one of
+//! degree 4, each time the edge whose deletion creates the smallest angle; then the remaining
+//! odd-degree defects are paired along alternating paths (add an edge, delete the next one,
+//! …), which is the paper's path rule for degree-3 pairs generalized to any defect. Edges may be
+//! doubled: a doubled edge bounds a two-sided face. The dual of that 4-regular graph is the
+//! quad partition; its vertices sit at the spherical barycentres of the primal faces.
+//!
+//! Input: n ≥ 3 unit directions. Output: a [`ConnectionSurface`] or `None` when no valid
+//! partition was found (the caller then falls back to an orange slice).
+
+use super::surface::{ConnectionSurface, tangent_basis};
+use glam::DVec3;
+use std::collections::{HashMap, VecDeque};
+
+/// Builds the generic sphere partition for the unit directions `dirs` (n ≥ 3).
+pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
+    if dirs.len() < 3 {
+        return None;
+    }
+    for seed in 0..6u64 {
+        let Some(faces) = convex_hull(dirs, seed) else {
+            continue;
+        };
+        let Some(mut graph) = Graph::from_triangles(dirs, &faces) else {
+            continue;
+        };
+        if !graph.make_four_regular() {
+            continue;
+        }
+        if let Some(surface) = graph.dual(dirs, &faces) {
+            return Some(surface);
+        }
+    }
+    None
+}
+
+/// Convex hull of points on the unit sphere by brute force (n is small), after a tiny
+/// deterministic perturbation so that cospherical-coplanar sets (cube corners, flat
+/// configurations) get a consistent triangulation. Faces are counter-clockwise seen from
+/// outside. Returns `None` when the result is not a closed triangulated sphere.
+fn convex_hull(dirs: &[DVec3], seed: u64) -> Option<Vec<[u32; 3]>> {
+    let n = dirs.len();
+    let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ seed.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    let mut rand = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let q: Vec<DVec3> = dirs
+        .iter()
+        .map(|d| (*d + 1e-6 * DVec3::new(rand(), rand(), rand())).normalize())
+        .collect();
+    let mut faces = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            for k in j + 1..n {
+                let normal = (q[j] - q[i]).cross(q[k] - q[i]);
+                let (mut above, mut below) = (false, false);
+                for (m, qm) in q.iter().enumerate() {
+                    if m == i || m == j || m == k {
+                        continue;
+                    }
+                    let s = normal.dot(*qm - q[i]);
+                    if s > 0.0 {
+                        above = true;
+                    } else {
+                        below = true;
+                    }
+                    if above && below {
+                        break;
+                    }
+                }
+                let (i, j, k) = (i as u32, j as u32, k as u32);
+                if !above {
+                    faces.push([i, j, k]);
+                }
+                if !below {
+                    faces.push([i, k, j]);
+                }
+            }
+        }
+    }
+    (faces.len() == 2 * n - 4).then_some(faces)
+}
+
+/// The primal graph on the entry points: hull edges with a multiplicity (0, 1 or 2) and, at
+/// each vertex, its hull neighbours in counter-clockwise order.
+struct Graph {
+    /// Hull edges (a < b).
+    edges: Vec<[u32; 2]>,
+    /// Multiplicity of each hull edge in the current graph.
+    mult: Vec<u8>,
+    /// At each vertex: (neighbour, edge id, tangent-plane angle), counter-clockwise.
+    rotation: Vec<Vec<(u32, u32, f64)>>,
+}
+
+impl Graph {
+    fn from_triangles(dirs: &[DVec3], faces: &[[u32; 3]]) -> Option<Graph> {
+        let n = dirs.len();
+        // succ[i][j] = k: around i, k follows j counter-clockwise.
+        let mut succ: Vec<HashMap<u32, u32>> = vec![HashMap::new(); n];
+        for f in faces {
+            for r in 0..3 {
+                let (i, j, k) = (f[r], f[(r + 1) % 3], f[(r + 2) % 3]);
+                if succ[i as usize].insert(j, k).is_some() {
+                    return None;
+                }
+            }
+        }
+        let mut edge_id: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut edges = Vec::new();
+        let mut rotation = Vec::with_capacity(n);
+        for i in 0..n {
+            let s = &succ[i];
+            let &start = s.keys().min()?;
+            let (e1, e2) = tangent_basis(dirs[i]);
+            let mut order = Vec::new();
+            let mut j = start;
+            loop {
+                let key = (j.min(i as u32), j.max(i as u32));
+                let id = *edge_id.entry(key).or_insert_with(|| {
+                    edges.push([key.0, key.1]);
+                    edges.len() as u32 - 1
+                });
+                let d = dirs[j as usize];
+                order.push((j, id, d.dot(e2).atan2(d.dot(e1))));
+                j = *s.get(&j)?;
+                if j == start {
+                    break;
+                }
+                if order.len() > n {
+                    return None;
+                }
+            }
+            if order.len() != s.len() {
+                return None;
+            }
+            rotation.push(order);
+        }
+        let mult = vec![1; edges.len()];
+        Some(Graph {
+            edges,
+            mult,
+            rotation,
+        })
+    }
+
+    fn degree(&self, v: usize) -> i32 {
+        self.rotation[v]
+            .iter()
+            .map(|&(_, e, _)| self.mult[e as usize] as i32)
+            .sum()
+    }
+
+    /// The angle of the sector that deleting edge `e` creates at vertex `v`.
+    fn created_angle(&self, v: usize, e: u32) -> f64 {
+        let rot = &self.rotation[v];
+        let Some(pos) = rot.iter().position(|&(_, id, _)| id == e) else {
+            return f64::INFINITY;
+        };
+        let len = rot.len();
+        let live = |k: usize| self.mult[rot[k % len].1 as usize] > 0 && rot[k % len].1 != e;
+        let next = (1..len).map(|s| pos + s).find(|&k| live(k));
+        let prev = (1..len).map(|s| pos + len - s).find(|&k| live(k));
+        match (prev, next) {
+            (Some(p), Some(q)) => {
+                let a = rot[q % len].2 - rot[p % len].2;
+                a.rem_euclid(std::f64::consts::TAU)
+            }
+            _ => f64::INFINITY,
+        }
+    }
+
+    fn connected(&self, mult: &[u8]) -> bool {
+        let n = self.rotation.len();
+        let mut seen = vec![false; n];
+        let mut queue = VecDeque::from([0usize]);
+        seen[0] = true;
+        let mut count = 1;
+        while let Some(v) = queue.pop_front() {
+            for &(w, e, _) in &self.rotation[v] {
+                if mult[e as usize] > 0 && !seen[w as usize] {
+                    seen[w as usize] = true;
+                    count += 1;
+                    queue.push_back(w as usize);
+                }
+            }
+        }
+        count == n
+    }
+
+    /// Deletes, one at a time, the edge with the smallest created angle among those whose
+    /// ends satisfy `eligible(deg_a, deg_b)`.
+    fn delete_stage(&mut self, eligible: impl Fn(i32, i32) -> bool) {
+        loop {
+            let mut best: Option<(f64, usize)> = None;
+            for (e, &[a, b]) in self.edges.iter().enumerate() {
+                if self.mult[e] != 1 {
+                    continue;
+                }
+                let (da, db) = (self.degree(a as usize), self.degree(b as usize));
+                if !eligible(da, db) {
+                    continue;
+                }
+                let cost = self
+                    .created_angle(a as usize, e as u32)
+                    .max(self.created_angle(b as usize, e as u32));
+                if best.is_none_or(|(c, _)| cost < c) {
+                    let mut trial = self.mult.clone();
+                    trial[e] = 0;
+                    if self.connected(&trial) {
+                        best = Some((cost, e));
+                    }
+                }
+            }
+            match best {
+                Some((_, e)) => self.mult[e] = 0,
+                None => return,
+            }
+        }
+    }
+
+    /// Remeshes until every vertex has degree 4. Returns false when that failed.
+    fn make_four_regular(&mut self) -> bool {
+        self.delete_stage(|a, b| a > 4 && b > 4);
+        self.delete_stage(|a, b| (a > 4 && b == 4) || (a == 4 && b > 4));
+        let n = self.rotation.len();
+        for _ in 0..8 * n {
+            let degrees: Vec<i32> = (0..n).map(|v| self.degree(v)).collect();
+            if degrees.iter().all(|&d| d == 4) {
+                return true;
+            }
+            // Deficits first (the paper's degree-3 vertices), then excesses.
+            let mut starts: Vec<usize> = (0..n).filter(|&v| degrees[v] < 4).collect();
+            starts.extend((0..n).filter(|&v| degrees[v] > 4));
+            if !starts.iter().any(|&u| self.fix_along_path(u, &degrees)) {
+                return false;
+            }
+        }
+        false
+    }
+
+    /// Breadth-first search for an alternating walk from defect `u` to another defect that it
+    /// cancels, over states (vertex, next operation). Applies the first valid one.
+    fn fix_along_path(&mut self, u: usize, degrees: &[i32]) -> bool {
+        const ADD: usize = 0;
+        const DEL: usize = 1;
+        let n = self.rotation.len();
+        let first = if degrees[u] < 4 { ADD } else { DEL };
+        let idx = |v: usize, op: usize| 2 * v + op;
+        let mut parent: Vec<Option<(usize, u32)>> = vec![None; 2 * n];
+        let mut seen = vec![false; 2 * n];
+        let mut queue = VecDeque::from([(u, first)]);
+        seen[idx(u, first)] = true;
+        let mut ends = Vec::new();
+        while let Some((x, op)) = queue.pop_front() {
+            for &(y, e, _) in &self.rotation[x] {
+                let m = self.mult[e as usize];
+                let allowed = if op == ADD { m < 2 } else { m >= 1 };
+                if !allowed {
+                    continue;
+                }
+                let next = 1 - op;
+                let s = idx(y as usize, next);
+                if seen[s] {
+                    continue;
+                }
+                seen[s] = true;
+                parent[s] = Some((idx(x, op), e));
+                queue.push_back((y as usize, next));
+                let y = y as usize;
+                // Arriving by an addition gives y one more edge, by a deletion one fewer.
+                let (need_low, need_high) = if y == u {
+                    (degrees[u] <= 2, degrees[u] >= 6)
+                } else {
+                    (degrees[y] < 4, degrees[y] > 4)
+                };
+                let cancels = if op == ADD { need_low } else { need_high };
+                if cancels {
+                    ends.push(s);
+                }
+            }
+        }
+        for end in ends.into_iter().take(256) {
+            let mut trial: Vec<i32> = self.mult.iter().map(|&m| m as i32).collect();
+            let mut s = end;
+            while let Some((p, e)) = parent[s] {
+                // The operation on edge e was the one pending at state p.
+                if p % 2 == ADD {
+                    trial[e as usize] += 1;
+                } else {
+                    trial[e as usize] -= 1;
+                }
+                s = p;
+            }
+            if trial.iter().any(|&m| !(0..=2).contains(&m)) {
+                continue;
+            }
+            let trial: Vec<u8> = trial.iter().map(|&m| m as u8).collect();
+            if self.connected(&trial) {
+                self.mult = trial;
+                return true;
+            }
+        }
+        false
+    }
+
+    /// The dual of the 4-regular graph: one quad per entry point.
+    ///
+    /// A face of the graph is either a two-sided face between the copies of a doubled edge —
+    /// its dual vertex goes to the edge's midpoint, on the Voronoi edge of its two points — or
+    /// a union of hull triangles glued across deleted edges, whose dual vertex is the mean of
+    /// their circumcentres: the Voronoi vertices that the deletions merged. So with no
+    /// deletion the partition is the Voronoi diagram itself, whose cells are convex and hold
+    /// their entry point.
+    fn dual(&self, dirs: &[DVec3], triangles: &[[u32; 3]]) -> Option<ConnectionSurface> {
+        let n = self.rotation.len();
+        // Darts around each vertex, counter-clockwise; parallel copies of an edge are listed in
+        // copy order at its lower end and in reverse order at its upper end, so that the
+        // two-sided face between them is consistent at both ends.
+        let mut darts: Vec<Vec<(u32, u32, u8)>> = vec![Vec::new(); n]; // (to, edge, copy)
+        for (v, rot) in self.rotation.iter().enumerate() {
+            for &(w, e, _) in rot {
+                let m = self.mult[e as usize];
+                let copies: Vec<u8> = if (v as u32) < w {
+                    (0..m).collect()
+                } else {
+                    (0..m).rev().collect()
+                };
+                for c in copies {
+                    darts[v].push((w, e, c));
+                }
+            }
+        }
+        let mut offset = vec![0usize; n + 1];
+        for v in 0..n {
+            offset[v + 1] = offset[v] + darts[v].len();
+        }
+        let total = offset[n];
+        let mut position: HashMap<(u32, u32, u8), usize> = HashMap::new();
+        for v in 0..n {
+            for (k, &(w, e, c)) in darts[v].iter().enumerate() {
+                let _ = w;
+                position.insert((v as u32, e, c), offset[v] + k);
+            }
+        }
+        let origin = |d: usize| offset.partition_point(|&o| o <= d) - 1;
+        let twin = |d: usize| -> Option<usize> {
+            let v = origin(d);
+            let (w, e, c) = darts[v][d - offset[v]];
+            let _ = v;
+            position.get(&(w, e, c)).copied()
+        };
+        let prev_around = |d: usize| {
+            let v = origin(d);
+            let len = darts[v].len();
+            offset[v] + (d - offset[v] + len - 1) % len
+        };
+        let mut face_of = vec![usize::MAX; total];
+        let mut face_vertices: Vec<Vec<usize>> = Vec::new();
+        for d0 in 0..total {
+            if face_of[d0] != usize::MAX {
+                continue;
+            }
+            let f = face_vertices.len();
+            let mut verts = Vec::new();
+            let mut d = d0;
+            loop {
+                face_of[d] = f;
+                verts.push(origin(d));
+                d = prev_around(twin(d)?);
+                if d == d0 {
+                    break;
+                }
+                if face_of[d] != usize::MAX || verts.len() > total {
+                    return None;
+                }
+            }
+            face_vertices.push(verts);
+        }
+        if face_vertices.len() != n + 2 {
+            return None;
+        }
+        // Hull triangles merged across deleted edges.
+        let mut tri_of: HashMap<(u32, u32), usize> = HashMap::new();
+        for (t, f) in triangles.iter().enumerate() {
+            for k in 0..3 {
+                tri_of.insert((f[k], f[(k + 1) % 3]), t);
+            }
+        }
+        let mut parent: Vec<usize> = (0..triangles.len()).collect();
+        fn find(p: &mut [usize], mut x: usize) -> usize {
+            while p[x] != x {
+                p[x] = p[p[x]];
+                x = p[x];
+            }
+            x
+        }
+        for (e, &[a, b]) in self.edges.iter().enumerate() {
+            if self.mult[e] == 0 {
+                let (t, u) = (*tri_of.get(&(a, b))?, *tri_of.get(&(b, a))?);
+                let (rt, ru) = (find(&mut parent, t), find(&mut parent, u));
+                parent[rt] = ru;
+            }
+        }
+        let mut region_sum = vec![DVec3::ZERO; triangles.len()];
+        for (t, f) in triangles.iter().enumerate() {
+            let [a, b, c] = f.map(|i| dirs[i as usize]);
+            let r = find(&mut parent, t);
+            region_sum[r] += (b - a).cross(c - a).normalize_or_zero();
+        }
+        let mut face_dart = vec![usize::MAX; face_vertices.len()];
+        for d in 0..total {
+            if face_dart[face_of[d]] == usize::MAX {
+                face_dart[face_of[d]] = d;
+            }
+        }
+        let mut positions = Vec::with_capacity(face_vertices.len());
+        for (f, vs) in face_vertices.iter().enumerate() {
+            let p = if vs.len() == 2 {
+                dirs[vs[0]] + dirs[vs[1]]
+            } else {
+                let d = face_dart[f];
+                let v = origin(d);
+                let (w, _, _) = darts[v][d - offset[v]];
+                let t = *tri_of.get(&(v as u32, w))?;
+                region_sum[find(&mut parent, t)]
+            };
+            positions.push(if p.length() > 1e-9 {
+                p.normalize()
+            } else {
+                dirs[vs[0]]
+            });
+        }
+        let mut quads = Vec::with_capacity(n);
+        for v in 0..n {
+            if darts[v].len() != 4 {
+                return None;
+            }
+            let f = |k: usize| face_of[offset[v] + k] as u32;
+            quads.push([f(0), f(1), f(2), f(3)]);
+        }
+        ConnectionSurface::from_quads(positions, quads, dirs.to_vec())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fibonacci(n: usize) -> Vec<DVec3> {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        (0..n)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+                let r = (1.0 - z * z).sqrt();
+                let t = golden * i as f64;
+                DVec3::new(r * t.cos(), r * t.sin(), z)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fibonacci_points_all_degrees() {
+        for n in 3..=32 {
+            let s = sphere_partition(&fibonacci(n)).unwrap_or_else(|| panic!("degree {n}"));
+            assert_eq!(s.quads.len(), n);
+            assert_eq!(s.vertices.len(), n + 2);
+            assert_eq!(s.edge_points.len(), 2 * n);
+        }
+    }
+}

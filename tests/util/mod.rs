@@ -1,0 +1,87 @@
+//! Shared test helpers: programmatic skeletons and mesh invariant checks.
+#![allow(dead_code)]
+
+use glam::DVec3;
+use tubehex::Skeleton;
+use tubehex::hexmesh::{HexMesh, check_topology};
+
+/// Path of the shared data folder, or None (with a message) when absent.
+pub fn shared_data(sub: &str) -> Option<std::path::PathBuf> {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data")
+        .join(sub);
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} is absent", p.display());
+        None
+    }
+}
+
+/// A skeleton of straight arms from the origin in the given directions, `segments` edges each
+/// of length `len / segments`, radius `r`.
+pub fn star(dirs: &[DVec3], len: f64, segments: usize, r: f64) -> Skeleton {
+    let mut s = Skeleton {
+        positions: vec![DVec3::ZERO],
+        radii: vec![r],
+        edges: vec![],
+    };
+    for d in dirs {
+        let d = d.normalize();
+        let mut prev = 0u32;
+        for k in 1..=segments {
+            s.positions.push(d * len * k as f64 / segments as f64);
+            s.radii.push(r);
+            let id = s.positions.len() as u32 - 1;
+            s.edges.push([prev, id]);
+            prev = id;
+        }
+    }
+    s
+}
+
+/// Unit directions spread on the sphere (Fibonacci lattice).
+pub fn fibonacci(n: usize) -> Vec<DVec3> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let t = golden * i as f64;
+            DVec3::new(r * t.cos(), r * t.sin(), z)
+        })
+        .collect()
+}
+
+/// Asserts the invariants every coarse mesh must satisfy, for a skeleton with `cycles`
+/// independent cycles and `components` components.
+pub fn assert_valid_mesh(mesh: &HexMesh, cycles: usize, components: usize) {
+    let t = check_topology(mesh);
+    assert!(t.is_valid(), "{t:?}");
+    assert_eq!(t.boundary_components, components, "{t:?}");
+    assert_eq!(t.boundary_genus, cycles as i64, "{t:?}");
+    // No duplicate vertices: positions are pairwise distinct (relative tolerance).
+    let diag = {
+        let (mut lo, mut hi) = (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN));
+        for p in &mesh.positions {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        (hi - lo).length()
+    };
+    let tol = 1e-9 * diag;
+    let mut sorted: Vec<DVec3> = mesh.positions.clone();
+    sorted.sort_by(|a, b| a.x.total_cmp(&b.x));
+    for i in 0..sorted.len() {
+        for j in i + 1..sorted.len() {
+            if sorted[j].x - sorted[i].x > tol {
+                break;
+            }
+            assert!(
+                (sorted[j] - sorted[i]).length() > tol,
+                "duplicate vertex at {:?}",
+                sorted[i]
+            );
+        }
+    }
+}
