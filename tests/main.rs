@@ -4,3 +4,6 @@ mod util;
 
 /// End-to-end coarse meshing: topology, counts, quality.
 mod pipeline;
+
+/// Mesh writers: every format written and read back (vtkio or independent parsers).
+mod formats;
