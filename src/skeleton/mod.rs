@@ -9,9 +9,13 @@ mod resample;
 mod validate;
 
 pub use branches::{Branch, branches};
-pub use read::{ReadOptions, SkeletonError, SkeletonFormat, parse_skeleton, read_skeleton};
+pub use read::{
+    ReadOptions, SkeletonError, SkeletonFormat, parse_skeleton, read_skeleton, read_skeleton_as,
+};
 pub use resample::{ResampleOptions, resample};
-pub use validate::{RawSkeleton, Source, validate};
+pub use validate::{
+    COINCIDENT_TOLERANCE, RawEdge, RawSkeleton, RawVertex, Source, Warning, validate,
+};
 
 use glam::DVec3;
 
@@ -90,6 +94,10 @@ impl Skeleton {
             lo = lo.min(*p);
             hi = hi.max(*p);
         }
-        if self.positions.is_empty() { 0.0 } else { (hi - lo).length() }
+        if self.positions.is_empty() {
+            0.0
+        } else {
+            (hi - lo).length()
+        }
     }
 }

@@ -1,23 +1,360 @@
-//! Skeleton validation (placeholder; being written).
-use super::Skeleton;
+//! Validation: turns a [`RawSkeleton`], as a reader found it in a file, into a [`Skeleton`] that
+//! satisfies the invariants the rest of the pipeline relies on, or into an error that names the
+//! problem and where in the input it is.
+//!
+//! Checks, in this order (the first failure is reported):
+//!
+//! 1. there is at least one vertex ([`SkeletonError::NoVertices`]);
+//! 2. every coordinate is finite ([`SkeletonError::NonFiniteCoordinate`]) and every radius is
+//!    finite and > 0 ([`SkeletonError::BadRadius`]);
+//! 3. every edge end indexes an existing vertex ([`SkeletonError::EdgeOutOfRange`]) and no edge
+//!    joins a vertex to itself ([`SkeletonError::SelfLoop`]);
+//! 4. there is at least one edge ([`SkeletonError::NoEdges`]);
+//! 5. the two ends of every edge are at distinct positions: their distance must exceed
+//!    [`COINCIDENT_TOLERANCE`] × the bounding-box diagonal ([`SkeletonError::CoincidentVertices`]).
+//!
+//! Repairs, reported as [`Warning`]s: a duplicate edge (either orientation) is merged into the
+//! first; a vertex without edges is dropped and the remaining vertices are renumbered in order.
+//! Disconnected skeletons are allowed.
 
-/// Where an item came from in the input.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+use super::Skeleton;
+use super::read::SkeletonError;
+use glam::DVec3;
+use std::collections::HashMap;
+use std::fmt;
+
+/// Relative tolerance under which the two ends of an edge count as coincident: a distance
+/// ≤ `COINCIDENT_TOLERANCE` × bounding-box diagonal is rejected.
+pub const COINCIDENT_TOLERANCE: f64 = 1e-12;
+
+/// Where an item came from in the input, so that messages can point at it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Source {
     /// A 1-based line of a text file.
     Line(usize),
-    /// A 0-based index in a JSON array.
+    /// A 0-based index in a JSON array (`vertices`, `radii` or `edges`, depending on the item).
     Index(usize),
 }
 
-/// A skeleton as read, before validation.
-#[derive(Debug, Clone, Default)]
-pub struct RawSkeleton {
-    /// Positions.
-    pub positions: Vec<[f64; 3]>,
+impl Source {
+    /// Describes the place for a message: `line 14` for a line, `array[3]` for an index.
+    pub fn describe(self, array: &str) -> String {
+        match self {
+            Source::Line(n) => format!("line {n}"),
+            Source::Index(i) => format!("{array}[{i}]"),
+        }
+    }
 }
 
-/// Validates a raw skeleton.
-pub fn validate(_raw: RawSkeleton) -> Result<(Skeleton, Vec<String>), super::read::SkeletonError> {
-    Err(super::read::SkeletonError("not yet".into()))
+impl fmt::Display for Source {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Source::Line(n) => write!(f, "line {n}"),
+            Source::Index(i) => write!(f, "index {i}"),
+        }
+    }
+}
+
+/// A vertex as read: position, radius and where it was found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawVertex {
+    /// Coordinates, possibly not finite (validation checks).
+    pub position: [f64; 3],
+    /// Radius, possibly ≤ 0 or not finite (validation checks).
+    pub radius: f64,
+    /// Where the vertex is in the input (for JSON, its radius is at the same index of `radii`).
+    pub source: Source,
+}
+
+/// An edge as read: two 0-based vertex indices (into [`RawSkeleton::vertices`]) and where it was
+/// found. The indices may be out of range or equal (validation checks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawEdge {
+    /// The two vertex indices.
+    pub ends: [i64; 2],
+    /// Where the edge is in the input.
+    pub source: Source,
+}
+
+/// A skeleton as read from a file, before validation.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RawSkeleton {
+    /// Vertices, in file order.
+    pub vertices: Vec<RawVertex>,
+    /// Edges, in file order.
+    pub edges: Vec<RawEdge>,
+}
+
+/// Something odd in the input that was repaired; the skeleton is still returned.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum Warning {
+    /// An edge repeats an earlier one (in either orientation); it was merged into the first.
+    DuplicateEdge {
+        /// Where the repeated edge is.
+        at: Source,
+        /// Where the first occurrence is.
+        first: Source,
+    },
+    /// A vertex has no edge; it was dropped and the other vertices renumbered.
+    IsolatedVertex {
+        /// Where the vertex is.
+        at: Source,
+    },
+    /// Only some vertices of the file give a radius; the others got the default radius.
+    PartialRadius {
+        /// Number of vertices that give a radius.
+        with_radius: usize,
+        /// Number of vertices.
+        vertices: usize,
+        /// The default radius given to the others.
+        default: f64,
+    },
+}
+
+impl fmt::Display for Warning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Warning::DuplicateEdge { at, first } => write!(
+                f,
+                "{}: duplicate of the edge at {}, merged",
+                at.describe("edges"),
+                first.describe("edges")
+            ),
+            Warning::IsolatedVertex { at } => write!(
+                f,
+                "{}: isolated vertex (no edge), dropped",
+                at.describe("vertices")
+            ),
+            Warning::PartialRadius {
+                with_radius,
+                vertices,
+                default,
+            } => write!(
+                f,
+                "only {with_radius} of {vertices} vertices give a radius; \
+                 the others get the default radius {default}"
+            ),
+        }
+    }
+}
+
+/// Checks a raw skeleton and builds the [`Skeleton`] (see the module documentation for the
+/// checks and repairs). Vertices keep their file order, minus the dropped isolated ones; edges
+/// keep their file order, minus merged duplicates.
+pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonError> {
+    let RawSkeleton { vertices, edges } = raw;
+    if vertices.is_empty() {
+        return Err(SkeletonError::NoVertices);
+    }
+    for v in &vertices {
+        for (axis, &c) in v.position.iter().enumerate() {
+            if !c.is_finite() {
+                return Err(SkeletonError::NonFiniteCoordinate {
+                    at: v.source,
+                    axis,
+                    value: c,
+                });
+            }
+        }
+        if !(v.radius.is_finite() && v.radius > 0.0) {
+            return Err(SkeletonError::BadRadius {
+                at: v.source,
+                value: v.radius,
+            });
+        }
+    }
+    let n = vertices.len();
+    if u32::try_from(n).is_err() {
+        return Err(SkeletonError::TooManyVertices { count: n });
+    }
+
+    // Resolve edge ends.
+    let mut resolved: Vec<([usize; 2], Source)> = Vec::with_capacity(edges.len());
+    for e in &edges {
+        let mut ends = [0usize; 2];
+        for (slot, &index) in ends.iter_mut().zip(e.ends.iter()) {
+            *slot = match usize::try_from(index) {
+                Ok(u) if u < n => u,
+                _ => {
+                    return Err(SkeletonError::EdgeOutOfRange {
+                        at: e.source,
+                        index,
+                        vertex_count: n,
+                    });
+                }
+            };
+        }
+        let [a, b] = ends;
+        if a == b {
+            return Err(SkeletonError::SelfLoop {
+                at: e.source,
+                vertex: source_of(&vertices, a),
+            });
+        }
+        resolved.push((ends, e.source));
+    }
+    if resolved.is_empty() {
+        return Err(SkeletonError::NoEdges);
+    }
+
+    // Merge duplicates.
+    let mut warnings = Vec::new();
+    let mut seen: HashMap<(usize, usize), Source> = HashMap::with_capacity(resolved.len());
+    let mut kept: Vec<([usize; 2], Source)> = Vec::with_capacity(resolved.len());
+    for (ends, source) in resolved {
+        let key = (ends[0].min(ends[1]), ends[0].max(ends[1]));
+        if let Some(&first) = seen.get(&key) {
+            warnings.push(Warning::DuplicateEdge { at: source, first });
+        } else {
+            seen.insert(key, source);
+            kept.push((ends, source));
+        }
+    }
+
+    // Coincident ends, with a tolerance relative to the bounding box. Positions are scaled by
+    // their largest magnitude first so that huge (finite) coordinates cannot overflow.
+    let scale = vertices
+        .iter()
+        .flat_map(|v| v.position)
+        .fold(0.0f64, |m, c| m.max(c.abs()));
+    let inv = if scale > 0.0 { 1.0 / scale } else { 1.0 };
+    let scaled: Vec<DVec3> = vertices
+        .iter()
+        .map(|v| DVec3::from_array(v.position) * inv)
+        .collect();
+    let tolerance = COINCIDENT_TOLERANCE * bbox_diagonal(&scaled);
+    for &([a, b], source) in &kept {
+        let (Some(pa), Some(pb)) = (scaled.get(a), scaled.get(b)) else {
+            continue; // unreachable: ends were checked against n
+        };
+        let distance = pa.distance(*pb);
+        if distance <= tolerance {
+            return Err(SkeletonError::CoincidentVertices {
+                at: source,
+                a: source_of(&vertices, a),
+                b: source_of(&vertices, b),
+                distance: distance / inv,
+            });
+        }
+    }
+
+    // Drop isolated vertices and renumber.
+    let mut used = vec![false; n];
+    for &([a, b], _) in &kept {
+        for i in [a, b] {
+            if let Some(u) = used.get_mut(i) {
+                *u = true;
+            }
+        }
+    }
+    let mut new_index = vec![u32::MAX; n];
+    let mut skeleton = Skeleton::default();
+    let mut next = 0u32;
+    for ((v, &u), slot) in vertices.iter().zip(&used).zip(new_index.iter_mut()) {
+        if u {
+            *slot = next;
+            next += 1; // n ≤ u32::MAX, checked above
+            skeleton.positions.push(DVec3::from_array(v.position));
+            skeleton.radii.push(v.radius);
+        } else {
+            warnings.push(Warning::IsolatedVertex { at: v.source });
+        }
+    }
+    for &([a, b], _) in &kept {
+        if let (Some(&na), Some(&nb)) = (new_index.get(a), new_index.get(b)) {
+            skeleton.edges.push([na, nb]);
+        }
+    }
+    Ok((skeleton, warnings))
+}
+
+fn source_of(vertices: &[RawVertex], i: usize) -> Source {
+    vertices.get(i).map_or(Source::Index(i), |v| v.source)
+}
+
+fn bbox_diagonal(points: &[DVec3]) -> f64 {
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for p in points {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    if points.is_empty() {
+        0.0
+    } else {
+        (hi - lo).length()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(i: usize, p: [f64; 3]) -> RawVertex {
+        RawVertex {
+            position: p,
+            radius: 1.0,
+            source: Source::Index(i),
+        }
+    }
+    fn e(i: usize, a: i64, b: i64) -> RawEdge {
+        RawEdge {
+            ends: [a, b],
+            source: Source::Index(i),
+        }
+    }
+
+    #[test]
+    fn renumbers_after_dropping_isolated_vertices() {
+        let raw = RawSkeleton {
+            vertices: vec![
+                v(0, [0.0; 3]),
+                v(1, [5.0, 0.0, 0.0]),
+                v(2, [1.0, 0.0, 0.0]),
+                v(3, [2.0, 0.0, 0.0]),
+            ],
+            edges: vec![e(0, 0, 2), e(1, 3, 2), e(2, 2, 0)],
+        };
+        let (s, w) = validate(raw).unwrap();
+        assert_eq!(s.edges, vec![[0, 1], [2, 1]]);
+        assert_eq!(s.positions.len(), 3);
+        assert_eq!(s.positions[2], DVec3::new(2.0, 0.0, 0.0));
+        assert_eq!(
+            w,
+            vec![
+                Warning::DuplicateEdge {
+                    at: Source::Index(2),
+                    first: Source::Index(0)
+                },
+                Warning::IsolatedVertex {
+                    at: Source::Index(1)
+                }
+            ]
+        );
+    }
+
+    #[test]
+    fn coincidence_is_relative_to_the_bounding_box() {
+        // 1e-9 apart in a box of size ~1: fine. 1e-13 apart: coincident.
+        for (gap, ok) in [(1e-9, true), (1e-13, false)] {
+            let raw = RawSkeleton {
+                vertices: vec![v(0, [0.0; 3]), v(1, [gap, 0.0, 0.0]), v(2, [1.0, 0.0, 0.0])],
+                edges: vec![e(0, 0, 1), e(1, 1, 2)],
+            };
+            assert_eq!(validate(raw).is_ok(), ok, "gap {gap}");
+        }
+        // Tiny models are fine when the ratio is fine.
+        let raw = RawSkeleton {
+            vertices: vec![v(0, [0.0; 3]), v(1, [1e-200, 0.0, 0.0])],
+            edges: vec![e(0, 0, 1)],
+        };
+        assert!(validate(raw).is_ok());
+        // Huge coordinates do not overflow into a false "coincident".
+        let raw = RawSkeleton {
+            vertices: vec![v(0, [-1e308, 0.0, 0.0]), v(1, [1e308, 0.0, 0.0])],
+            edges: vec![e(0, 0, 1)],
+        };
+        assert!(validate(raw).is_ok());
+    }
 }
