@@ -1,1 +1,154 @@
-fn main() {}
+//! The `tubehex` command line: `mesh` runs the pipeline on a file; `serve` runs the HTTP
+//! service. The binary only parses arguments and dispatches to the library.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tubehex::io::{MeshFormat, write_mesh_file};
+use tubehex::pipeline::{MeshOptions, Observer, mesh_skeleton};
+use tubehex::skeleton::{ReadOptions, read_skeleton};
+
+#[derive(Parser)]
+#[command(
+    name = "tubehex",
+    version,
+    about = "Pure hexahedral meshes of tubular shapes from their skeleton"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Mesh a skeleton file (.json, .skel, .cg, .cgr, .graph).
+    Mesh(MeshArgs),
+}
+
+#[derive(clap::Args)]
+struct MeshArgs {
+    /// The skeleton file.
+    input: PathBuf,
+    /// Output mesh; the format follows the extension (.vtu, .vtk, .msh, .mesh, .inp).
+    #[arg(short, long, default_value = "out.vtu")]
+    output: PathBuf,
+    /// Write the run's report (counts, quality, branching points, timings) as JSON here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Radius for vertices whose file gives none.
+    #[arg(long)]
+    radius: Option<f64>,
+    /// Target edge length of the resampled skeleton, in units of the local radius.
+    #[arg(long, default_value_t = MeshOptions::DEFAULT.resampling.sampling)]
+    sampling: f64,
+    /// Keep the skeleton's own vertices (no resampling).
+    #[arg(long)]
+    no_resample: bool,
+    /// Flatness threshold of the orange-slice case (distance to the plane on the unit sphere).
+    #[arg(long, default_value_t = MeshOptions::DEFAULT.connection.flat_threshold)]
+    flat_threshold: f64,
+    /// Angle threshold of the cube case, in degrees.
+    #[arg(long, default_value_t = MeshOptions::DEFAULT.connection.cube_angle_deg)]
+    cube_angle: f64,
+    /// Use the paper's priority (cube, orange slice, sphere partition) instead of keeping the
+    /// kind with the best local quality.
+    #[arg(long)]
+    paper_priority: bool,
+    /// Gmsh format version for .msh output.
+    #[arg(long, value_parser = ["4.1", "2.2"], default_value = "4.1")]
+    msh_version: String,
+}
+
+/// Progress bars per stage on a terminal; nothing when piped.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Observer for Progress {
+    fn stage(&self, name: &'static str, index: usize, count: usize) {
+        if let Some(bar) = &self.bar {
+            bar.set_length(count as u64);
+            bar.set_position(index as u64);
+            bar.set_message(name);
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    let result = match cli.command {
+        Command::Mesh(args) => run_mesh(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the chain of causes, outermost first.
+            let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            eprintln!("error: {}", msg.join(": "));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
+    let format = match MeshFormat::from_extension(&args.output) {
+        Some(MeshFormat::Msh41) if args.msh_version == "2.2" => MeshFormat::Msh22,
+        Some(f) => f,
+        None => anyhow::bail!(
+            "{}: unknown mesh format (use .vtu, .vtk, .msh, .mesh or .inp)",
+            args.output.display()
+        ),
+    };
+    let (skeleton, warnings) = read_skeleton(
+        &args.input,
+        &ReadOptions {
+            default_radius: args.radius,
+        },
+    )?;
+    for w in &warnings {
+        eprintln!("warning: {}: {w}", args.input.display());
+    }
+    let mut opts = MeshOptions::DEFAULT;
+    opts.resample = !args.no_resample;
+    opts.resampling.sampling = args.sampling;
+    opts.connection.flat_threshold = args.flat_threshold;
+    opts.connection.cube_angle_deg = args.cube_angle;
+    opts.connection.choose_best = !args.paper_priority;
+    if !(args.sampling.is_finite() && args.sampling > 0.0) {
+        anyhow::bail!("--sampling {} must be a positive number", args.sampling);
+    }
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(1);
+        if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}") {
+            bar.set_style(style);
+        }
+        bar
+    });
+    let progress = Progress { bar };
+    let out = mesh_skeleton(&skeleton, &opts, &progress)?;
+    let t = std::time::Instant::now();
+    write_mesh_file(&args.output, &out.mesh, &out.scaled_jacobian, format)?;
+    let mut report = out.report;
+    report.timings_ms.push(tubehex::pipeline::StageTiming {
+        stage: "write".into(),
+        ms: t.elapsed().as_secs_f64() * 1e3,
+    });
+    if let Some(bar) = progress.bar {
+        bar.finish_and_clear();
+    }
+    if let Some(path) = &args.report {
+        let json = serde_json::to_vec_pretty(&report)?;
+        std::fs::write(path, json)
+            .with_context(|| format!("{}: cannot write the report", path.display()))?;
+    }
+    Ok(())
+}
