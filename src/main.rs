@@ -25,6 +25,8 @@ struct Cli {
 enum Command {
     /// Mesh a skeleton file (.json, .skel, .cg, .cgr, .graph).
     Mesh(MeshArgs),
+    /// Run the HTTP service (jobs API); works with no arguments.
+    Serve(tubehex::service::ServeArgs),
 }
 
 #[derive(clap::Args)]
@@ -78,15 +80,19 @@ impl Observer for Progress {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
+    // `serve` sets up its own logging (text or JSON, --log-format).
+    if !matches!(cli.command, Command::Serve(_)) {
+        tracing_subscriber::fmt()
+            .with_writer(std::io::stderr)
+            .with_env_filter(
+                tracing_subscriber::EnvFilter::try_from_default_env()
+                    .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+            )
+            .init();
+    }
     let result = match cli.command {
         Command::Mesh(args) => run_mesh(args),
+        Command::Serve(args) => tubehex::service::serve(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,603 @@
+//! The bounded job queue and the workers that drain it.
+//!
+//! Accepting a job takes a [`Reservation`] first (503 when the queue is full), stores the job,
+//! then commits the reservation. Worker threads (`--workers`, plain OS threads, never tokio's)
+//! pop job ids and run them with [`Runner::run`]: the pipeline runs inside a dedicated rayon
+//! pool (`--threads`), so meshing never blocks the HTTP side. The store stays the source of
+//! truth: the in-memory queue only orders work, and a restart rebuilds it from the store.
+//!
+//! Each running job has a [`RunControl`]: the observer of the pipeline checks it (and the job's
+//! deadline) between stages, so a cancel, a DELETE, the time limit or a shutdown stops it.
+
+use super::callback::Callbacks;
+use super::config::Config;
+use super::job::{
+    INPUT_FILE, JobFailure, JobId, JobRecord, JobResult, MeshFile, StageTiming, mesh_file_name,
+};
+use super::store::{Finish, JobStore};
+use crate::io::{MeshFormat, mesh_to_bytes};
+use crate::pipeline::{MeshOutput, Observer, PipelineError, mesh_skeleton};
+use crate::skeleton::{ReadOptions, SkeletonFormat, parse_skeleton};
+use bytes::Bytes;
+use rayon::prelude::*;
+use sha2::Digest;
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+use tokio::runtime::Handle;
+
+/// Why a running job should stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum StopReason {
+    /// Keep going.
+    None = 0,
+    /// `POST /cancel`.
+    Canceled = 1,
+    /// The service is shutting down: re-queue.
+    Shutdown = 2,
+    /// `DELETE`: drop everything.
+    Deleted = 3,
+}
+
+/// The stop flag of one running job.
+#[derive(Debug, Default)]
+pub struct RunControl {
+    stop: AtomicU8,
+}
+
+impl RunControl {
+    /// Asks the job to stop; the first reason wins, except that a shutdown never overrides a
+    /// user's cancel or delete.
+    pub fn request(&self, reason: StopReason) {
+        let _ = self.stop.compare_exchange(
+            StopReason::None as u8,
+            reason as u8,
+            Ordering::SeqCst,
+            Ordering::SeqCst,
+        );
+        if reason == StopReason::Deleted {
+            self.stop.store(reason as u8, Ordering::SeqCst);
+        }
+    }
+
+    /// The current request.
+    pub fn reason(&self) -> StopReason {
+        match self.stop.load(Ordering::SeqCst) {
+            1 => StopReason::Canceled,
+            2 => StopReason::Shutdown,
+            3 => StopReason::Deleted,
+            _ => StopReason::None,
+        }
+    }
+}
+
+/// Why a reservation was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReserveError {
+    /// `capacity` jobs are already waiting.
+    Full {
+        /// The capacity.
+        capacity: usize,
+    },
+    /// The queue no longer accepts jobs (shutdown).
+    Closed,
+}
+
+struct Inner {
+    pending: VecDeque<JobId>,
+    reserved: usize,
+    closed: bool,
+    running: HashMap<JobId, Arc<RunControl>>,
+}
+
+/// The bounded in-memory queue of job ids, and the registry of running jobs.
+pub struct JobQueue {
+    inner: Mutex<Inner>,
+    ready: Condvar,
+    capacity: usize,
+}
+
+/// A place in the queue, held while the job is being stored. Dropping it gives the place back.
+pub struct Reservation {
+    queue: Arc<JobQueue>,
+    committed: bool,
+}
+
+impl Reservation {
+    /// Puts the stored job in the place.
+    pub fn commit(mut self, id: JobId) {
+        self.committed = true;
+        let mut inner = self.queue.lock();
+        inner.reserved = inner.reserved.saturating_sub(1);
+        inner.pending.push_back(id);
+        drop(inner);
+        self.queue.ready.notify_one();
+    }
+}
+
+impl Drop for Reservation {
+    fn drop(&mut self) {
+        if !self.committed {
+            let mut inner = self.queue.lock();
+            inner.reserved = inner.reserved.saturating_sub(1);
+        }
+    }
+}
+
+impl JobQueue {
+    /// An empty queue holding at most `capacity` waiting jobs.
+    pub fn new(capacity: usize) -> Arc<JobQueue> {
+        Arc::new(JobQueue {
+            inner: Mutex::new(Inner {
+                pending: VecDeque::new(),
+                reserved: 0,
+                closed: false,
+                running: HashMap::new(),
+            }),
+            ready: Condvar::new(),
+            capacity,
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The capacity.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Takes a place for a job about to be stored.
+    pub fn reserve(self: &Arc<Self>) -> Result<Reservation, ReserveError> {
+        let mut inner = self.lock();
+        if inner.closed {
+            return Err(ReserveError::Closed);
+        }
+        if inner.pending.len() + inner.reserved >= self.capacity {
+            return Err(ReserveError::Full {
+                capacity: self.capacity,
+            });
+        }
+        inner.reserved += 1;
+        Ok(Reservation {
+            queue: self.clone(),
+            committed: false,
+        })
+    }
+
+    /// Queues a stored job regardless of capacity (restart recovery).
+    pub fn push(&self, id: JobId) {
+        self.lock().pending.push_back(id);
+        self.ready.notify_one();
+    }
+
+    /// Removes a waiting job (canceled or deleted); true if it was waiting.
+    pub fn remove(&self, id: JobId) -> bool {
+        let mut inner = self.lock();
+        let before = inner.pending.len();
+        inner.pending.retain(|j| *j != id);
+        inner.pending.len() != before
+    }
+
+    /// The next job, without waiting.
+    pub fn try_pop(&self) -> Option<JobId> {
+        let mut inner = self.lock();
+        if inner.closed {
+            return None;
+        }
+        inner.pending.pop_front()
+    }
+
+    /// The next job, waiting for one; `None` once the queue is closed.
+    pub fn pop_blocking(&self) -> Option<JobId> {
+        let mut inner = self.lock();
+        loop {
+            if inner.closed {
+                return None;
+            }
+            if let Some(id) = inner.pending.pop_front() {
+                return Some(id);
+            }
+            inner = self.ready.wait(inner).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    /// Stops handing out jobs and accepting new ones; waiting jobs stay queued in the store.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.ready.notify_all();
+    }
+
+    /// Whether [`JobQueue::close`] was called.
+    pub fn is_closed(&self) -> bool {
+        self.lock().closed
+    }
+
+    /// Jobs waiting.
+    pub fn depth(&self) -> usize {
+        self.lock().pending.len()
+    }
+
+    /// Jobs running.
+    pub fn running(&self) -> usize {
+        self.lock().running.len()
+    }
+
+    fn register(&self, id: JobId) -> Arc<RunControl> {
+        let control = Arc::new(RunControl::default());
+        self.lock().running.insert(id, control.clone());
+        control
+    }
+
+    fn unregister(&self, id: JobId) {
+        self.lock().running.remove(&id);
+    }
+
+    /// Asks a running job to stop; false if it is not running here.
+    pub fn stop(&self, id: JobId, reason: StopReason) -> bool {
+        match self.lock().running.get(&id) {
+            Some(c) => {
+                c.request(reason);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Asks every running job to stop.
+    pub fn stop_all(&self, reason: StopReason) {
+        for c in self.lock().running.values() {
+            c.request(reason);
+        }
+    }
+}
+
+/// What [`Runner::run_next`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunOutcome {
+    /// Ran this job (to whatever end).
+    Ran(JobId),
+    /// The queue was empty.
+    Empty,
+}
+
+/// Runs jobs: claims them in the store, meshes them in the rayon pool, stores the result.
+#[derive(Clone)]
+pub struct Runner {
+    store: Arc<dyn JobStore>,
+    queue: Arc<JobQueue>,
+    pool: Arc<rayon::ThreadPool>,
+    rt: Handle,
+    config: Arc<Config>,
+    callbacks: Callbacks,
+}
+
+/// How the pipeline part of a run ended.
+enum RunEnd {
+    Done(Box<JobResult>),
+    Failed(JobFailure),
+    Stopped(StopReason),
+}
+
+struct JobObserver<'a> {
+    id: JobId,
+    control: &'a RunControl,
+    deadline: Instant,
+    store: &'a dyn JobStore,
+    rt: &'a Handle,
+}
+
+/// Stages of a run as shown in `progress`: the pipeline's five, then writing the files.
+const RUN_STAGES: f64 = 6.0;
+
+impl Observer for JobObserver<'_> {
+    fn stage(&self, name: &'static str, index: usize, _count: usize) {
+        let progress = index as f64 / RUN_STAGES;
+        if let Err(e) =
+            self.rt
+                .block_on(self.store.set_progress(self.id, name.to_string(), progress))
+        {
+            tracing::warn!(job = %self.id, error = %e, "cannot record progress");
+        }
+    }
+    fn canceled(&self) -> bool {
+        self.control.reason() != StopReason::None || Instant::now() >= self.deadline
+    }
+}
+
+impl Runner {
+    /// A runner over these parts; `rt` is the runtime the store's futures need.
+    pub fn new(
+        store: Arc<dyn JobStore>,
+        queue: Arc<JobQueue>,
+        pool: Arc<rayon::ThreadPool>,
+        rt: Handle,
+        config: Arc<Config>,
+        callbacks: Callbacks,
+    ) -> Runner {
+        Runner {
+            store,
+            queue,
+            pool,
+            rt,
+            config,
+            callbacks,
+        }
+    }
+
+    /// Runs the next queued job, if any, on the calling thread (which must not be a runtime
+    /// thread). Tests drain the queue with it.
+    pub fn run_next(&self) -> RunOutcome {
+        match self.queue.try_pop() {
+            Some(id) => {
+                self.run(id);
+                RunOutcome::Ran(id)
+            }
+            None => RunOutcome::Empty,
+        }
+    }
+
+    /// Runs one job to its end. Never panics: a panic inside the pipeline fails the job.
+    pub fn run(&self, id: JobId) {
+        let job = match self.rt.block_on(self.store.claim(id)) {
+            Ok(Some(job)) => job,
+            Ok(None) => return, // canceled or deleted while waiting
+            Err(e) => {
+                tracing::error!(job = %id, error = %e, "cannot claim job");
+                return;
+            }
+        };
+        let control = self.queue.register(id);
+        let started = Instant::now();
+        tracing::info!(job = %id, attempt = job.attempts, "job started");
+        metrics::gauge!("tubehex_jobs_running").set(self.queue.running() as f64);
+        let end = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            self.execute(&job, &control, started)
+        }))
+        .unwrap_or_else(|panic| {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            tracing::error!(job = %id, panic = %what, "the pipeline panicked");
+            RunEnd::Failed(JobFailure::new(
+                "internal",
+                "the mesher failed unexpectedly on this input (a bug); please report it",
+            ))
+        });
+        self.queue.unregister(id);
+        metrics::gauge!("tubehex_jobs_running").set(self.queue.running() as f64);
+        let finish = match end {
+            RunEnd::Done(result) => Finish::Succeeded(result),
+            RunEnd::Failed(f) => Finish::Failed(f),
+            RunEnd::Stopped(StopReason::Shutdown) => Finish::Requeue,
+            RunEnd::Stopped(StopReason::Deleted) => {
+                let _ = self.rt.block_on(self.store.delete(id));
+                return;
+            }
+            RunEnd::Stopped(_) => Finish::Canceled,
+        };
+        let requeue = matches!(finish, Finish::Requeue);
+        match self.rt.block_on(self.store.finish(id, finish)) {
+            Ok(Some(done)) => {
+                if requeue {
+                    tracing::info!(job = %id, "job re-queued for the next start");
+                    return;
+                }
+                self.finished(&done, started.elapsed());
+            }
+            Ok(None) => {
+                // Deleted while running: drop any files written meanwhile.
+                let _ = self.rt.block_on(self.store.delete(id));
+            }
+            Err(e) => tracing::error!(job = %id, error = %e, "cannot record the end of a job"),
+        }
+    }
+
+    fn finished(&self, job: &JobRecord, elapsed: Duration) {
+        let status = job.status.as_str();
+        tracing::info!(
+            job = %job.id,
+            status,
+            ms = elapsed.as_secs_f64() * 1e3,
+            error = job.error.as_ref().map(|e| e.detail.as_str()).unwrap_or(""),
+            "job finished"
+        );
+        metrics::counter!("tubehex_jobs_finished_total", "status" => status).increment(1);
+        metrics::histogram!("tubehex_job_duration_seconds", "status" => status)
+            .record(elapsed.as_secs_f64());
+        if let Some(result) = &job.result {
+            for t in &result.timings_ms {
+                metrics::histogram!("tubehex_stage_duration_seconds", "stage" => t.stage.clone())
+                    .record(t.ms / 1e3);
+            }
+            if let Some(min) = result.quality.scaled_jacobian.min {
+                metrics::histogram!("tubehex_job_min_scaled_jacobian").record(min);
+            }
+        }
+        if let Some(url) = &job.callback_url {
+            self.callbacks.deliver(&self.rt, url.clone(), job);
+        }
+    }
+
+    fn execute(&self, job: &JobRecord, control: &RunControl, started: Instant) -> RunEnd {
+        let deadline = started + self.config.limits.job_timeout;
+        let observer = JobObserver {
+            id: job.id,
+            control,
+            deadline,
+            store: self.store.as_ref(),
+            rt: &self.rt,
+        };
+        let stopped = |reason: StopReason| {
+            if reason == StopReason::None {
+                RunEnd::Failed(JobFailure::new(
+                    "time_limit",
+                    format!(
+                        "the job ran longer than the time limit of {} s",
+                        self.config.limits.job_timeout.as_secs()
+                    ),
+                ))
+            } else {
+                RunEnd::Stopped(reason)
+            }
+        };
+        if job.cancel_requested {
+            return RunEnd::Stopped(StopReason::Canceled);
+        }
+        let bytes = match self
+            .rt
+            .block_on(self.store.get_file(job.id, INPUT_FILE.to_string()))
+        {
+            Ok(Some(b)) => b,
+            Ok(None) => {
+                return RunEnd::Failed(JobFailure::new("internal", "the input file is missing"));
+            }
+            Err(e) => {
+                tracing::error!(job = %job.id, error = %e, "cannot read input");
+                return RunEnd::Failed(JobFailure::new("internal", "cannot read the input file"));
+            }
+        };
+        let format = job
+            .input
+            .format
+            .parse::<SkeletonFormat>()
+            .unwrap_or(SkeletonFormat::Json);
+        let read = ReadOptions {
+            default_radius: job.input.default_radius,
+        };
+        let skeleton = match parse_skeleton(&bytes, format, &read) {
+            Ok((s, _)) => s,
+            Err(e) => return RunEnd::Failed(JobFailure::new("input", format!("skeleton: {e}"))),
+        };
+        let out: MeshOutput = match self
+            .pool
+            .install(|| mesh_skeleton(&skeleton, &job.options, &observer))
+        {
+            Ok(out) => out,
+            Err(PipelineError::Canceled { .. }) => return stopped(control.reason()),
+            Err(e) => return RunEnd::Failed(JobFailure::new("pipeline", e.to_string())),
+        };
+        let limits = &self.config.limits;
+        if out.report.hex_count > limits.max_hexes {
+            return RunEnd::Failed(JobFailure::new(
+                "result_too_large",
+                format!(
+                    "the mesh has {} hexes, more than the limit of {}",
+                    out.report.hex_count, limits.max_hexes
+                ),
+            ));
+        }
+        if observer.canceled() {
+            return stopped(control.reason());
+        }
+        observer.stage("write", 5, 6);
+        let t = Instant::now();
+        let written: Vec<(MeshFormat, Result<Vec<u8>, String>)> = self.pool.install(|| {
+            MeshFormat::ALL
+                .par_iter()
+                .map(|&f| {
+                    (
+                        f,
+                        mesh_to_bytes(&out.mesh, &out.scaled_jacobian, f)
+                            .map_err(|e| e.to_string()),
+                    )
+                })
+                .collect()
+        });
+        let mut result = JobResult::from_report(&out.report);
+        let mut total = 0u64;
+        let mut files = Vec::new();
+        for (format, bytes) in written {
+            let bytes = match bytes {
+                Ok(b) => b,
+                Err(e) => {
+                    return RunEnd::Failed(JobFailure::new(
+                        "internal",
+                        format!("writing {format}: {e}"),
+                    ));
+                }
+            };
+            total += bytes.len() as u64;
+            result.files.push(MeshFile {
+                format: format.name().to_string(),
+                bytes: bytes.len() as u64,
+                sha256: hex(&sha2::Sha256::digest(&bytes)),
+            });
+            files.push((format, bytes));
+        }
+        if total > limits.max_result_bytes {
+            return RunEnd::Failed(JobFailure::new(
+                "result_too_large",
+                format!(
+                    "the mesh files take {total} bytes, more than the limit of {}",
+                    limits.max_result_bytes
+                ),
+            ));
+        }
+        if observer.canceled() {
+            return stopped(control.reason());
+        }
+        for (format, bytes) in files {
+            if let Err(e) = self.rt.block_on(self.store.put_file(
+                job.id,
+                mesh_file_name(format),
+                Bytes::from(bytes),
+            )) {
+                tracing::error!(job = %job.id, error = %e, "cannot store a mesh file");
+                return RunEnd::Failed(JobFailure::new("internal", "cannot store the mesh files"));
+            }
+        }
+        result.timings_ms.push(StageTiming {
+            stage: "write".into(),
+            ms: t.elapsed().as_secs_f64() * 1e3,
+        });
+        RunEnd::Done(Box::new(result))
+    }
+}
+
+/// Lower-case hex of bytes.
+pub fn hex(bytes: &[u8]) -> String {
+    use std::fmt::Write;
+    let mut s = String::with_capacity(bytes.len() * 2);
+    for b in bytes {
+        let _ = write!(s, "{b:02x}");
+    }
+    s
+}
+
+/// The worker threads.
+pub struct Workers {
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Workers {
+    /// Starts `n` worker threads popping from the runner's queue.
+    pub fn start(runner: &Runner, n: usize) -> std::io::Result<Workers> {
+        let mut threads = Vec::with_capacity(n);
+        for i in 0..n {
+            let runner = runner.clone();
+            threads.push(
+                std::thread::Builder::new()
+                    .name(format!("tubehex-worker-{i}"))
+                    .spawn(move || {
+                        while let Some(id) = runner.queue.pop_blocking() {
+                            runner.run(id);
+                        }
+                    })?,
+            );
+        }
+        Ok(Workers { threads })
+    }
+
+    /// Waits for every worker to exit (after [`JobQueue::close`]). Blocking.
+    pub fn join(self) {
+        for t in self.threads {
+            let _ = t.join();
+        }
+    }
+}

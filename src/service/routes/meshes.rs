@@ -1,0 +1,154 @@
+//! Results of finished jobs: the quality report and the mesh files.
+
+use super::{cache_headers, etag_matches, load_job, retry_after};
+use crate::io::MeshFormat;
+use crate::service::auth::Owner;
+use crate::service::error::{ApiError, Problem};
+use crate::service::job::{JobRecord, JobResult, JobStatus, Quality, mesh_file_name};
+use crate::service::state::AppState;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use utoipa::IntoParams;
+
+/// The result of a job, or 409 saying why there is none (yet).
+fn result_of(job: &JobRecord) -> Result<&JobResult, ApiError> {
+    match (job.status, &job.result) {
+        (JobStatus::Succeeded, Some(r)) => Ok(r),
+        (JobStatus::Succeeded, None) => Err(ApiError::Internal(format!(
+            "job {} succeeded without a result",
+            job.id
+        ))),
+        (JobStatus::Failed, _) => Err(ApiError::Conflict(format!(
+            "job {} failed ({}), so it has no mesh",
+            job.id,
+            job.error
+                .as_ref()
+                .map_or("no detail", |e| e.detail.as_str())
+        ))),
+        (JobStatus::Canceled, _) => Err(ApiError::Conflict(format!(
+            "job {} was canceled, so it has no mesh",
+            job.id
+        ))),
+        (status, _) => Err(ApiError::Conflict(format!(
+            "job {} is {status}; its results are available once it has succeeded",
+            job.id
+        ))),
+    }
+}
+
+fn unfinished(err: ApiError, job: &JobRecord) -> Response {
+    let mut resp = err.into_response();
+    if !job.status.is_finished() {
+        resp.headers_mut()
+            .insert(header::RETRY_AFTER, retry_after());
+    }
+    resp
+}
+
+/// The quality of a finished job's mesh: scaled-Jacobian statistics with a fixed-bin
+/// histogram, inversions, branching points.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}/quality",
+    tag = "meshes",
+    operation_id = "get_quality",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The quality report", body = Quality),
+        (status = 401, description = "Missing or unknown API key", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job (for this key)", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job has not succeeded (Retry-After while it may)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn get_quality(
+    State(state): State<AppState>,
+    owner: Owner,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let job = load_job(&state, &owner, &id).await?;
+    match result_of(&job) {
+        Ok(r) => Ok(axum::Json(r.quality.clone()).into_response()),
+        Err(e) => Ok(unfinished(e, &job)),
+    }
+}
+
+/// Query of the mesh download.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct MeshParams {
+    /// `vtu` (default), `vtk`, `msh` (= `msh41`), `msh41`, `msh22`, `mesh`, `inp`.
+    format: Option<String>,
+}
+
+/// Downloads a finished job's mesh in one format.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}/mesh",
+    tag = "meshes",
+    operation_id = "download_mesh",
+    params(("id" = String, Path, description = "Job id"), MeshParams,
+           ("If-None-Match" = Option<String>, Header, description = "The ETag of a copy you have")),
+    responses(
+        (status = 200, description = "The mesh file (gzip-encoded when Accept-Encoding allows)",
+            content(("application/xml"), ("text/plain")),
+            headers(("ETag" = String, description = "SHA-256 of the file"),
+                    ("Content-Disposition" = String, description = "attachment; filename=…"))),
+        (status = 304, description = "Unchanged"),
+        (status = 400, description = "Unknown format", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or unknown API key", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job (for this key)", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job has not succeeded (Retry-After while it may)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn download_mesh(
+    State(state): State<AppState>,
+    owner: Owner,
+    Path(id): Path<String>,
+    Query(params): Query<MeshParams>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let name = params.format.as_deref().unwrap_or("vtu");
+    let format = MeshFormat::from_name(name).ok_or_else(|| {
+        ApiError::BadQuery(format!(
+            "unknown format '{name}' (expected vtu, vtk, msh, msh41, msh22, mesh or inp)"
+        ))
+    })?;
+    let job = load_job(&state, &owner, &id).await?;
+    let result = match result_of(&job) {
+        Ok(r) => r,
+        Err(e) => return Ok(unfinished(e, &job)),
+    };
+    let file = result
+        .file(format)
+        .ok_or_else(|| ApiError::Internal(format!("job {id} has no {format} file recorded")))?;
+    let etag = format!("\"{}\"", file.sha256);
+    if etag_matches(&headers, &etag) {
+        let mut resp = StatusCode::NOT_MODIFIED.into_response();
+        cache_headers(resp.headers_mut(), &etag, true);
+        return Ok(resp);
+    }
+    let bytes = state
+        .store
+        .get_file(job.id, mesh_file_name(format))
+        .await?
+        .ok_or_else(|| ApiError::Internal(format!("job {id}: the {format} file is missing")))?;
+    let filename = match format {
+        MeshFormat::Msh22 => format!("tubehex-{}-msh22.msh", job.id),
+        f => format!("tubehex-{}.{}", job.id, f.extension()),
+    };
+    let mut resp = bytes.into_response();
+    let h = resp.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(format.mime_type()),
+    );
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{filename}\"")) {
+        h.insert(header::CONTENT_DISPOSITION, v);
+    }
+    cache_headers(h, &etag, true);
+    Ok(resp)
+}
