@@ -344,8 +344,8 @@ struct MshContent {
     nodes: BTreeMap<u64, [f64; 3]>,
     /// (element tag, Gmsh type, physical tag, nodes), in file order.
     elements: Vec<(u64, u64, u64, Vec<u64>)>,
-    /// Element tag → value of `$ElementData "scaled_jacobian"`.
-    scaled_jacobian: BTreeMap<u64, f64>,
+    /// (element tag, value) of `$ElementData "scaled_jacobian"`, in file order.
+    scaled_jacobian: Vec<(u64, f64)>,
 }
 
 fn parse_physical_names(tokens: &[String], content: &mut MshContent) {
@@ -370,7 +370,7 @@ fn parse_element_data(tokens: &[String], content: &mut MshContent) {
     assert_eq!(components, 1);
     for _ in 0..count {
         let tag = t.int();
-        content.scaled_jacobian.insert(tag, t.float());
+        content.scaled_jacobian.push((tag, t.float()));
     }
     assert!(t.done());
 }
@@ -540,10 +540,35 @@ fn check_msh_content(mesh: &HexMesh, content: &MshContent) {
     }
     assert_eq!(content.physical_names.len(), quads.len() + 1);
 
-    let sj_tags: Vec<u64> = content.scaled_jacobian.keys().copied().collect();
-    assert_eq!(sj_tags, hex_tags);
-    let values: Vec<f64> = content.scaled_jacobian.values().copied().collect();
-    assert_eq!(bits(&values), bits(&test_sj(mesh)));
+    // One value per element in file order (meshio ignores the tags): a hex's own scaled
+    // Jacobian, for a quad that of the hex it bounds, found here by brute force.
+    let sj = test_sj(mesh);
+    let sj_tags: Vec<u64> = content.scaled_jacobian.iter().map(|e| e.0).collect();
+    let element_tags: Vec<u64> = content.elements.iter().map(|e| e.0).collect();
+    assert_eq!(sj_tags, element_tags);
+    let expected: Vec<f64> = content
+        .elements
+        .iter()
+        .map(|(tag, kind, _, nodes)| {
+            if *kind == 5 {
+                sj[hex_tags.iter().position(|t| t == tag).unwrap()]
+            } else {
+                let quad = sorted(
+                    <[u64; 4]>::try_from(nodes.clone())
+                        .unwrap()
+                        .map(|n| n as u32 - 1),
+                );
+                let hex = mesh
+                    .hexes
+                    .iter()
+                    .position(|hex| FACES.iter().any(|f| sorted(f.map(|i| hex[i])) == quad))
+                    .unwrap();
+                sj[hex]
+            }
+        })
+        .collect();
+    let values: Vec<f64> = content.scaled_jacobian.iter().map(|e| e.1).collect();
+    assert_eq!(bits(&values), bits(&expected));
 }
 
 #[test]

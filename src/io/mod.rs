@@ -9,7 +9,7 @@
 //! | Format | Boundary tags | Scaled Jacobian |
 //! |---|---|---|
 //! | VTU, VTK | per-hex `boundary_faces` bitmask (hexes only, no quads) | CellData |
-//! | MSH 4.1, 2.2 | quads in physical groups `wall`, `cap_<i>` | `$ElementData` |
+//! | MSH 4.1, 2.2 | quads in physical groups `wall`, `cap_<i>` | `$ElementData` (quads: their hex's) |
 //! | MEDIT | `Quadrilaterals` with ref = tag id | not stored |
 //! | Abaqus INP | `*ELSET` + `*SURFACE` per tag, faces S1..S6 | not stored |
 

@@ -1,14 +1,14 @@
 //! Gmsh MSH 4.1 and 2.2 (`.msh`), ASCII: hexes (type 5) in physical volume `volume` (tag 1),
 //! boundary quads (type 3) in one physical surface per boundary tag (`wall`, `cap_<i>`, tag =
 //! [`BoundaryTag::id`](crate::hexmesh::BoundaryTag::id)), and the scaled Jacobian as
-//! `$ElementData`.
+//! `$ElementData` (quads repeat the value of their hex).
 //!
 //! Element tags: hexes 1..=H in mesh order, then the quads group by group. Node tags are the
 //! vertex indices + 1.
 
 use std::io::{self, Write};
 
-use super::boundary::{TagGroup, bounding_box, tag_groups};
+use super::boundary::{TagGroup, bounding_box, locate_boundary_faces, tag_groups};
 use super::text::{write_float, write_uint};
 use crate::hexmesh::HexMesh;
 
@@ -99,7 +99,7 @@ pub(super) fn write_v41<W: Write>(
     }
     w.write_all(b"$EndElements\n")?;
 
-    write_element_data(w, scaled_jacobian)
+    write_element_data(w, mesh, scaled_jacobian, &groups)
 }
 
 /// MSH 2.2: `$MeshFormat`, `$PhysicalNames`, `$Nodes`, `$Elements`, `$ElementData`.
@@ -142,7 +142,7 @@ pub(super) fn write_v22<W: Write>(
     }
     w.write_all(b"$EndElements\n")?;
 
-    write_element_data(w, scaled_jacobian)
+    write_element_data(w, mesh, scaled_jacobian, &groups)
 }
 
 /// `dim tag "name"`: the volume, then one surface per tag.
@@ -156,12 +156,31 @@ fn write_physical_names<W: Write>(w: &mut W, groups: &[TagGroup]) -> io::Result<
     w.write_all(b"$EndPhysicalNames\n")
 }
 
-/// One scalar per hex (element tags 1..=H), at time 0, time step 0.
-fn write_element_data<W: Write>(w: &mut W, scaled_jacobian: &[f64]) -> io::Result<()> {
+/// One scalar per element, at time 0, time step 0, in element-tag order.
+///
+/// Hexes carry their scaled Jacobian; each quad carries that of the hex it bounds (NaN for a
+/// quad on no hex). Gmsh would accept hexes only, but meshio (and so FEniCS and others reading
+/// through it) ignores the element tags and needs one value per element in file order.
+fn write_element_data<W: Write>(
+    w: &mut W,
+    mesh: &HexMesh,
+    scaled_jacobian: &[f64],
+    groups: &[TagGroup],
+) -> io::Result<()> {
+    let quad_faces = locate_boundary_faces(mesh).quad_faces;
     w.write_all(b"$ElementData\n1\n\"scaled_jacobian\"\n1\n0\n3\n0\n1\n")?;
-    writeln!(w, "{}", scaled_jacobian.len())?;
-    for (h, &value) in scaled_jacobian.iter().enumerate() {
-        write_uint(w, h as u64 + 1)?;
+    writeln!(w, "{}", mesh.hexes.len() + mesh.boundary_quads.len())?;
+    let hex_values = scaled_jacobian.iter().copied();
+    let quad_values =
+        groups
+            .iter()
+            .flat_map(|group| &group.quads)
+            .map(|&q| match quad_faces[q as usize] {
+                Some((hex, _)) => scaled_jacobian[hex as usize],
+                None => f64::NAN,
+            });
+    for (index, value) in hex_values.chain(quad_values).enumerate() {
+        write_uint(w, index as u64 + 1)?;
         w.write_all(b" ")?;
         write_float(w, value)?;
         w.write_all(b"\n")?;

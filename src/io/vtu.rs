@@ -10,6 +10,7 @@ use crate::hexmesh::HexMesh;
 /// VTK_HEXAHEDRON; never VTK_VOXEL (11), whose node order differs.
 const VTK_HEXAHEDRON: u64 = 12;
 
+/// Data values go one element per line, unindented: indentation would be a third of the file.
 pub(super) fn write<W: Write>(
     w: &mut W,
     mesh: &HexMesh,
@@ -31,7 +32,6 @@ pub(super) fn write<W: Write>(
     w.write_all(b"      <Points>\n")?;
     open_array(w, "Float64", "Points", 3)?;
     for p in &mesh.positions {
-        w.write_all(b"          ")?;
         write_float(w, p.x)?;
         w.write_all(b" ")?;
         write_float(w, p.y)?;
@@ -45,7 +45,6 @@ pub(super) fn write<W: Write>(
     w.write_all(b"      <Cells>\n")?;
     open_array(w, "Int64", "connectivity", 1)?;
     for hex in &mesh.hexes {
-        w.write_all(b"          ")?;
         for (i, &v) in hex.iter().enumerate() {
             if i > 0 {
                 w.write_all(b" ")?;
@@ -57,14 +56,12 @@ pub(super) fn write<W: Write>(
     close_array(w)?;
     open_array(w, "Int64", "offsets", 1)?;
     for end in (1..=mesh.hexes.len() as u64).map(|h| 8 * h) {
-        w.write_all(b"          ")?;
         write_uint(w, end)?;
         w.write_all(b"\n")?;
     }
     close_array(w)?;
     open_array(w, "UInt8", "types", 1)?;
     for _ in &mesh.hexes {
-        w.write_all(b"          ")?;
         write_uint(w, VTK_HEXAHEDRON)?;
         w.write_all(b"\n")?;
     }
@@ -74,7 +71,6 @@ pub(super) fn write<W: Write>(
     w.write_all(b"      <CellData Scalars=\"scaled_jacobian\">\n")?;
     open_array(w, "Float64", "scaled_jacobian", 1)?;
     for &value in scaled_jacobian {
-        w.write_all(b"          ")?;
         write_float(w, value)?;
         w.write_all(b"\n")?;
     }
@@ -82,7 +78,6 @@ pub(super) fn write<W: Write>(
     // Bit f set: face HEX_FACES[f] of the hex is a boundary quad.
     open_array(w, "Int32", "boundary_faces", 1)?;
     for &mask in &boundary.hex_masks {
-        w.write_all(b"          ")?;
         write_uint(w, u64::from(mask))?;
         w.write_all(b"\n")?;
     }
