@@ -62,8 +62,11 @@ pub struct RawVertex {
     pub position: [f64; 3],
     /// Radius, possibly ≤ 0 or not finite (validation checks).
     pub radius: f64,
-    /// Where the vertex is in the input (for JSON, its radius is at the same index of `radii`).
+    /// Where the vertex is in the input.
     pub source: Source,
+    /// Where its radius is: the vertex line for `.skel` and `.cg`, the radius line for `.graph`,
+    /// the same index of `radii` for JSON.
+    pub radius_source: Source,
 }
 
 /// An edge as read: two 0-based vertex indices (into [`RawSkeleton::vertices`]) and where it was
@@ -159,7 +162,7 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
         }
         if !(v.radius.is_finite() && v.radius > 0.0) {
             return Err(SkeletonError::BadRadius {
-                at: v.source,
+                at: v.radius_source,
                 value: v.radius,
             });
         }
@@ -296,6 +299,7 @@ mod tests {
             position: p,
             radius: 1.0,
             source: Source::Index(i),
+            radius_source: Source::Index(i),
         }
     }
     fn e(i: usize, a: i64, b: i64) -> RawEdge {

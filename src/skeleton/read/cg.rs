@@ -107,6 +107,7 @@ pub fn parse(text: &str, opts: &ReadOptions) -> Result<(RawSkeleton, Vec<Warning
             position,
             radius,
             source: Source::Line(line),
+            radius_source: Source::Line(line),
         })
         .collect();
     let edges = edges

@@ -38,7 +38,7 @@ pub fn parse(text: &str, opts: &ReadOptions) -> Result<(RawSkeleton, Vec<Warning
     let mut section = None;
     let mut nodes: Vec<([f64; 3], usize)> = Vec::new();
     let mut edges: Vec<RawEdge> = Vec::new();
-    let mut radii: Vec<f64> = Vec::new();
+    let mut radii: Vec<(f64, usize)> = Vec::new();
     let mut radii_line = None;
     for (line, text) in numbered_lines(text) {
         if text.is_empty() || text.starts_with('#') {
@@ -82,7 +82,7 @@ pub fn parse(text: &str, opts: &ReadOptions) -> Result<(RawSkeleton, Vec<Warning
                         });
                     }
                     Some(Section::Radii) => {
-                        radii.push(t.float("the radius")?);
+                        radii.push((t.float("the radius")?, line));
                         t.end("a radius line is one number")?;
                     }
                 }
@@ -101,16 +101,17 @@ pub fn parse(text: &str, opts: &ReadOptions) -> Result<(RawSkeleton, Vec<Warning
             }
             radii
         }
-        (None, Some(r)) => vec![r; nodes.len()],
+        (None, Some(r)) => nodes.iter().map(|&(_, line)| (r, line)).collect(),
         (None, None) => return Err(SkeletonError::MissingRadius { line: None }),
     };
     let vertices = nodes
         .into_iter()
         .zip(radii)
-        .map(|((position, line), radius)| RawVertex {
+        .map(|((position, line), (radius, radius_line))| RawVertex {
             position,
             radius,
             source: Source::Line(line),
+            radius_source: Source::Line(radius_line),
         })
         .collect();
     Ok((RawSkeleton { vertices, edges }, Vec::new()))

@@ -73,6 +73,7 @@ pub fn parse(
             position,
             radius,
             source: Source::Index(i),
+            radius_source: Source::Index(i),
         })
         .collect();
     let edges = doc
@@ -176,6 +177,9 @@ fn json_path_at(bytes: &[u8], offset: usize) -> Option<String> {
         }
         i += 1;
     }
+    if !matches!(stack.first(), Some(Frame::Object { .. })) {
+        return None; // the document is not an object: no meaningful path
+    }
     let mut path = String::new();
     for frame in stack.iter().take(6) {
         match frame {
@@ -216,6 +220,7 @@ mod tests {
         assert_eq!(path_of(r#"{"a\"b": 1, "#), None);
         assert_eq!(path_of(r#"{"v": {"w": [1, 2"#).as_deref(), Some("v.w[1]"));
         assert_eq!(path_of(""), None);
+        assert_eq!(path_of("[1, [2"), None);
     }
 
     #[test]

@@ -83,6 +83,7 @@ pub fn parse(text: &str) -> Result<RawSkeleton, SkeletonError> {
             position,
             radius,
             source: Source::Line(line),
+            radius_source: Source::Line(line),
         });
         neighbors.push((line, list));
     }
