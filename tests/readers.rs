@@ -108,7 +108,13 @@ fn sorted_edges(s: &Skeleton) -> Vec<[u32; 2]> {
 // shared data
 
 /// (file, V, E, degree histogram, radius range as printed in SOURCES.md)
-type SkelRow = (&'static str, usize, usize, &'static [(u32, usize)], (f64, f64));
+type SkelRow = (
+    &'static str,
+    usize,
+    usize,
+    &'static [(u32, usize)],
+    (f64, f64),
+);
 
 const SKEL_TABLE: &[SkelRow] = &[
     (
