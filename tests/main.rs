@@ -1,4 +1,4 @@
-//! The integration tests, one binary.
+//! The integration tests, one binary, one module per area.
 
 mod util;
 
@@ -7,3 +7,6 @@ mod pipeline;
 
 /// Mesh writers: every format written and read back (vtkio or independent parsers).
 mod formats;
+
+/// Skeleton readers and validation: shared data, self-made data, bad inputs, fuzzing.
+mod readers;
