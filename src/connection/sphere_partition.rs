@@ -21,21 +21,59 @@ pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
     if dirs.len() < 3 {
         return None;
     }
-    for seed in 0..6u64 {
+    // The remeshing is a greedy heuristic: when its first result leaves an entry point
+    // outside its quad, other deletion orders and hull perturbations often do not. Keep the
+    // best: fewest entry points outside, then the largest smallest margin.
+    let mut best: Option<ConnectionSurface> = None;
+    let score = |s: &ConnectionSurface| (s.outside.len(), -s.min_margin());
+    for seed in 0..8u64 {
         let Some(faces) = convex_hull(dirs, seed) else {
             continue;
         };
-        let Some(mut graph) = Graph::from_triangles(dirs, &faces) else {
-            continue;
-        };
-        if !graph.make_four_regular() {
-            continue;
-        }
-        if let Some(surface) = graph.dual(dirs, &faces) {
-            return Some(surface);
+        for order in [
+            DeletionOrder::LargerAngle,
+            DeletionOrder::SumOfAngles,
+            DeletionOrder::SmallerAngle,
+        ] {
+            let Some(mut graph) = Graph::from_triangles(dirs, &faces) else {
+                continue;
+            };
+            graph.order = order;
+            graph.variant = seed as usize;
+            if !graph.make_four_regular() {
+                continue;
+            }
+            if let Some(mut surface) = graph.dual(dirs, &faces) {
+                surface.relax(200);
+                let better = best.as_ref().is_none_or(|b| {
+                    let (so, sm) = score(&surface);
+                    let (bo, bm) = score(b);
+                    so < bo || (so == bo && sm < bm)
+                });
+                if better {
+                    best = Some(surface);
+                }
+                if best
+                    .as_ref()
+                    .is_some_and(|b| b.outside.is_empty() && b.min_margin() > 0.1)
+                {
+                    return best;
+                }
+            }
         }
     }
-    None
+    best
+}
+
+/// How the deletion stages rank an edge by the sectors its deletion creates at its two ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum DeletionOrder {
+    /// By the larger of the two created angles (the paper's criterion, read strictly).
+    LargerAngle,
+    /// By their sum.
+    SumOfAngles,
+    /// By the smaller one.
+    SmallerAngle,
 }
 
 /// Convex hull of points on the unit sphere by brute force (n is small), after a tiny
@@ -97,6 +135,11 @@ struct Graph {
     mult: Vec<u8>,
     /// At each vertex: (neighbour, edge id, tangent-plane angle), counter-clockwise.
     rotation: Vec<Vec<(u32, u32, f64)>>,
+    /// Ranking of the deletion stages.
+    order: DeletionOrder,
+    /// Which of the equally short alternating walks to try first (varied between attempts,
+    /// since a walk can make two faces share two edges, which the dual cannot have).
+    variant: usize,
 }
 
 impl Graph {
@@ -147,6 +190,8 @@ impl Graph {
             edges,
             mult,
             rotation,
+            order: DeletionOrder::LargerAngle,
+            variant: 0,
         })
     }
 
@@ -174,6 +219,28 @@ impl Graph {
             }
             _ => f64::INFINITY,
         }
+    }
+
+    /// Whether the graph with multiplicities `mult` is connected and its support (edges with
+    /// multiplicity > 0) has no bridge: across a bridge, even a doubled one, the same face
+    /// lies on both sides, and the dual would join two quads by two edges between the same
+    /// pair of vertices.
+    fn acceptable(&self, mult: &[u8]) -> bool {
+        if !self.connected(mult) {
+            return false;
+        }
+        let mut trial = mult.iter().map(|&m| m.min(1)).collect::<Vec<u8>>();
+        for e in 0..trial.len() {
+            if trial[e] == 1 {
+                trial[e] = 0;
+                let ok = self.connected(&trial);
+                trial[e] = 1;
+                if !ok {
+                    return false;
+                }
+            }
+        }
+        true
     }
 
     fn connected(&self, mult: &[u8]) -> bool {
@@ -207,13 +274,19 @@ impl Graph {
                 if !eligible(da, db) {
                     continue;
                 }
-                let cost = self
-                    .created_angle(a as usize, e as u32)
-                    .max(self.created_angle(b as usize, e as u32));
+                let (ca, cb) = (
+                    self.created_angle(a as usize, e as u32),
+                    self.created_angle(b as usize, e as u32),
+                );
+                let cost = match self.order {
+                    DeletionOrder::LargerAngle => ca.max(cb),
+                    DeletionOrder::SumOfAngles => ca + cb,
+                    DeletionOrder::SmallerAngle => ca.min(cb),
+                };
                 if best.is_none_or(|(c, _)| cost < c) {
                     let mut trial = self.mult.clone();
                     trial[e] = 0;
-                    if self.connected(&trial) {
+                    if self.acceptable(&trial) {
                         best = Some((cost, e));
                     }
                 }
@@ -238,6 +311,8 @@ impl Graph {
             // Deficits first (the paper's degree-3 vertices), then excesses.
             let mut starts: Vec<usize> = (0..n).filter(|&v| degrees[v] < 4).collect();
             starts.extend((0..n).filter(|&v| degrees[v] > 4));
+            let shift = self.variant % starts.len().max(1);
+            starts.rotate_left(shift);
             if !starts.iter().any(|&u| self.fix_along_path(u, &degrees)) {
                 return false;
             }
@@ -286,6 +361,12 @@ impl Graph {
                 }
             }
         }
+        let shift = if ends.is_empty() {
+            0
+        } else {
+            self.variant % ends.len()
+        };
+        ends.rotate_left(shift);
         for end in ends.into_iter().take(256) {
             let mut trial: Vec<i32> = self.mult.iter().map(|&m| m as i32).collect();
             let mut s = end;
@@ -302,7 +383,7 @@ impl Graph {
                 continue;
             }
             let trial: Vec<u8> = trial.iter().map(|&m| m as u8).collect();
-            if self.connected(&trial) {
+            if self.acceptable(&trial) {
                 self.mult = trial;
                 return true;
             }
@@ -420,22 +501,42 @@ impl Graph {
                 face_dart[face_of[d]] = d;
             }
         }
-        let mut positions = Vec::with_capacity(face_vertices.len());
+        let mut positions = vec![DVec3::ZERO; face_vertices.len()];
         for (f, vs) in face_vertices.iter().enumerate() {
-            let p = if vs.len() == 2 {
-                dirs[vs[0]] + dirs[vs[1]]
-            } else {
+            if vs.len() > 2 {
                 let d = face_dart[f];
                 let v = origin(d);
                 let (w, _, _) = darts[v][d - offset[v]];
                 let t = *tri_of.get(&(v as u32, w))?;
-                region_sum[find(&mut parent, t)]
-            };
-            positions.push(if p.length() > 1e-9 {
-                p.normalize()
+                let p = region_sum[find(&mut parent, t)];
+                positions[f] = if p.length() > 1e-9 {
+                    p.normalize()
+                } else {
+                    dirs[vs[0]]
+                };
+            }
+        }
+        // A two-sided face sits on the bisector of its edge's ends, between the faces on
+        // either side of it (the Voronoi edge of the two entry points).
+        for (f, vs) in face_vertices.iter().enumerate() {
+            if vs.len() != 2 {
+                continue;
+            }
+            let (p, q) = (dirs[vs[0]], dirs[vs[1]]);
+            let d = face_dart[f];
+            let (a, b) = (face_of[twin(d)?], face_of[twin(prev_around(twin(d)?))?]);
+            let u = (p - q).normalize_or_zero();
+            let between = positions[a] + positions[b];
+            let on_bisector = between - u * u.dot(between);
+            positions[f] = if on_bisector.length() > 1e-6 {
+                on_bisector.normalize()
             } else {
-                dirs[vs[0]]
-            });
+                // Opposite neighbours (degree 3): the half of the bisector nearer p and q
+                // than any other entry point.
+                let g = (p + q).normalize_or_zero();
+                let nearer = dirs.iter().all(|r| r.dot(g) <= p.dot(g) + 1e-12);
+                if nearer { g } else { -g }
+            };
         }
         let mut quads = Vec::with_capacity(n);
         for v in 0..n {
@@ -473,5 +574,111 @@ mod tests {
             assert_eq!(s.vertices.len(), n + 2);
             assert_eq!(s.edge_points.len(), 2 * n);
         }
+    }
+}
+
+#[cfg(test)]
+mod property_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn unit(v: [f64; 3]) -> Option<DVec3> {
+        let d = DVec3::from_array(v);
+        (d.length() > 0.1).then(|| d.normalize())
+    }
+
+    /// Random directions at least `min_angle` apart (branches of a real skeleton are separate).
+    fn spread(points: Vec<[f64; 3]>, min_angle: f64) -> Vec<DVec3> {
+        let mut out: Vec<DVec3> = Vec::new();
+        for p in points.into_iter().filter_map(unit) {
+            if out
+                .iter()
+                .all(|q| q.dot(p).clamp(-1.0, 1.0).acos() > min_angle)
+            {
+                out.push(p);
+            }
+        }
+        out
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 300, .. ProptestConfig::default() })]
+        #[test]
+        fn random_directions_give_a_valid_partition(
+            pts in prop::collection::vec(prop::array::uniform3(-1.0f64..1.0), 3..48),
+            n in 3usize..=32,
+        ) {
+            let dirs: Vec<DVec3> = spread(pts, 0.25).into_iter().take(n).collect();
+            prop_assume!(dirs.len() >= 3);
+            // The generic partition may give up on rare configurations (see
+            // `entry_points_outside_are_rare`); the connection stage then falls back to an
+            // orange slice, so some valid surface always exists.
+            let surfaces: Vec<ConnectionSurface> = sphere_partition(&dirs)
+                .into_iter()
+                .chain(crate::connection::candidates(&dirs, &Default::default()).into_iter().filter_map(
+                    |c| match c {
+                        crate::connection::Connection::Surface { surface, .. } => Some(surface),
+                        _ => None,
+                    },
+                ))
+                .collect();
+            prop_assert!(!surfaces.is_empty());
+            for s in surfaces {
+                // from_quads checked: closed, oriented, every edge in two quads.
+                prop_assert_eq!(s.quads.len(), dirs.len());
+                prop_assert_eq!(s.vertices.len(), dirs.len() + 2);
+                prop_assert_eq!(s.edge_points.len(), 2 * dirs.len());
+                let mut corners: Vec<u32> = s.quads.iter().flatten().copied().collect();
+                corners.sort_unstable();
+                corners.dedup();
+                prop_assert_eq!(corners.len(), dirs.len() + 2);
+            }
+        }
+    }
+
+    /// The rate of entry points left outside their quad on 3000 seeded random sets of degree
+    /// 3..32 (directions at least 0.25 rad apart). Measured: 2 sets out of 2997 have one and
+    /// none fails; the target is zero, so this guards the rate from getting worse.
+    #[test]
+    fn entry_points_outside_are_rare() {
+        let mut state = 12345u64;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let (mut sets, mut with_outside) = (0, 0);
+        for _ in 0..3000 {
+            let n = 3 + (rnd().abs() * 30.0) as usize;
+            let mut dirs: Vec<DVec3> = Vec::new();
+            while dirs.len() < n.min(32) {
+                let d = DVec3::new(rnd(), rnd(), rnd());
+                if d.length() < 0.1 || d.length() > 1.0 {
+                    continue;
+                }
+                let d = d.normalize();
+                if dirs.iter().all(|q| q.dot(d).acos() > 0.25) {
+                    dirs.push(d);
+                }
+                if dirs.len() < n && rnd() > 0.999 {
+                    break;
+                }
+            }
+            if dirs.len() < 3 {
+                continue;
+            }
+            sets += 1;
+            let s = sphere_partition(&dirs).expect("a partition for every set");
+            assert_eq!(s.quads.len(), dirs.len());
+            if !s.outside.is_empty() {
+                with_outside += 1;
+            }
+        }
+        assert!(sets > 2900);
+        assert!(
+            with_outside <= 2,
+            "{with_outside} of {sets} sets have an entry point outside"
+        );
     }
 }

@@ -90,6 +90,102 @@ impl ConnectionSurface {
         Some(s)
     }
 
+    /// How far entry point `i` is on the inner side of the great circle of edge `k` of its
+    /// quad: sin of its angular distance to that circle, positive inside. The centre corner of
+    /// the hex on that edge is inverted unless this is positive.
+    pub fn margin(&self, i: usize, k: usize) -> f64 {
+        let q = self.quads[i];
+        let (a, b) = (
+            self.vertices[q[k] as usize],
+            self.vertices[q[(k + 1) % 4] as usize],
+        );
+        self.entry_points[i].dot(a.cross(b).normalize_or_zero())
+    }
+
+    /// The smallest [`margin`](Self::margin) over all quads and edges.
+    pub fn min_margin(&self) -> f64 {
+        (0..self.quads.len())
+            .flat_map(|i| (0..4).map(move |k| (i, k)))
+            .map(|(i, k)| self.margin(i, k))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Moves the surface's vertices on the sphere to raise the smallest margin: each vertex in
+    /// turn tries small steps in six tangent directions and keeps the best one if it raises the
+    /// smallest margin of the edges around it (so the global minimum never decreases); steps
+    /// shrink when nothing helps. This repairs entry points left outside their quad by the
+    /// combinatorial remeshing (the paper's Figure 9) and centres the others.
+    pub fn relax(&mut self, iterations: usize) {
+        let nv = self.vertices.len();
+        // Quad edges touching each vertex, as (quad, edge index).
+        let mut around: Vec<Vec<(usize, usize)>> = vec![Vec::new(); nv];
+        for (i, q) in self.quads.iter().enumerate() {
+            for k in 0..4 {
+                around[q[k] as usize].push((i, k));
+                around[q[(k + 1) % 4] as usize].push((i, k));
+            }
+        }
+        let local_min = |s: &ConnectionSurface, v: usize| {
+            around[v]
+                .iter()
+                .map(|&(i, k)| s.margin(i, k))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut step = vec![0.2f64; nv];
+        for _ in 0..iterations {
+            let mut moved = false;
+            for v in 0..nv {
+                if step[v] < 1e-4 {
+                    continue;
+                }
+                let original = self.vertices[v];
+                let current = local_min(self, v);
+                let (e1, e2) = tangent_basis(original);
+                let mut best = (current, original);
+                for a in 0..6 {
+                    let angle = a as f64 * std::f64::consts::FRAC_PI_3;
+                    let dir = angle.cos() * e1 + angle.sin() * e2;
+                    self.vertices[v] = (original + step[v] * dir).normalize();
+                    let m = local_min(self, v);
+                    if m > best.0 + 1e-12 {
+                        best = (m, self.vertices[v]);
+                    }
+                }
+                self.vertices[v] = best.1;
+                if best.1 == original {
+                    step[v] *= 0.5;
+                } else {
+                    moved = true;
+                }
+            }
+            if !moved && step.iter().all(|&s| s < 1e-4) {
+                break;
+            }
+        }
+        self.refresh();
+    }
+
+    /// Recomputes the edge points and the entry points outside their quad.
+    fn refresh(&mut self) {
+        let mut ends = vec![(0u32, 0u32); self.edge_points.len()];
+        for (q, qe) in self.quads.iter().zip(&self.quad_edges) {
+            for k in 0..4 {
+                ends[qe[k] as usize] = (q[k], q[(k + 1) % 4]);
+            }
+        }
+        for (p, &(a, b)) in self.edge_points.iter_mut().zip(&ends) {
+            let m = self.vertices[a as usize] + self.vertices[b as usize];
+            *p = if m.length() > 1e-9 {
+                m.normalize()
+            } else {
+                self.vertices[a as usize]
+            };
+        }
+        self.outside = (0..self.quads.len() as u32)
+            .filter(|&i| !self.contains_entry_point(i as usize))
+            .collect();
+    }
+
     /// The 8 ring directions of quad `i`: corner, edge point, corner, … counter-clockwise.
     pub fn ring(&self, i: usize) -> [DVec3; 8] {
         let q = self.quads[i];
