@@ -10,3 +10,6 @@ mod formats;
 
 /// Skeleton readers and validation: shared data, self-made data, bad inputs, fuzzing.
 mod readers;
+
+/// The HTTP service: a real server on an ephemeral port driven by reqwest, oneshot router calls.
+mod api;
