@@ -13,3 +13,6 @@ mod readers;
 
 /// The HTTP service: a real server on an ephemeral port driven by reqwest, oneshot router calls.
 mod api;
+
+/// Packaging: Dockerfile, Kubernetes manifests and compose file agree with the service.
+mod deploy;
