@@ -819,6 +819,41 @@ async fn api_restart_keeps_every_job() {
     s.stop().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_shutdown_requeues_running_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::on(dir.path(), |c| {
+        c.workers = 1;
+        c.shutdown_grace = Duration::ZERO;
+    })
+    .await;
+    // A job of about a second: the tree finely resampled.
+    let tree: Value = serde_json::from_slice(&read_data("tree")).unwrap();
+    let body = json!({"skeleton": tree, "options": {"resampling": {"sampling": 0.01}}});
+    let id = s.submit(&body).await;
+    let t = Instant::now();
+    while s.job(&id).await.1["status"] == "queued" {
+        assert!(t.elapsed() < Duration::from_secs(30));
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    s.stop().await;
+    // Stopped while running: back in the queue, the attempt not counted.
+    let s = TestServer::on(dir.path(), |c| c.workers = 0).await;
+    let (_, doc) = s.job(&id).await;
+    if doc["status"] == "succeeded" {
+        eprintln!("the job finished before the shutdown reached it");
+    } else {
+        assert_eq!(doc["status"], "queued", "{doc}");
+        assert_eq!(doc["attempts"], 0, "{doc}");
+    }
+    s.stop().await;
+    let s = TestServer::on(dir.path(), |_| {}).await;
+    let doc = s.wait(&id).await;
+    assert_eq!(doc["status"], "succeeded", "{doc}");
+    assert_eq!(doc["attempts"], 1, "{doc}");
+    s.stop().await;
+}
+
 /// Starts the real binary on an ephemeral port; returns the child and its address.
 async fn spawn_binary(dir: &Path) -> (tokio::process::Child, String) {
     use tokio::io::AsyncBufReadExt;

@@ -50,11 +50,14 @@ impl AppState {
             .recover(config.max_attempts)
             .await
             .context("cannot recover the jobs of the previous run")?;
-        if recovery.requeued + recovery.failed > 0 || !recovery.queued.is_empty() {
+        if recovery.requeued + recovery.failed + recovery.canceled > 0
+            || !recovery.queued.is_empty()
+        {
             tracing::info!(
                 queued = recovery.queued.len(),
                 requeued = recovery.requeued,
                 failed = recovery.failed,
+                canceled = recovery.canceled,
                 "recovered jobs from the previous run"
             );
         }

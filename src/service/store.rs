@@ -116,6 +116,8 @@ pub struct Recovery {
     pub requeued: usize,
     /// Interrupted jobs that had used all their attempts and were failed.
     pub failed: usize,
+    /// Interrupted jobs whose cancel had been requested, now canceled.
+    pub canceled: usize,
 }
 
 /// Durable storage of jobs and their files.
@@ -583,6 +585,11 @@ impl JobStore for SqliteStore {
                      (crash or kill); giving up"
                 ),
             );
+            let canceled = tx.execute(
+                "UPDATE jobs SET status = 'canceled', finished_at = ?1 \
+                 WHERE status = 'running' AND cancel_requested = 1",
+                params![now_ms()],
+            )?;
             let failed = tx.execute(
                 "UPDATE jobs SET status = 'failed', finished_at = ?1, error = ?2 \
                  WHERE status = 'running' AND attempts >= ?3",
@@ -613,6 +620,7 @@ impl JobStore for SqliteStore {
                 queued,
                 requeued,
                 failed,
+                canceled,
             })
         })
     }
