@@ -19,7 +19,6 @@ use crate::io::{MeshFormat, mesh_to_bytes};
 use crate::pipeline::{MeshOutput, Observer, PipelineError, mesh_skeleton};
 use crate::skeleton::{ReadOptions, SkeletonFormat, parse_skeleton};
 use bytes::Bytes;
-use rayon::prelude::*;
 use sha2::Digest;
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -424,6 +423,15 @@ impl Runner {
         }
     }
 
+    /// Removes the mesh files of a run that did not succeed (best effort).
+    fn remove_meshes(&self, id: JobId) {
+        for format in MeshFormat::ALL {
+            let _ = self
+                .rt
+                .block_on(self.store.remove_file(id, mesh_file_name(format)));
+        }
+    }
+
     fn execute(&self, job: &JobRecord, control: &RunControl, started: Instant) -> RunEnd {
         let deadline = started + self.config.limits.job_timeout;
         let observer = JobObserver {
@@ -497,25 +505,14 @@ impl Runner {
         }
         observer.stage("write", 5, 6);
         let t = Instant::now();
-        let written: Vec<(MeshFormat, Result<Vec<u8>, String>)> = self.pool.install(|| {
-            MeshFormat::ALL
-                .par_iter()
-                .map(|&f| {
-                    (
-                        f,
-                        mesh_to_bytes(&out.mesh, &out.scaled_jacobian, f)
-                            .map_err(|e| e.to_string()),
-                    )
-                })
-                .collect()
-        });
+        // One format at a time: at most one file's bytes in memory besides the mesh.
         let mut result = JobResult::from_report(&out.report);
         let mut total = 0u64;
-        let mut files = Vec::new();
-        for (format, bytes) in written {
-            let bytes = match bytes {
+        for format in MeshFormat::ALL {
+            let bytes = match mesh_to_bytes(&out.mesh, &out.scaled_jacobian, format) {
                 Ok(b) => b,
                 Err(e) => {
+                    self.remove_meshes(job.id);
                     return RunEnd::Failed(JobFailure::new(
                         "internal",
                         format!("writing {format}: {e}"),
@@ -523,33 +520,33 @@ impl Runner {
                 }
             };
             total += bytes.len() as u64;
+            if total > limits.max_result_bytes {
+                self.remove_meshes(job.id);
+                return RunEnd::Failed(JobFailure::new(
+                    "result_too_large",
+                    format!(
+                        "the mesh files take more than the limit of {} bytes",
+                        limits.max_result_bytes
+                    ),
+                ));
+            }
             result.files.push(MeshFile {
                 format: format.name().to_string(),
                 bytes: bytes.len() as u64,
                 sha256: hex(&sha2::Sha256::digest(&bytes)),
             });
-            files.push((format, bytes));
-        }
-        if total > limits.max_result_bytes {
-            return RunEnd::Failed(JobFailure::new(
-                "result_too_large",
-                format!(
-                    "the mesh files take {total} bytes, more than the limit of {}",
-                    limits.max_result_bytes
-                ),
-            ));
-        }
-        if observer.canceled() {
-            return stopped(control.reason());
-        }
-        for (format, bytes) in files {
             if let Err(e) = self.rt.block_on(self.store.put_file(
                 job.id,
                 mesh_file_name(format),
                 Bytes::from(bytes),
             )) {
                 tracing::error!(job = %job.id, error = %e, "cannot store a mesh file");
+                self.remove_meshes(job.id);
                 return RunEnd::Failed(JobFailure::new("internal", "cannot store the mesh files"));
+            }
+            if observer.canceled() {
+                self.remove_meshes(job.id);
+                return stopped(control.reason());
             }
         }
         result.timings_ms.push(StageTiming {

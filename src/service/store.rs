@@ -50,6 +50,14 @@ pub type StoreResult<T> = Result<T, StoreError>;
 /// The future a store operation returns.
 pub type StoreFuture<'a, T> = Pin<Box<dyn Future<Output = StoreResult<T>> + Send + 'a>>;
 
+/// A stored file opened for streaming.
+pub struct FileStream {
+    /// Its size in bytes.
+    pub len: u64,
+    /// Its content.
+    pub reader: Pin<Box<dyn tokio::io::AsyncRead + Send>>,
+}
+
 /// The outcome of [`JobStore::insert`].
 #[derive(Debug, Clone)]
 pub enum Inserted {
@@ -147,8 +155,12 @@ pub trait JobStore: Send + Sync + 'static {
     fn counts(&self) -> StoreFuture<'_, Vec<(JobStatus, u64)>>;
     /// Stores a file of a job, atomically.
     fn put_file(&self, id: JobId, name: String, bytes: Bytes) -> StoreFuture<'_, ()>;
-    /// A file of a job, if present.
+    /// A file of a job, if present, read whole (inputs).
     fn get_file(&self, id: JobId, name: String) -> StoreFuture<'_, Option<Bytes>>;
+    /// A file of a job, if present, opened for streaming (downloads).
+    fn open_file(&self, id: JobId, name: String) -> StoreFuture<'_, Option<FileStream>>;
+    /// Removes one file of a job, if present.
+    fn remove_file(&self, id: JobId, name: String) -> StoreFuture<'_, ()>;
     /// Checks that the store answers (readiness).
     fn check(&self) -> StoreFuture<'_, ()>;
 }
@@ -660,6 +672,41 @@ impl JobStore for SqliteStore {
             tokio::task::spawn_blocking(move || files.read(id, &name))
                 .await
                 .map_err(|e| StoreError::Task(e.to_string()))?
+        })
+    }
+
+    fn open_file(&self, id: JobId, name: String) -> StoreFuture<'_, Option<FileStream>> {
+        let path = self.files.dir(id).join(name);
+        Box::pin(async move {
+            match tokio::fs::File::open(&path).await {
+                Ok(f) => {
+                    let len = f
+                        .metadata()
+                        .await
+                        .map_err(|source| StoreError::File {
+                            path: path.clone(),
+                            source,
+                        })?
+                        .len();
+                    Ok(Some(FileStream {
+                        len,
+                        reader: Box::pin(f),
+                    }))
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+                Err(source) => Err(StoreError::File { path, source }),
+            }
+        })
+    }
+
+    fn remove_file(&self, id: JobId, name: String) -> StoreFuture<'_, ()> {
+        let path = self.files.dir(id).join(name);
+        Box::pin(async move {
+            match tokio::fs::remove_file(&path).await {
+                Ok(()) => Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+                Err(source) => Err(StoreError::File { path, source }),
+            }
         })
     }
 

@@ -131,17 +131,22 @@ pub async fn download_mesh(
         cache_headers(resp.headers_mut(), &etag, true);
         return Ok(resp);
     }
-    let bytes = state
+    let file = state
         .store
-        .get_file(job.id, mesh_file_name(format))
+        .open_file(job.id, mesh_file_name(format))
         .await?
         .ok_or_else(|| ApiError::Internal(format!("job {id}: the {format} file is missing")))?;
     let filename = match format {
         MeshFormat::Msh22 => format!("tubehex-{}-msh22.msh", job.id),
         f => format!("tubehex-{}.{}", job.id, f.extension()),
     };
-    let mut resp = bytes.into_response();
+    let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::with_capacity(
+        file.reader,
+        1 << 16,
+    ));
+    let mut resp = body.into_response();
     let h = resp.headers_mut();
+    h.insert(header::CONTENT_LENGTH, HeaderValue::from(file.len));
     h.insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static(format.mime_type()),
