@@ -381,7 +381,14 @@ impl Runner {
             RunEnd::Stopped(_) => Finish::Canceled,
         };
         let requeue = matches!(finish, Finish::Requeue);
-        match self.rt.block_on(self.store.finish(id, finish)) {
+        let succeeded = matches!(finish, Finish::Succeeded(_));
+        let mut ended = self.rt.block_on(self.store.finish(id, finish));
+        if succeeded && matches!(ended, Ok(None)) {
+            // A cancel arrived after the last check: it wins, the files go.
+            self.remove_meshes(id);
+            ended = self.rt.block_on(self.store.finish(id, Finish::Canceled));
+        }
+        match ended {
             Ok(Some(done)) => {
                 if requeue {
                     tracing::info!(job = %id, "job re-queued for the next start");

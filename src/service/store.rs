@@ -142,7 +142,8 @@ pub trait JobStore: Send + Sync + 'static {
     fn claim(&self, id: JobId) -> StoreFuture<'_, Option<JobRecord>>;
     /// Records the stage a running job is in.
     fn set_progress(&self, id: JobId, stage: String, progress: f64) -> StoreFuture<'_, ()>;
-    /// Ends a running job; `None` if it is not running anymore (deleted meanwhile).
+    /// Ends a running job; `None` if it is not running anymore (deleted meanwhile), or, for
+    /// [`Finish::Succeeded`], if a cancel was requested meanwhile (the cancel wins).
     fn finish(&self, id: JobId, how: Finish) -> StoreFuture<'_, Option<JobRecord>>;
     /// Cancels a queued job or asks a running one to stop.
     fn cancel(&self, id: JobId) -> StoreFuture<'_, CancelOutcome>;
@@ -516,7 +517,8 @@ impl JobStore for SqliteStore {
             let n = match &how {
                 Finish::Succeeded(result) => conn.execute(
                     "UPDATE jobs SET status = 'succeeded', finished_at = ?2, progress = 1, \
-                     result = ?3, error = NULL WHERE id = ?1 AND status = 'running'",
+                     result = ?3, error = NULL \
+                     WHERE id = ?1 AND status = 'running' AND cancel_requested = 0",
                     params![id, now, to_json(result)],
                 )?,
                 Finish::Failed(err) => conn.execute(
