@@ -32,7 +32,12 @@ pub fn compute_frames(
     connections: &[Connection],
     incident: &[Vec<u32>],
 ) -> Vec<Frame> {
-    let per_branch: Vec<Vec<(u32, Frame)>> = branches
+    // Degree-2 vertices can be connected by a cube (sharp bends): frames restart there.
+    let pieces: Vec<Branch> = branches
+        .iter()
+        .flat_map(|b| split_at_junctions(b, connections))
+        .collect();
+    let per_branch: Vec<Vec<(u32, Frame)>> = pieces
         .par_iter()
         .map(|b| branch_frames(skeleton, b, connections, incident))
         .collect();
@@ -43,6 +48,40 @@ pub fn compute_frames(
         }
     }
     frames
+}
+
+/// Splits a branch at its inner vertices whose connection is not a dihedron.
+fn split_at_junctions(branch: &Branch, connections: &[Connection]) -> Vec<Branch> {
+    let n = branch.edges.len();
+    let inner = |i: usize| is_branching(&connections[branch.vertices[i] as usize]);
+    let cuts: Vec<usize> = (1..n).filter(|&i| inner(i)).collect();
+    if cuts.is_empty() && !(branch.closed && inner(0)) {
+        return vec![branch.clone()];
+    }
+    let (mut vertices, mut edges) = (branch.vertices.clone(), branch.edges.clone());
+    let mut cuts = cuts;
+    if branch.closed {
+        // Start the cycle at a junction, so that it becomes an open path from it to itself.
+        let start = if inner(0) { 0 } else { cuts[0] };
+        vertices.pop();
+        vertices.rotate_left(start);
+        edges.rotate_left(start);
+        vertices.push(vertices[0]);
+        cuts = (1..n)
+            .filter(|&i| is_branching(&connections[vertices[i] as usize]))
+            .collect();
+    }
+    let mut out = Vec::new();
+    let mut from = 0;
+    for cut in cuts.into_iter().chain(std::iter::once(n)) {
+        out.push(Branch {
+            vertices: vertices[from..=cut].to_vec(),
+            edges: edges[from..cut].to_vec(),
+            closed: false,
+        });
+        from = cut;
+    }
+    out
 }
 
 fn is_branching(c: &Connection) -> bool {

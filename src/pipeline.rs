@@ -13,20 +13,15 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 /// Options of the whole pipeline.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MeshOptions {
     /// Resample the skeleton first. Default value: true.
-    #[serde(default = "yes")]
     pub resample: bool,
     /// Resampling parameters.
     pub resampling: ResampleOptions,
     /// Connection-surface parameters.
     pub connection: ConnectionOptions,
-}
-
-fn yes() -> bool {
-    true
 }
 
 impl MeshOptions {
@@ -36,6 +31,12 @@ impl MeshOptions {
         resampling: ResampleOptions::DEFAULT,
         connection: ConnectionOptions::DEFAULT,
     };
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
 }
 
 /// Follows a pipeline run: told when each stage starts, asked whether to stop.
@@ -115,7 +116,8 @@ pub struct MeshReport {
     pub boundary_quad_count: usize,
     /// Scaled-Jacobian summary.
     pub quality: QualitySummary,
-    /// Every branching point (degree ≥ 3) with its construction.
+    /// Every branching point (degree ≥ 3), and every bend that got a cube, with its
+    /// construction.
     pub branching_points: Vec<BranchingPointReport>,
     /// Total entry points outside their quad.
     pub entry_points_outside: usize,
@@ -197,7 +199,7 @@ pub fn mesh_skeleton(
     let branching_points = choices
         .iter()
         .enumerate()
-        .filter(|(v, _)| incident[*v].len() >= 3)
+        .filter(|(v, (c, _, _))| incident[*v].len() >= 3 || c.kind() == ConnectionKind::Cube)
         .map(|(v, (c, kinds, local))| BranchingPointReport {
             vertex: v as u32,
             position: skeleton.positions[v].to_array(),
@@ -266,7 +268,7 @@ fn choose_connection(
         .collect();
     let mut cands = connection::candidates(&dirs, opts);
     let kinds: Vec<ConnectionKind> = cands.iter().map(Connection::kind).collect();
-    if dirs.len() < 3 {
+    if cands.len() == 1 && dirs.len() < 3 {
         return (cands.swap_remove(0), kinds, f64::NAN);
     }
     let scored: Vec<f64> = if opts.choose_best || cands.len() == 1 {

@@ -1,6 +1,9 @@
 //! End-to-end coarse meshing of self-made and shared skeletons: topology, counts, quality.
 
-use crate::util::{assert_valid_mesh, fibonacci, star};
+use crate::util::{
+    assert_no_duplicate_vertices, assert_valid_mesh, assert_valid_topology, fibonacci,
+    has_coincident_vertices, star,
+};
 use glam::DVec3;
 use tubehex::Skeleton;
 use tubehex::connection::ConnectionKind;
@@ -126,4 +129,175 @@ fn pure_cycle_closes() {
     let out = mesh(&s);
     assert_valid_mesh(&out.mesh, 1, 1);
     assert_eq!(out.report.quality.inverted_count, 0);
+}
+
+/// Reads a skeleton file of the project or the shared data.
+fn read(path: &std::path::Path) -> Skeleton {
+    let opts = tubehex::skeleton::ReadOptions {
+        default_radius: Some(0.05),
+    };
+    tubehex::skeleton::read_skeleton(path, &opts)
+        .expect("readable")
+        .0
+}
+
+/// The invariants of every coarse mesh: valid topology, genus = skeleton cycles, one boundary
+/// per component, 4 hexes per resampled edge plus 8 per cube branching point.
+fn assert_coarse_mesh_invariants(name: &str, s: &Skeleton) -> tubehex::pipeline::MeshOutput {
+    let out = mesh(s);
+    let cubes = out
+        .report
+        .branching_points
+        .iter()
+        .filter(|b| b.kind == ConnectionKind::Cube)
+        .count();
+    assert_eq!(
+        out.mesh.hexes.len(),
+        4 * out.report.skeleton_edges + 8 * cubes,
+        "{name}"
+    );
+    assert_eq!(
+        out.report.skeleton_cycles,
+        s.cycle_count(),
+        "{name}: resampling kept the cycles"
+    );
+    assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
+    if has_coincident_vertices(s) {
+        eprintln!(
+            "{name}: two skeleton vertices coincide; not checking mesh vertices for duplicates"
+        );
+    } else {
+        assert_no_duplicate_vertices(&out.mesh);
+    }
+    assert_eq!(
+        out.mesh.caps.len(),
+        out.skeleton.degrees().iter().filter(|&&d| d == 1).count()
+    );
+    assert!(out.report.quality.min.is_finite(), "{name}");
+    out
+}
+
+#[test]
+fn self_made_skeletons_give_valid_meshes() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).expect("tests/data") {
+        let path = entry.expect("entry").path();
+        if path.extension().and_then(|e| e.to_str()) != Some("json") {
+            continue;
+        }
+        let name = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or_default()
+            .to_string();
+        let out = assert_coarse_mesh_invariants(&name, &read(&path));
+        if ["straight_tube", "arc", "y", "t", "plus", "jack"].contains(&name.as_str()) {
+            assert_eq!(
+                out.report.quality.inverted_count, 0,
+                "{name}: {:?}",
+                out.report.quality.min
+            );
+        }
+        seen += 1;
+    }
+    assert!(seen >= 11, "only {seen} self-made skeletons");
+}
+
+#[test]
+fn shared_skeletons_and_graphs_give_valid_meshes() {
+    for sub in ["skeletons", "graphs"] {
+        let Some(dir) = crate::util::shared_data(sub) else {
+            return;
+        };
+        for entry in std::fs::read_dir(&dir).expect("shared data") {
+            let path = entry.expect("entry").path();
+            let name = path
+                .file_name()
+                .and_then(|s| s.to_str())
+                .unwrap_or_default()
+                .to_string();
+            assert_coarse_mesh_invariants(&name, &read(&path));
+        }
+    }
+}
+
+mod invariance {
+    use super::*;
+    use glam::DQuat;
+    use proptest::prelude::*;
+
+    fn moved(s: &Skeleton, rotation: DQuat, scale: f64, shift: DVec3) -> Skeleton {
+        Skeleton {
+            positions: s
+                .positions
+                .iter()
+                .map(|p| rotation * (*p * scale) + shift)
+                .collect(),
+            radii: s.radii.iter().map(|r| r * scale).collect(),
+            edges: s.edges.clone(),
+        }
+    }
+
+    fn assert_same(a: &tubehex::pipeline::MeshOutput, b: &tubehex::pipeline::MeshOutput) {
+        assert_eq!(a.mesh.hexes.len(), b.mesh.hexes.len());
+        let (qa, qb) = (&a.report.quality, &b.report.quality);
+        assert!(
+            (qa.min - qb.min).abs() <= 1e-6 * qa.min.abs().max(1e-3),
+            "{} vs {}",
+            qa.min,
+            qb.min
+        );
+        assert!(
+            (qa.mean - qb.mean).abs() <= 1e-6 * qa.mean.abs(),
+            "{} vs {}",
+            qa.mean,
+            qb.mean
+        );
+    }
+
+    fn fixture(name: &str) -> Skeleton {
+        read(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/data")
+                .join(name),
+        )
+    }
+
+    #[test]
+    fn scaled_by_powers_of_ten() {
+        for name in ["y.json", "t.json", "star7.json", "tree.json"] {
+            let s = fixture(name);
+            let base = mesh(&s);
+            for scale in [1e-2, 1e2] {
+                assert_same(
+                    &base,
+                    &mesh(&moved(
+                        &s,
+                        DQuat::IDENTITY,
+                        scale,
+                        DVec3::new(3.0, -7.0, 1e3 * scale),
+                    )),
+                );
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+        #[test]
+        fn rigid_motions_keep_count_and_quality(
+            axis in prop::array::uniform3(-1.0f64..1.0),
+            angle in -3.1f64..3.1,
+            shift in prop::array::uniform3(-100.0f64..100.0),
+            which in 0usize..4,
+        ) {
+            let axis = DVec3::from_array(axis);
+            prop_assume!(axis.length() > 0.1);
+            let s = fixture(["y.json", "t.json", "star7.json", "tree.json"][which]);
+            let base = mesh(&s);
+            let other = mesh(&moved(&s, DQuat::from_axis_angle(axis.normalize(), angle), 1.0, DVec3::from_array(shift)));
+            assert_same(&base, &other);
+        }
+    }
 }

@@ -26,11 +26,11 @@ impl CubeFrame {
 }
 
 /// Fits a cube to the directions: tries each pair of branches as the first two axes and keeps
-/// the frame with the smallest worst angle. `None` unless 3 ≤ n ≤ 6, every branch is within
+/// the frame with the smallest worst angle. `None` unless 2 ≤ n ≤ 6, every branch is within
 /// `max_angle_rad` of a face normal, and no face is pierced twice.
 pub fn fit_cube(dirs: &[DVec3], max_angle_rad: f64) -> Option<CubeFrame> {
     let n = dirs.len();
-    if !(3..=6).contains(&n) {
+    if !(2..=6).contains(&n) {
         return None;
     }
     // Pairwise angles must be near 0°, 90° or 180° (strictly within the threshold).

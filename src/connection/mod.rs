@@ -153,7 +153,14 @@ pub fn candidates(dirs: &[DVec3], opts: &ConnectionOptions) -> Vec<Connection> {
     match dirs.len() {
         0 => return Vec::new(),
         1 => return vec![Connection::Cap],
-        2 => return vec![Connection::Dihedron],
+        2 => {
+            // A sharp bend (near a right angle) may be better as an elbow of a cube.
+            let mut out = vec![Connection::Dihedron];
+            if dirs[0].dot(dirs[1]) > -0.5 {
+                out.extend(fit_cube(dirs, opts.cube_angle_deg.to_radians()).map(Connection::Cube));
+            }
+            return out;
+        }
         _ => {}
     }
     let mut out = Vec::new();

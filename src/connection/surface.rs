@@ -131,6 +131,18 @@ impl ConnectionSurface {
                 .map(|&(i, k)| s.margin(i, k))
                 .fold(f64::INFINITY, f64::min)
         };
+        // Neighbours along quad edges: the step directions point to and away from them, so
+        // that the result does not depend on how the input is rotated.
+        let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); nv];
+        for q in &self.quads {
+            for k in 0..4 {
+                let (a, b) = (q[k], q[(k + 1) % 4]);
+                if !neighbours[a as usize].contains(&b) {
+                    neighbours[a as usize].push(b);
+                    neighbours[b as usize].push(a);
+                }
+            }
+        }
         let mut step = vec![0.2f64; nv];
         for _ in 0..iterations {
             let mut moved = false;
@@ -140,15 +152,16 @@ impl ConnectionSurface {
                 }
                 let original = self.vertices[v];
                 let current = local_min(self, v);
-                let (e1, e2) = tangent_basis(original);
                 let mut best = (current, original);
-                for a in 0..6 {
-                    let angle = a as f64 * std::f64::consts::FRAC_PI_3;
-                    let dir = angle.cos() * e1 + angle.sin() * e2;
-                    self.vertices[v] = (original + step[v] * dir).normalize();
-                    let m = local_min(self, v);
-                    if m > best.0 + 1e-12 {
-                        best = (m, self.vertices[v]);
+                for &w in &neighbours[v] {
+                    let t = self.vertices[w as usize] - original;
+                    let dir = (t - original * original.dot(t)).normalize_or_zero();
+                    for sign in [1.0, -1.0] {
+                        self.vertices[v] = (original + sign * step[v] * dir).normalize();
+                        let m = local_min(self, v);
+                        if m > best.0 + 1e-12 {
+                            best = (m, self.vertices[v]);
+                        }
                     }
                 }
                 self.vertices[v] = best.1;

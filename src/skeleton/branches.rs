@@ -19,6 +19,16 @@ pub struct Branch {
 
 /// Splits a skeleton into branches. Every edge belongs to exactly one branch.
 pub fn branches(skeleton: &Skeleton) -> Vec<Branch> {
+    let degrees = skeleton.degrees();
+    branches_between(
+        skeleton,
+        &degrees.iter().map(|&d| d != 2).collect::<Vec<_>>(),
+    )
+}
+
+/// Splits a skeleton into paths between the vertices marked in `ends` (which must include
+/// every vertex of degree ≠ 2); cycles without a marked vertex become closed branches.
+pub fn branches_between(skeleton: &Skeleton, ends: &[bool]) -> Vec<Branch> {
     let incident = skeleton.incident_edges();
     let other = |e: u32, v: u32| {
         let [a, b] = skeleton.edges[e as usize];
@@ -35,7 +45,7 @@ pub fn branches(skeleton: &Skeleton) -> Vec<Branch> {
             edges.push(e);
             let w = other(e, v);
             vertices.push(w);
-            if w == start || incident[w as usize].len() != 2 {
+            if w == start || ends[w as usize] {
                 break;
             }
             let inc = &incident[w as usize];
@@ -53,7 +63,7 @@ pub fn branches(skeleton: &Skeleton) -> Vec<Branch> {
         }
     };
     for v in 0..skeleton.positions.len() as u32 {
-        if incident[v as usize].len() == 2 {
+        if !ends[v as usize] {
             continue;
         }
         for &e in &incident[v as usize] {

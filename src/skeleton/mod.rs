@@ -8,7 +8,7 @@ pub mod read;
 mod resample;
 mod validate;
 
-pub use branches::{Branch, branches};
+pub use branches::{Branch, branches, branches_between};
 pub use read::{
     ReadOptions, SkeletonError, SkeletonFormat, parse_skeleton, read_skeleton, read_skeleton_as,
 };

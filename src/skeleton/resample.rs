@@ -1,11 +1,12 @@
 //! Resampling: edge lengths follow the local radius.
 //!
-//! Input: a validated [`Skeleton`]. Output: a new skeleton with the same branching points and
-//! extremities (same order, first in the vertex list) and new joints along each branch, spaced
+//! Input: a validated [`Skeleton`]. Output: a new skeleton with the same branching points,
+//! extremities and sharp bends (same order, first in the vertex list) and new joints between
+//! them, spaced
 //! so that each edge is about `sampling × radius` long. Too dense branches are decimated by the
 //! same rule, since joints are placed anew along the original polyline. Radii are interpolated.
 
-use super::{Skeleton, branches};
+use super::{Skeleton, branches_between};
 use glam::DVec3;
 use std::collections::HashMap;
 
@@ -19,6 +20,10 @@ pub struct ResampleOptions {
     /// point's radius: nearer joints are dropped, so that the chunk leaving a branching point
     /// starts outside its connection sphere. Default value: 1.25.
     pub clearance: f64,
+    /// Joints where the skeleton turns by more than this angle (degrees) are kept, with the
+    /// same clearance as branching points: such a bend is meshed as an elbow. Default value:
+    /// 60.
+    pub sharp_bend_deg: f64,
 }
 
 impl ResampleOptions {
@@ -26,6 +31,7 @@ impl ResampleOptions {
     pub const DEFAULT: ResampleOptions = ResampleOptions {
         sampling: 1.0,
         clearance: 1.25,
+        sharp_bend_deg: 60.0,
     };
 }
 
@@ -38,12 +44,28 @@ impl Default for ResampleOptions {
 /// Resamples every branch of `skeleton` (see the module documentation).
 pub fn resample(skeleton: &Skeleton, opts: &ResampleOptions) -> Skeleton {
     let degrees = skeleton.degrees();
-    let branch_list = branches(skeleton);
+    let incident = skeleton.incident_edges();
+    let cos_sharp = (180.0f64 - opts.sharp_bend_deg).to_radians().cos();
+    // Kept vertices: branch ends, and joints at a sharp bend.
+    let kept: Vec<bool> = (0..skeleton.positions.len())
+        .map(|v| {
+            degrees[v] != 2 || {
+                let x = skeleton.positions[v];
+                let [d0, d1] = [0, 1].map(|k| {
+                    let [a, b] = skeleton.edges[incident[v][k] as usize];
+                    let w = if a as usize == v { b } else { a };
+                    (skeleton.positions[w as usize] - x).normalize_or_zero()
+                });
+                d0.dot(d1) > cos_sharp
+            }
+        })
+        .collect();
+    let branch_list = branches_between(skeleton, &kept);
     // Keep the branch ends, renumbered in their original order.
     let mut new_index = vec![u32::MAX; skeleton.positions.len()];
     let mut out = Skeleton::default();
-    for (v, &d) in degrees.iter().enumerate() {
-        if d != 2 {
+    for (v, &keep) in kept.iter().enumerate() {
+        if keep {
             new_index[v] = out.positions.len() as u32;
             out.positions.push(skeleton.positions[v]);
             out.radii.push(skeleton.radii[v]);
@@ -81,7 +103,7 @@ pub fn resample(skeleton: &Skeleton, opts: &ResampleOptions) -> Skeleton {
         };
         let joints = place_joints(&pts, &rad, sampling, min_edges);
         // Drop joints too close to a branching end (only when that keeps enough edges).
-        let branching = |v: u32| !b.closed && degrees[v as usize] > 2;
+        let branching = |v: u32| !b.closed && degrees[v as usize] != 1 && kept[v as usize];
         let mut joints = joints;
         let keep_min = min_edges.saturating_sub(1);
         if branching(a) {
@@ -214,13 +236,47 @@ mod tests {
 
     #[test]
     fn cycle_keeps_at_least_three_edges() {
+        // A smooth 12-gon (30° turns, no sharp bend) whose length is only ~1.3 radii.
+        let n = 12;
         let s = Skeleton {
-            positions: vec![DVec3::X, DVec3::Y, -DVec3::X, -DVec3::Y],
-            radii: vec![5.0; 4],
-            edges: vec![[0, 1], [1, 2], [2, 3], [3, 0]],
+            positions: (0..n)
+                .map(|i| {
+                    let a = i as f64 * std::f64::consts::TAU / n as f64;
+                    DVec3::new(a.cos(), a.sin(), 0.0)
+                })
+                .collect(),
+            radii: vec![5.0; n],
+            edges: (0..n as u32).map(|i| [i, (i + 1) % n as u32]).collect(),
         };
         let r = resample(&s, &ResampleOptions::DEFAULT);
         assert_eq!(r.edges.len(), 3);
         assert_eq!(r.cycle_count(), 1);
+    }
+
+    #[test]
+    fn sharp_bends_are_kept_with_clearance() {
+        // An L: 10 along x, then 10 along y, one radius = 1, sampled every 0.5.
+        let mut positions: Vec<DVec3> = (0..=20)
+            .map(|i| DVec3::new(10.0 - 0.5 * i as f64, 0.0, 0.0))
+            .collect();
+        positions.extend((1..=20).map(|i| DVec3::new(0.0, 0.5 * i as f64, 0.0)));
+        let n = positions.len();
+        let s = Skeleton {
+            positions,
+            radii: vec![1.0; n],
+            edges: (0..n as u32 - 1).map(|i| [i, i + 1]).collect(),
+        };
+        let r = resample(&s, &ResampleOptions::DEFAULT);
+        let corner = r
+            .positions
+            .iter()
+            .position(|p| p.length() < 1e-12)
+            .expect("corner kept");
+        for &[a, b] in &r.edges {
+            if a as usize == corner || b as usize == corner {
+                let l = (r.positions[a as usize] - r.positions[b as usize]).length();
+                assert!(l >= 1.25 - 1e-9, "{l}");
+            }
+        }
     }
 }

@@ -56,10 +56,20 @@ pub fn fibonacci(n: usize) -> Vec<DVec3> {
 /// Asserts the invariants every coarse mesh must satisfy, for a skeleton with `cycles`
 /// independent cycles and `components` components.
 pub fn assert_valid_mesh(mesh: &HexMesh, cycles: usize, components: usize) {
+    assert_valid_topology(mesh, cycles, components);
+    assert_no_duplicate_vertices(mesh);
+}
+
+/// Asserts valid topology, genus and component count.
+pub fn assert_valid_topology(mesh: &HexMesh, cycles: usize, components: usize) {
     let t = check_topology(mesh);
     assert!(t.is_valid(), "{t:?}");
     assert_eq!(t.boundary_components, components, "{t:?}");
     assert_eq!(t.boundary_genus, cycles as i64, "{t:?}");
+}
+
+/// Asserts that mesh vertices are pairwise distinct (relative tolerance).
+pub fn assert_no_duplicate_vertices(mesh: &HexMesh) {
     // No duplicate vertices: positions are pairwise distinct (relative tolerance).
     let diag = {
         let (mut lo, mut hi) = (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN));
@@ -84,4 +94,17 @@ pub fn assert_valid_mesh(mesh: &HexMesh, cycles: usize, components: usize) {
             );
         }
     }
+}
+
+/// Whether two distinct skeleton vertices sit at the same place (overlapping tubes in the
+/// input: their mesh vertices coincide too, legitimately).
+pub fn has_coincident_vertices(s: &Skeleton) -> bool {
+    let tol = 1e-9 * s.bbox_diagonal();
+    let mut p = s.positions.clone();
+    p.sort_by(|a, b| a.x.total_cmp(&b.x));
+    (0..p.len()).any(|i| {
+        (i + 1..p.len())
+            .take_while(|&j| p[j].x - p[i].x <= tol)
+            .any(|j| (p[j] - p[i]).length() <= tol)
+    })
 }
