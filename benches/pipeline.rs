@@ -1,1 +1,70 @@
-fn main() {}
+//! Benchmarks of the pipeline stages (`cargo bench`); results are recorded in README.md.
+//!
+//! - `coarse/tree_<edges>`: the coarse mesher (connections, frames, chunks, quality) on a
+//!   generated bifurcating tree, reported as hexes per second.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use glam::DVec3;
+use std::hint::black_box;
+use tubehex::Skeleton;
+use tubehex::pipeline::{MeshOptions, Silent, mesh_skeleton};
+
+/// A bifurcating tree of `depth` levels whose branches have `edges_per_branch` edges about
+/// one radius long; each level halves the length, shrinks the radius by 0.8 and turns the
+/// two children ±35° about alternating axes.
+pub fn generated_tree(depth: u32, edges_per_branch: usize) -> Skeleton {
+    let mut s = Skeleton {
+        positions: vec![DVec3::ZERO],
+        radii: vec![1.0],
+        edges: vec![],
+    };
+    // (start vertex, direction, radius, level)
+    let mut stack = vec![(0u32, DVec3::Z, 1.0f64, 0u32)];
+    while let Some((start, dir, r, level)) = stack.pop() {
+        let mut prev = start;
+        let origin = s.positions[start as usize];
+        for k in 1..=edges_per_branch {
+            s.positions.push(origin + dir * (r * 1.2 * k as f64));
+            s.radii.push(r);
+            let id = s.positions.len() as u32 - 1;
+            s.edges.push([prev, id]);
+            prev = id;
+        }
+        if level + 1 < depth {
+            let side = if level % 2 == 0 { DVec3::X } else { DVec3::Y };
+            let axis = dir.cross(side).normalize_or(DVec3::X);
+            for sign in [1.0, -1.0] {
+                let child = glam::DQuat::from_axis_angle(axis, sign * 35f64.to_radians()) * dir;
+                stack.push((prev, child, r * 0.8, level + 1));
+            }
+        }
+    }
+    s
+}
+
+fn coarse(c: &mut Criterion) {
+    let mut group = c.benchmark_group("coarse");
+    group.sample_size(10);
+    let mut opts = MeshOptions::DEFAULT;
+    opts.resample = false; // the tree is generated at the target density
+    for (depth, per_branch) in [(12u32, 25usize), (15, 31)] {
+        let tree = generated_tree(depth, per_branch);
+        let hexes = mesh_skeleton(&tree, &opts, &Silent)
+            .map(|o| o.mesh.hexes.len())
+            .unwrap_or(0);
+        group.throughput(Throughput::Elements(hexes as u64));
+        group.bench_with_input(
+            BenchmarkId::new("tree", tree.edges.len()),
+            &tree,
+            |b, tree| {
+                b.iter(|| {
+                    black_box(mesh_skeleton(tree, &opts, &Silent).map(|o| o.mesh.hexes.len()))
+                })
+            },
+        );
+    }
+    group.finish();
+}
+
+criterion_group!(benches, coarse);
+criterion_main!(benches);

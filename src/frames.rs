@@ -11,7 +11,7 @@
 //! vertex (meaningful for joints and extremities; the rest are left at their default).
 
 use crate::connection::Connection;
-use crate::skeleton::{Branch, Skeleton};
+use crate::skeleton::{Branch, Incidence, Skeleton};
 use glam::{DQuat, DVec3};
 use rayon::prelude::*;
 
@@ -30,7 +30,7 @@ pub fn compute_frames(
     skeleton: &Skeleton,
     branches: &[Branch],
     connections: &[Connection],
-    incident: &[Vec<u32>],
+    incident: &Incidence,
 ) -> Vec<Frame> {
     // Degree-2 vertices can be connected by a cube (sharp bends): frames restart there.
     let pieces: Vec<Branch> = branches
@@ -89,7 +89,7 @@ fn is_branching(c: &Connection) -> bool {
 }
 
 /// The port reference of the branch leaving vertex `v` through edge `e`.
-fn reference(connections: &[Connection], incident: &[Vec<u32>], v: u32, e: u32) -> Option<DVec3> {
+fn reference(connections: &[Connection], incident: &Incidence, v: u32, e: u32) -> Option<DVec3> {
     let slot = incident[v as usize].iter().position(|&x| x == e)?;
     connections[v as usize].port_reference(slot)
 }
@@ -118,7 +118,7 @@ fn branch_frames(
     skeleton: &Skeleton,
     branch: &Branch,
     connections: &[Connection],
-    incident: &[Vec<u32>],
+    incident: &Incidence,
 ) -> Vec<(u32, Frame)> {
     let (mut verts, mut edges) = (branch.vertices.clone(), branch.edges.clone());
     let first = verts[0];

@@ -7,7 +7,7 @@ use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::quality::{QualitySummary, scaled_jacobians, summarize};
-use crate::skeleton::{ResampleOptions, Skeleton, branches, resample};
+use crate::skeleton::{Incidence, ResampleOptions, Skeleton, branches, resample};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -250,11 +250,27 @@ pub fn mesh_skeleton(
 /// applicable kinds and the local minimum of the chosen one (NaN for joints and extremities).
 fn choose_connection(
     skeleton: &Skeleton,
-    incident: &[Vec<u32>],
+    incident: &Incidence,
     v: usize,
     opts: &ConnectionOptions,
 ) -> (Connection, Vec<ConnectionKind>, f64) {
     let x = skeleton.positions[v];
+    let other = |e: u32| {
+        let [a, b] = skeleton.edges[e as usize];
+        if a as usize == v { b } else { a }
+    };
+    // Fast path for the vast majority: extremities and joints that are not sharp bends.
+    match incident[v] {
+        [_] => return (Connection::Cap, Vec::new(), f64::NAN),
+        [e0, e1] => {
+            let d0 = skeleton.positions[other(e0) as usize] - x;
+            let d1 = skeleton.positions[other(e1) as usize] - x;
+            if d0.dot(d1) <= -0.5 * d0.length() * d1.length() {
+                return (Connection::Dihedron, Vec::new(), f64::NAN);
+            }
+        }
+        _ => {}
+    }
     let neighbours: Vec<u32> = incident[v]
         .iter()
         .map(|&e| {

@@ -7,57 +7,60 @@ use crate::hexmesh::HexMesh;
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// Verdict's corner triads: for corner `c`, the edges towards `a`, `b`, `d` (VTK node order).
-const CORNERS: [[usize; 4]; 8] = [
-    [0, 1, 3, 4],
-    [1, 2, 0, 5],
-    [2, 3, 1, 6],
-    [3, 0, 2, 7],
-    [4, 7, 5, 0],
-    [5, 4, 6, 1],
-    [6, 5, 7, 2],
-    [7, 6, 4, 3],
-];
-
 /// Edges of one hex shorter than this fraction of its longest edge count as degenerate.
 const DEGENERATE_EDGE_REL: f64 = 1e-12;
 
 /// Scaled Jacobian of one hex (Verdict / VTK / HexaLab definition): the minimum over the 8
-/// corners and the centre of det(â, b̂, ĉ). 1 for a cube, negative when inverted. A hex with a
-/// (near) zero-length edge gets −1: Verdict's "1e30" would call it perfect.
+/// corners and the centre of det(â, b̂, ĉ), with Verdict's corner triads (node c, edges to
+/// a, b, d): (0;1,3,4) (1;2,0,5) (2;3,1,6) (3;0,2,7) (4;7,5,0) (5;4,6,1) (6;5,7,2) (7;6,4,3).
+/// 1 for a cube, negative when inverted. A hex with a (near) zero-length edge gets −1:
+/// Verdict's "1e30" would call it perfect.
 pub fn scaled_jacobian(p: &[DVec3; 8]) -> f64 {
-    let mut longest2 = 0.0f64;
-    for c in &CORNERS {
-        for &o in &c[1..] {
-            longest2 = longest2.max((p[o] - p[c[0]]).length_squared());
-        }
-    }
-    let tiny2 = longest2 * DEGENERATE_EDGE_REL * DEGENERATE_EDGE_REL;
+    // The 12 edges, each normalized once: bottom ring, top ring, verticals.
+    let raw = [
+        p[1] - p[0],
+        p[2] - p[1],
+        p[3] - p[2],
+        p[0] - p[3],
+        p[5] - p[4],
+        p[6] - p[5],
+        p[7] - p[6],
+        p[4] - p[7],
+        p[4] - p[0],
+        p[5] - p[1],
+        p[6] - p[2],
+        p[7] - p[3],
+    ];
+    let len2 = raw.map(|e| e.length_squared());
+    let longest2 = len2.iter().copied().fold(0.0, f64::max);
     if longest2 == 0.0 || !longest2.is_finite() {
         return -1.0;
     }
-    let mut best = f64::INFINITY;
-    let mut triad = |a: DVec3, b: DVec3, c: DVec3| -> bool {
-        let (la, lb, lc) = (a.length_squared(), b.length_squared(), c.length_squared());
-        if la <= tiny2 || lb <= tiny2 || lc <= tiny2 {
-            return false;
-        }
-        let v = a.dot(b.cross(c)) / (la * lb * lc).sqrt();
-        best = best.min(v);
-        true
-    };
-    for c in &CORNERS {
-        let o = p[c[0]];
-        if !triad(p[c[1]] - o, p[c[2]] - o, p[c[3]] - o) {
-            return -1.0;
-        }
+    let tiny2 = longest2 * DEGENERATE_EDGE_REL * DEGENERATE_EDGE_REL;
+    if len2.iter().any(|&l| l <= tiny2) {
+        return -1.0;
     }
+    let u: [DVec3; 12] = std::array::from_fn(|i| raw[i] / len2[i].sqrt());
+    let det = |a: DVec3, b: DVec3, c: DVec3| a.dot(b.cross(c));
+    let corners = [
+        det(u[0], -u[3], u[8]),
+        det(u[1], -u[0], u[9]),
+        det(u[2], -u[1], u[10]),
+        det(u[3], -u[2], u[11]),
+        det(-u[7], u[4], -u[8]),
+        det(-u[4], u[5], -u[9]),
+        det(-u[5], u[6], -u[10]),
+        det(-u[6], u[7], -u[11]),
+    ];
+    let mut best = corners.iter().copied().fold(f64::INFINITY, f64::min);
     let x = (p[1] + p[2] + p[5] + p[6]) - (p[0] + p[3] + p[4] + p[7]);
     let y = (p[2] + p[3] + p[6] + p[7]) - (p[0] + p[1] + p[4] + p[5]);
     let z = (p[4] + p[5] + p[6] + p[7]) - (p[0] + p[1] + p[2] + p[3]);
-    if !triad(x, y, z) {
+    let (lx, ly, lz) = (x.length_squared(), y.length_squared(), z.length_squared());
+    if lx <= tiny2 || ly <= tiny2 || lz <= tiny2 {
         return -1.0;
     }
+    best = best.min(det(x, y, z) / (lx * ly * lz).sqrt());
     best.clamp(-1.0, 1.0)
 }
 
@@ -176,6 +179,50 @@ mod tests {
         }
         let sj = scaled_jacobian(&c);
         assert!((sj - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12, "{sj}");
+    }
+
+    /// The triad table of notes.md, evaluated naively, agrees with the fast version.
+    #[test]
+    fn matches_the_naive_verdict_definition() {
+        const CORNERS: [[usize; 4]; 8] = [
+            [0, 1, 3, 4],
+            [1, 2, 0, 5],
+            [2, 3, 1, 6],
+            [3, 0, 2, 7],
+            [4, 7, 5, 0],
+            [5, 4, 6, 1],
+            [6, 5, 7, 2],
+            [7, 6, 4, 3],
+        ];
+        let mut state = 7u64;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..2000 {
+            let mut c = unit_cube();
+            for p in &mut c {
+                *p += 0.6 * DVec3::new(rnd(), rnd(), rnd());
+            }
+            let naive_triad = |a: DVec3, b: DVec3, d: DVec3| {
+                a.dot(b.cross(d)) / (a.length() * b.length() * d.length())
+            };
+            let mut naive = f64::INFINITY;
+            for t in &CORNERS {
+                naive = naive.min(naive_triad(
+                    c[t[1]] - c[t[0]],
+                    c[t[2]] - c[t[0]],
+                    c[t[3]] - c[t[0]],
+                ));
+            }
+            let x = (c[1] + c[2] + c[5] + c[6]) - (c[0] + c[3] + c[4] + c[7]);
+            let y = (c[2] + c[3] + c[6] + c[7]) - (c[0] + c[1] + c[4] + c[5]);
+            let z = (c[4] + c[5] + c[6] + c[7]) - (c[0] + c[1] + c[2] + c[3]);
+            naive = naive.min(naive_triad(x, y, z));
+            assert!((scaled_jacobian(&c) - naive).abs() < 1e-12);
+        }
     }
 
     #[test]

@@ -60,11 +60,12 @@ pub enum Connection {
     Surface {
         /// Sphere partition or orange slice.
         kind: ConnectionKind,
-        /// The partition; quad i belongs to incident edge i.
-        surface: ConnectionSurface,
+        /// The partition; quad i belongs to incident edge i (boxed: joints, the vast
+        /// majority, keep the enum small).
+        surface: Box<ConnectionSurface>,
     },
     /// A subdivided cube.
-    Cube(CubeFrame),
+    Cube(Box<CubeFrame>),
 }
 
 impl Connection {
@@ -157,7 +158,10 @@ pub fn candidates(dirs: &[DVec3], opts: &ConnectionOptions) -> Vec<Connection> {
             // A sharp bend (near a right angle) may be better as an elbow of a cube.
             let mut out = vec![Connection::Dihedron];
             if dirs[0].dot(dirs[1]) > -0.5 {
-                out.extend(fit_cube(dirs, opts.cube_angle_deg.to_radians()).map(Connection::Cube));
+                out.extend(
+                    fit_cube(dirs, opts.cube_angle_deg.to_radians())
+                        .map(|c| Connection::Cube(Box::new(c))),
+                );
             }
             return out;
         }
@@ -165,13 +169,13 @@ pub fn candidates(dirs: &[DVec3], opts: &ConnectionOptions) -> Vec<Connection> {
     }
     let mut out = Vec::new();
     if let Some(c) = fit_cube(dirs, opts.cube_angle_deg.to_radians()) {
-        out.push(Connection::Cube(c));
+        out.push(Connection::Cube(Box::new(c)));
     }
     let (normal, flatness) = best_plane(dirs);
     let orange = || {
         orange_slice(dirs, normal).map(|surface| Connection::Surface {
             kind: ConnectionKind::OrangeSlice,
-            surface,
+            surface: Box::new(surface),
         })
     };
     if flatness <= opts.flat_threshold {
@@ -180,7 +184,7 @@ pub fn candidates(dirs: &[DVec3], opts: &ConnectionOptions) -> Vec<Connection> {
     if let Some(surface) = sphere_partition(dirs) {
         out.push(Connection::Surface {
             kind: ConnectionKind::SpherePartition,
-            surface,
+            surface: Box::new(surface),
         });
     }
     if out.is_empty() {

@@ -44,7 +44,11 @@ pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
                 continue;
             }
             if let Some(mut surface) = graph.dual(dirs, &faces) {
-                surface.relax(200);
+                // Relaxing is the costly part; a partition whose entry points are already
+                // well inside every edge (sin of the angle ≥ 0.3) does not need it.
+                if !surface.outside.is_empty() || surface.min_margin() < 0.3 {
+                    surface.relax(200);
+                }
                 let better = best.as_ref().is_none_or(|b| {
                     let (so, sm) = score(&surface);
                     let (bo, bm) = score(b);
@@ -55,7 +59,7 @@ pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
                 }
                 if best
                     .as_ref()
-                    .is_some_and(|b| b.outside.is_empty() && b.min_margin() > 0.1)
+                    .is_some_and(|b| b.outside.is_empty() && b.min_margin() > 0.0)
                 {
                     return best;
                 }
@@ -617,7 +621,7 @@ mod property_tests {
                 .into_iter()
                 .chain(crate::connection::candidates(&dirs, &Default::default()).into_iter().filter_map(
                     |c| match c {
-                        crate::connection::Connection::Surface { surface, .. } => Some(surface),
+                        crate::connection::Connection::Surface { surface, .. } => Some(*surface),
                         _ => None,
                     },
                 ))

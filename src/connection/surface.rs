@@ -144,6 +144,8 @@ impl ConnectionSurface {
             }
         }
         let mut step = vec![0.2f64; nv];
+        let mut previous = self.min_margin();
+        let mut stalled = 0;
         for _ in 0..iterations {
             let mut moved = false;
             for v in 0..nv {
@@ -172,6 +174,17 @@ impl ConnectionSurface {
                 }
             }
             if !moved && step.iter().all(|&s| s < 1e-4) {
+                break;
+            }
+            // Stop once the smallest margin has not risen for a few sweeps.
+            let now = self.min_margin();
+            stalled = if now > previous + 1e-4 {
+                0
+            } else {
+                stalled + 1
+            };
+            previous = previous.max(now);
+            if stalled >= 8 {
                 break;
             }
         }

@@ -15,7 +15,7 @@
 use super::{BoundaryTag, HexMesh};
 use crate::connection::{Connection, cube_face_axes};
 use crate::frames::Frame;
-use crate::skeleton::Skeleton;
+use crate::skeleton::{Incidence, Skeleton};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -35,14 +35,31 @@ struct Port {
     ring: [u32; 8],
 }
 
-/// What one skeleton vertex contributes, with vertex ids local to the vertex.
+/// The rare extras a group of vertices contributes: cube hexes and boundary quads.
 #[derive(Default)]
 struct Block {
-    positions: Vec<DVec3>,
     hexes: Vec<[u32; 8]>,
     walls: Vec<[u32; 4]>,
     caps: Vec<[u32; 4]>,
-    ports: Vec<Port>,
+}
+
+/// Where a group of vertices writes its positions and ports: its ranges of the global arrays.
+struct Sink<'a> {
+    positions: &'a mut [DVec3],
+    ports: &'a mut [Port],
+    np: usize,
+    nq: usize,
+}
+
+impl Sink<'_> {
+    fn position(&mut self, p: DVec3) {
+        self.positions[self.np] = p;
+        self.np += 1;
+    }
+    fn port(&mut self, p: Port) {
+        self.ports[self.nq] = p;
+        self.nq += 1;
+    }
 }
 
 /// Number of mesh vertices a vertex with this connection contributes.
@@ -58,6 +75,21 @@ fn block_size(c: &Connection) -> usize {
 
 const RING_ANGLES: usize = 8;
 
+/// cos and sin of the 8 ring angles k·45°.
+const RING_COS_SIN: [(f64, f64); RING_ANGLES] = {
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    [
+        (1.0, 0.0),
+        (h, h),
+        (0.0, 1.0),
+        (-h, h),
+        (-1.0, 0.0),
+        (-h, -h),
+        (0.0, -1.0),
+        (h, -h),
+    ]
+};
+
 /// Vertices per work group of the parallel passes: large enough to amortize allocations.
 const GROUP: usize = 2048;
 
@@ -69,7 +101,7 @@ pub fn build_hex_mesh(
     skeleton: &Skeleton,
     connections: &[Connection],
     frames: &[Frame],
-    incident: &[Vec<u32>],
+    incident: &Incidence,
 ) -> (HexMesh, BuildStats) {
     let nv = skeleton.positions.len();
     let mut offsets = Vec::with_capacity(nv + 1);
@@ -78,10 +110,43 @@ pub fn build_hex_mesh(
         let last = *offsets.last().unwrap_or(&0);
         offsets.push(last + block_size(c) as u32);
     }
-    let groups: Vec<Block> = (0..nv.div_ceil(GROUP))
+    // Ports in the order of (vertex, slot); their offsets follow the incidence lists.
+    let mut port_offsets = Vec::with_capacity(nv + 1);
+    port_offsets.push(0usize);
+    for inc in incident.iter() {
+        port_offsets.push(port_offsets[port_offsets.len() - 1] + inc.len());
+    }
+    // Each group of vertices fills its own disjoint ranges of the position and port arrays,
+    // in parallel and in place; only the rare extras (cube hexes, caps) are collected.
+    let mut positions = vec![DVec3::ZERO; offsets[nv] as usize];
+    let mut ports = vec![Port::default(); port_offsets[nv]];
+    let ngroups = nv.div_ceil(GROUP);
+    let mut position_slices = Vec::with_capacity(ngroups);
+    let mut port_slices = Vec::with_capacity(ngroups);
+    {
+        let (mut rest_p, mut rest_q) = (positions.as_mut_slice(), ports.as_mut_slice());
+        for g in 0..ngroups {
+            let (lo, hi) = (g * GROUP, ((g + 1) * GROUP).min(nv));
+            let (head, tail) = rest_p.split_at_mut((offsets[hi] - offsets[lo]) as usize);
+            position_slices.push(head);
+            rest_p = tail;
+            let (head, tail) = rest_q.split_at_mut(port_offsets[hi] - port_offsets[lo]);
+            port_slices.push(head);
+            rest_q = tail;
+        }
+    }
+    let groups: Vec<Block> = position_slices
         .into_par_iter()
-        .map(|g| {
+        .zip(port_slices)
+        .enumerate()
+        .map(|(g, (pos, prt))| {
             let mut block = Block::default();
+            let mut sink = Sink {
+                positions: pos,
+                ports: prt,
+                np: 0,
+                nq: 0,
+            };
             for v in g * GROUP..((g + 1) * GROUP).min(nv) {
                 vertex_block(
                     skeleton,
@@ -90,32 +155,24 @@ pub fn build_hex_mesh(
                     incident,
                     v,
                     offsets[v],
+                    &mut sink,
                     &mut block,
                 );
             }
             block
         })
         .collect();
-    // Ports in the order of (vertex, slot); their offsets follow the incidence lists.
-    let mut port_offsets = Vec::with_capacity(nv + 1);
-    port_offsets.push(0usize);
-    for inc in incident {
-        port_offsets.push(port_offsets[port_offsets.len() - 1] + inc.len());
-    }
-    let mut mesh = HexMesh::default();
-    let mut ports = Vec::with_capacity(port_offsets[nv]);
-    let total_vertices = offsets[nv] as usize;
-    mesh.positions.reserve_exact(total_vertices);
+    let mut mesh = HexMesh {
+        positions,
+        ..HexMesh::default()
+    };
     let mut extra_hexes = Vec::new();
     for g in groups {
-        mesh.positions.extend_from_slice(&g.positions);
-        ports.extend_from_slice(&g.ports);
         extra_hexes.extend_from_slice(&g.hexes);
         mesh.boundary_quads.extend_from_slice(&g.walls);
         mesh.boundary_tags
             .extend(std::iter::repeat_n(BoundaryTag::Wall, g.walls.len()));
-        for (i, cap) in g.caps.chunks(4).enumerate() {
-            let _ = i;
+        for cap in g.caps.chunks(4) {
             let tag = BoundaryTag::Cap(mesh.caps.len() as u32);
             mesh.caps.push(u32::MAX); // filled below
             mesh.boundary_quads.extend_from_slice(cap);
@@ -210,9 +267,10 @@ fn vertex_block(
     skeleton: &Skeleton,
     connections: &[Connection],
     frames: &[Frame],
-    incident: &[Vec<u32>],
+    incident: &Incidence,
     v: usize,
     base: u32,
+    sink: &mut Sink,
     out: &mut Block,
 ) {
     let x = skeleton.positions[v];
@@ -225,11 +283,9 @@ fn vertex_block(
         Connection::Cap | Connection::Dihedron => {
             let f = frames[v];
             let w = f.tangent.cross(f.normal);
-            out.positions.push(x);
-            for k in 0..RING_ANGLES {
-                let a = k as f64 * std::f64::consts::FRAC_PI_4;
-                out.positions
-                    .push(x + r * (a.cos() * f.normal + a.sin() * w));
+            sink.position(x);
+            for (c, s) in RING_COS_SIN {
+                sink.position(x + r * (c * f.normal + s * w));
             }
             let forward: [u32; 8] = std::array::from_fn(|k| base + 1 + k as u32);
             let backward: [u32; 8] = std::array::from_fn(|k| forward[(8 - k) % 8]);
@@ -245,7 +301,7 @@ fn vertex_block(
             for (slot, _) in inc.iter().enumerate() {
                 let ahead = slot == fwd && (inc.len() == 2 || along[slot] >= 0.0);
                 let ring = if ahead { forward } else { backward };
-                out.ports.push(Port { center: base, ring });
+                sink.port(Port { center: base, ring });
                 if inc.len() == 1 {
                     // The cap closes the tube: its quadrants, outward (away from the edge).
                     for i in 0..4 {
@@ -258,18 +314,17 @@ fn vertex_block(
         }
         Connection::Surface { surface, .. } => {
             let nsv = surface.vertices.len() as u32;
-            out.positions.push(x);
-            out.positions
-                .extend(surface.vertices.iter().map(|d| x + r * *d));
-            out.positions
-                .extend(surface.edge_points.iter().map(|d| x + r * *d));
+            sink.position(x);
+            for d in surface.vertices.iter().chain(&surface.edge_points) {
+                sink.position(x + r * *d);
+            }
             for (q, qe) in surface.quads.iter().zip(&surface.quad_edges) {
                 let mut ring = [0u32; 8];
                 for k in 0..4 {
                     ring[2 * k] = base + 1 + q[k];
                     ring[2 * k + 1] = base + 1 + nsv + qe[k];
                 }
-                out.ports.push(Port { center: base, ring });
+                sink.port(Port { center: base, ring });
             }
         }
         Connection::Cube(cube) => {
@@ -282,7 +337,7 @@ fn vertex_block(
                             + cube.axes[1] * j as f64
                             + cube.axes[2] * k as f64;
                         let scale = [0.0, 1.0, 1.05, 1.15][(i.abs() + j.abs() + k.abs()) as usize];
-                        out.positions.push(x + r * scale * d.normalize_or_zero());
+                        sink.position(x + r * scale * d.normalize_or_zero());
                     }
                 }
             }
@@ -343,7 +398,7 @@ fn vertex_block(
                     .iter()
                     .position(|s| *s == Some(slot as u32))
                     .unwrap_or(0);
-                out.ports.push(face_ports[f]);
+                sink.port(face_ports[f]);
             }
         }
     }

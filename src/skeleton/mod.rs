@@ -41,13 +41,25 @@ impl Skeleton {
     }
 
     /// For each vertex, its incident edges (indices into `edges`), in edge order.
-    pub fn incident_edges(&self) -> Vec<Vec<u32>> {
-        let mut inc = vec![Vec::new(); self.positions.len()];
-        for (e, &[a, b]) in self.edges.iter().enumerate() {
-            inc[a as usize].push(e as u32);
-            inc[b as usize].push(e as u32);
+    pub fn incident_edges(&self) -> Incidence {
+        let n = self.positions.len();
+        let mut offsets = vec![0u32; n + 1];
+        for &[a, b] in &self.edges {
+            offsets[a as usize + 1] += 1;
+            offsets[b as usize + 1] += 1;
         }
-        inc
+        for v in 0..n {
+            offsets[v + 1] += offsets[v];
+        }
+        let mut fill = offsets.clone();
+        let mut edges = vec![0u32; offsets[n] as usize];
+        for (e, &[a, b]) in self.edges.iter().enumerate() {
+            for v in [a, b] {
+                edges[fill[v as usize] as usize] = e as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        Incidence { offsets, edges }
     }
 
     /// Degree of each vertex.
@@ -99,5 +111,37 @@ impl Skeleton {
         } else {
             (hi - lo).length()
         }
+    }
+}
+
+/// The edges incident to each vertex, in one flat array (compressed rows): `incidence[v]` is
+/// the slice of vertex v's edges, in edge order.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Incidence {
+    offsets: Vec<u32>,
+    edges: Vec<u32>,
+}
+
+impl Incidence {
+    /// Number of vertices.
+    pub fn len(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    /// Whether there is no vertex.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The edge lists of all vertices, in vertex order.
+    pub fn iter(&self) -> impl Iterator<Item = &[u32]> {
+        (0..self.len()).map(move |v| &self[v])
+    }
+}
+
+impl std::ops::Index<usize> for Incidence {
+    type Output = [u32];
+    fn index(&self, v: usize) -> &[u32] {
+        &self.edges[self.offsets[v] as usize..self.offsets[v + 1] as usize]
     }
 }
