@@ -62,6 +62,14 @@ impl Sink<'_> {
     }
 }
 
+/// The stage's inputs, as one bundle.
+struct Input<'a> {
+    skeleton: &'a Skeleton,
+    connections: &'a [Connection],
+    frames: &'a [Frame],
+    incident: &'a Incidence,
+}
+
 /// Number of mesh vertices a vertex with this connection contributes.
 fn block_size(c: &Connection) -> usize {
     match c {
@@ -135,6 +143,12 @@ pub fn build_hex_mesh(
             rest_q = tail;
         }
     }
+    let input = Input {
+        skeleton,
+        connections,
+        frames,
+        incident,
+    };
     let groups: Vec<Block> = position_slices
         .into_par_iter()
         .zip(port_slices)
@@ -148,16 +162,7 @@ pub fn build_hex_mesh(
                 nq: 0,
             };
             for v in g * GROUP..((g + 1) * GROUP).min(nv) {
-                vertex_block(
-                    skeleton,
-                    connections,
-                    frames,
-                    incident,
-                    v,
-                    offsets[v],
-                    &mut sink,
-                    &mut block,
-                );
+                vertex_block(&input, v, offsets[v], &mut sink, &mut block);
             }
             block
         })
@@ -263,16 +268,13 @@ fn chunk(positions: &[DVec3], a: Port, b: Port, hexes: &mut [[u32; 8]], walls: &
 
 /// Appends vertex `v`'s positions, ports, own hexes and boundary quads to `out`, with global
 /// ids starting at `base`.
-fn vertex_block(
-    skeleton: &Skeleton,
-    connections: &[Connection],
-    frames: &[Frame],
-    incident: &Incidence,
-    v: usize,
-    base: u32,
-    sink: &mut Sink,
-    out: &mut Block,
-) {
+fn vertex_block(input: &Input, v: usize, base: u32, sink: &mut Sink, out: &mut Block) {
+    let Input {
+        skeleton,
+        connections,
+        frames,
+        incident,
+    } = *input;
     let x = skeleton.positions[v];
     let r = skeleton.radii[v];
     let neighbour = |e: u32| {
