@@ -960,3 +960,48 @@ fn file_round_trip_in_every_format() {
     .into();
     assert_eq!(names, expected, "a temporary file was left behind");
 }
+
+// ---------------------------------------------------------------------------------------------
+// A real mesh from the pipeline, through VTU and VTK and back
+
+#[test]
+fn pipeline_mesh_reads_back_with_vtkio_and_same_quality() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/star7.json");
+    let (skeleton, _) = tubehex::skeleton::read_skeleton(&path, &Default::default()).unwrap();
+    let out = tubehex::pipeline::mesh_skeleton(
+        &skeleton,
+        &tubehex::pipeline::MeshOptions::DEFAULT,
+        &tubehex::pipeline::Silent,
+    )
+    .unwrap();
+    for format in [MeshFormat::Vtu, MeshFormat::Vtk] {
+        let bytes = tubehex::io::mesh_to_bytes(&out.mesh, &out.scaled_jacobian, format).unwrap();
+        let vtk = match format {
+            MeshFormat::Vtu => Vtk::parse_xml(bytes.as_slice()).unwrap(),
+            _ => Vtk::parse_legacy_be(bytes.as_slice()).unwrap(),
+        };
+        let content = vtk_content(vtk);
+        assert_eq!(bits(&content.points), position_bits(&out.mesh));
+        assert_eq!(content.cells.len(), out.mesh.hexes.len());
+        // Recompute the quality from what the file says: same values as the report.
+        let mut min = f64::INFINITY;
+        for (cell, &expected) in content.cells.iter().zip(&out.scaled_jacobian) {
+            let p: [glam::DVec3; 8] = std::array::from_fn(|k| {
+                let i = cell[k] as usize;
+                glam::DVec3::new(
+                    content.points[3 * i],
+                    content.points[3 * i + 1],
+                    content.points[3 * i + 2],
+                )
+            });
+            let sj = tubehex::quality::scaled_jacobian(&p);
+            assert_eq!(sj.to_bits(), expected.to_bits());
+            min = min.min(sj);
+        }
+        assert_eq!(min, out.report.quality.min);
+        match &content.cell_arrays["scaled_jacobian"] {
+            IOBuffer::F64(values) => assert_eq!(bits(values), bits(&out.scaled_jacobian)),
+            other => panic!("scaled_jacobian is not Float64: {other:?}"),
+        }
+    }
+}

@@ -10,3 +10,6 @@ mod formats;
 
 /// Skeleton readers and validation: shared data, self-made data, bad inputs, fuzzing.
 mod readers;
+
+/// The command line: exit codes, one-line errors, output files.
+mod cli;

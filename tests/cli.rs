@@ -1,0 +1,151 @@
+//! The command line: exit codes, one-line errors naming file and line, output files.
+
+use std::process::Command;
+
+fn tubehex() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_tubehex"))
+}
+
+fn data(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+#[test]
+fn mesh_writes_the_file_and_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, report) = (dir.path().join("y.msh"), dir.path().join("y.json"));
+    let status = tubehex()
+        .args(["mesh"])
+        .arg(data("y.json"))
+        .arg("-o")
+        .arg(&out)
+        .arg("--report")
+        .arg(&report)
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    assert!(
+        status.stderr.is_empty(),
+        "piped runs print nothing: {:?}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.starts_with("$MeshFormat\n4.1 0 8"));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r["hex_count"], 4 * r["skeleton_edges"].as_u64().unwrap());
+    assert_eq!(r["branching_points"][0]["degree"], 3);
+    assert!(
+        r["timings_ms"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|t| t["stage"] == "chunks")
+    );
+    assert_eq!(r["quality"]["inverted_count"], 0);
+}
+
+#[test]
+fn msh_version_22() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.msh");
+    let s = tubehex()
+        .arg("mesh")
+        .arg(data("t.json"))
+        .arg("-o")
+        .arg(&out)
+        .args(["--msh-version", "2.2"])
+        .output()
+        .unwrap();
+    assert!(s.status.success());
+    assert!(
+        std::fs::read_to_string(&out)
+            .unwrap()
+            .starts_with("$MeshFormat\n2.2 0 8")
+    );
+}
+
+#[test]
+fn bad_input_fails_with_one_line_naming_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.skel");
+    std::fs::write(
+        &bad,
+        "ID Cx Cy Cz RADIUS #NEIGHBORS NEIGHBORS_LIST\n2\n0 0 0 0 1 1 1\n1 1 0 0 -0.5 1 0\n",
+    )
+    .unwrap();
+    let s = tubehex()
+        .arg("mesh")
+        .arg(&bad)
+        .arg("-o")
+        .arg(dir.path().join("o.vtu"))
+        .output()
+        .unwrap();
+    assert!(!s.status.success());
+    let err = String::from_utf8_lossy(&s.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("bad.skel") && err.contains("line 4") && err.contains("radius"),
+        "{err}"
+    );
+    assert!(!dir.path().join("o.vtu").exists());
+}
+
+#[test]
+fn missing_radius_asks_for_radius_flag_and_accepts_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let cg = dir.path().join("line.cg");
+    std::fs::write(
+        &cg,
+        "# D:3 NV:3 NE:2\nv 0 0 0\nv 1 0 0\nv 2 0 0\ne 0 1\ne 1 2\n",
+    )
+    .unwrap();
+    let out = dir.path().join("o.vtu");
+    let s = tubehex()
+        .arg("mesh")
+        .arg(&cg)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!s.status.success());
+    assert!(String::from_utf8_lossy(&s.stderr).contains("--radius"));
+    let s = tubehex()
+        .arg("mesh")
+        .arg(&cg)
+        .arg("-o")
+        .arg(&out)
+        .args(["--radius", "0.2"])
+        .output()
+        .unwrap();
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    assert!(out.exists());
+}
+
+#[test]
+fn unknown_output_format_and_missing_file_fail_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = tubehex()
+        .arg("mesh")
+        .arg(data("y.json"))
+        .arg("-o")
+        .arg(dir.path().join("o.xyz"))
+        .output()
+        .unwrap();
+    assert!(!s.status.success());
+    assert!(String::from_utf8_lossy(&s.stderr).contains("unknown mesh format"));
+    let s = tubehex()
+        .arg("mesh")
+        .arg(dir.path().join("nope.json"))
+        .arg("-o")
+        .arg(dir.path().join("o.vtu"))
+        .output()
+        .unwrap();
+    assert!(!s.status.success());
+    assert!(String::from_utf8_lossy(&s.stderr).contains("nope.json"));
+}
