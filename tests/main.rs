@@ -11,6 +11,9 @@ mod formats;
 /// Skeleton readers and validation: shared data, self-made data, bad inputs, fuzzing.
 mod readers;
 
+/// The command line: exit codes, one-line errors, output files.
+mod cli;
+
 /// The HTTP service: a real server on an ephemeral port driven by reqwest, oneshot router calls.
 mod api;
 
