@@ -1,10 +1,11 @@
 //! Durable job storage behind one trait, [`JobStore`]: job records and their files (inputs,
 //! meshes). The embedded implementation, [`SqliteStore`], keeps records in SQLite (WAL,
 //! `synchronous=FULL`) and files in the data folder, each written atomically (temp file, fsync,
-//! rename, fsync of the folder). A Postgres + object-storage backend can implement the same
-//! trait without touching the handlers.
+//! rename, fsync of the folder). Claims and progress go through a second connection with
+//! `synchronous=NORMAL`: losing one to a power cut only runs a job again. A Postgres +
+//! object-storage backend can implement the same trait without touching the handlers.
 //!
-//! State changes are compare-and-set (`UPDATE … WHERE status = … RETURNING`), so a cancel and a
+//! State changes are compare-and-set (`UPDATE … WHERE status = …`), so a cancel and a
 //! finishing worker cannot both win.
 
 use super::job::{JobFailure, JobId, JobRecord, JobResult, JobStatus, now_ms};
@@ -168,7 +169,11 @@ pub trait JobStore: Send + Sync + 'static {
 
 /// The embedded store: SQLite (WAL) for records, the data folder for files.
 pub struct SqliteStore {
+    /// `synchronous=FULL`: acceptance, results, cancels, deletions survive a power loss.
     conn: Arc<Mutex<Connection>>,
+    /// `synchronous=NORMAL` (durable across a process crash, not a power loss): claims and
+    /// progress, whose loss only means a job runs again or shows an older stage.
+    fast: Arc<Mutex<Connection>>,
     files: Arc<FileArea>,
 }
 
@@ -226,19 +231,39 @@ impl SqliteStore {
             tx.pragma_update(None, "user_version", (i + 1) as i64)?;
             tx.commit()?;
         }
+        let fast = Connection::open(data_dir.join("tubehex.sqlite3"))?;
+        fast.busy_timeout(std::time::Duration::from_secs(10))?;
+        fast.pragma_update(None, "synchronous", "NORMAL")?;
         Ok(SqliteStore {
             conn: Arc::new(Mutex::new(conn)),
+            fast: Arc::new(Mutex::new(fast)),
             files: Arc::new(FileArea { root: jobs_dir }),
         })
     }
 
-    /// Runs `f` with the connection on a blocking thread.
+    /// Runs `f` with the durable connection on a blocking thread.
     fn with_conn<T, F>(&self, f: F) -> StoreFuture<'_, T>
     where
         T: Send + 'static,
         F: FnOnce(&mut Connection) -> StoreResult<T> + Send + 'static,
     {
-        let conn = self.conn.clone();
+        Self::run_on(self.conn.clone(), f)
+    }
+
+    /// Runs `f` with the fast connection (claims, progress) on a blocking thread.
+    fn with_fast_conn<T, F>(&self, f: F) -> StoreFuture<'_, T>
+    where
+        T: Send + 'static,
+        F: FnOnce(&mut Connection) -> StoreResult<T> + Send + 'static,
+    {
+        Self::run_on(self.fast.clone(), f)
+    }
+
+    fn run_on<'a, T, F>(conn: Arc<Mutex<Connection>>, f: F) -> StoreFuture<'a, T>
+    where
+        T: Send + 'static,
+        F: FnOnce(&mut Connection) -> StoreResult<T> + Send + 'static,
+    {
         Box::pin(async move {
             tokio::task::spawn_blocking(move || {
                 let mut guard = conn.lock().unwrap_or_else(|e| e.into_inner());
@@ -486,7 +511,7 @@ impl JobStore for SqliteStore {
     }
 
     fn claim(&self, id: JobId) -> StoreFuture<'_, Option<JobRecord>> {
-        self.with_conn(move |conn| {
+        self.with_fast_conn(move |conn| {
             let id = id.to_string();
             let n = conn.execute(
                 "UPDATE jobs SET status = 'running', attempts = attempts + 1, started_at = ?2, \
@@ -501,7 +526,7 @@ impl JobStore for SqliteStore {
     }
 
     fn set_progress(&self, id: JobId, stage: String, progress: f64) -> StoreFuture<'_, ()> {
-        self.with_conn(move |conn| {
+        self.with_fast_conn(move |conn| {
             conn.execute(
                 "UPDATE jobs SET stage = ?2, progress = ?3 WHERE id = ?1 AND status = 'running'",
                 params![id.to_string(), stage, progress],
