@@ -939,8 +939,18 @@ async fn api_kill_9_loses_no_accepted_job() {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
     }
-    child.start_kill().unwrap();
-    child.wait().await.unwrap();
+    // SIGTERM: a graceful exit with status 0.
+    let pid = child.id().unwrap().to_string();
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = tokio::time::timeout(Duration::from_secs(30), child.wait())
+        .await
+        .expect("exits within 30 s of SIGTERM")
+        .unwrap();
+    assert!(status.success(), "{status}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -1113,6 +1123,7 @@ async fn api_etags_gzip_and_listing() {
         .await
         .unwrap();
     assert_eq!(resp.headers()["content-encoding"], "gzip");
+    assert_eq!(resp.headers()["etag"], format!("W/{etag}").as_str());
     let zipped = resp.bytes().await.unwrap();
     assert!(zipped.len() < plain.len());
     let mut unzipped = Vec::new();

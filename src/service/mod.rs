@@ -92,6 +92,7 @@ pub fn app(state: AppState) -> Router {
                         .on_response(DefaultOnResponse::new().level(tracing::Level::INFO)),
                 )
                 .layer(PropagateRequestIdLayer::x_request_id())
+                .layer(axum::middleware::map_response(weaken_etag_when_encoded))
                 .layer(CompressionLayer::new())
                 .layer(axum::middleware::from_fn(error::problem_layer))
                 .layer(TimeoutLayer::with_status_code(
@@ -102,6 +103,24 @@ pub fn app(state: AppState) -> Router {
                 .layer(RequestBodyLimitLayer::new(limits.max_body_bytes))
                 .layer(DefaultBodyLimit::disable()),
         )
+}
+
+/// A strong `ETag` names exact bytes; once the compression layer has gzipped a response it
+/// only holds for the decoded content, so it becomes weak (`W/"…"`), which `If-None-Match`
+/// still matches.
+async fn weaken_etag_when_encoded<B>(mut resp: axum::http::Response<B>) -> axum::http::Response<B> {
+    use axum::http::{HeaderValue, header};
+    if resp.headers().contains_key(header::CONTENT_ENCODING)
+        && let Some(tag) = resp
+            .headers()
+            .get(header::ETAG)
+            .and_then(|v| v.to_str().ok())
+        && !tag.starts_with("W/")
+        && let Ok(weak) = HeaderValue::from_str(&format!("W/{tag}"))
+    {
+        resp.headers_mut().insert(header::ETAG, weak);
+    }
+    resp
 }
 
 /// A running service: the HTTP server on its socket and the worker threads.
