@@ -605,3 +605,40 @@ impl Workers {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reservations_bound_the_queue_and_close_stops_it() {
+        let q = JobQueue::new(2);
+        let a = q.reserve().unwrap();
+        let b = q.reserve().unwrap();
+        assert_eq!(q.reserve().err(), Some(ReserveError::Full { capacity: 2 }));
+        drop(b); // given back
+        let (ia, ic) = (JobId::random(), JobId::random());
+        a.commit(ia);
+        q.reserve().unwrap().commit(ic);
+        assert_eq!(q.depth(), 2);
+        assert!(q.reserve().is_err());
+        assert!(q.remove(ic));
+        assert_eq!(q.try_pop(), Some(ia));
+        assert_eq!(q.try_pop(), None);
+        q.push(ia);
+        q.close();
+        assert_eq!(q.pop_blocking(), None);
+        assert_eq!(q.reserve().err(), Some(ReserveError::Closed));
+    }
+
+    #[test]
+    fn stop_reasons_keep_the_user_s_request() {
+        let c = RunControl::default();
+        assert_eq!(c.reason(), StopReason::None);
+        c.request(StopReason::Canceled);
+        c.request(StopReason::Shutdown);
+        assert_eq!(c.reason(), StopReason::Canceled);
+        c.request(StopReason::Deleted);
+        assert_eq!(c.reason(), StopReason::Deleted);
+    }
+}
