@@ -182,7 +182,14 @@ async fn read_json(state: &AppState, req: Request) -> Result<Submission, ApiErro
         if e.is_data() {
             ApiError::Unprocessable(format!("request body: {e}"))
         } else {
-            ApiError::BadRequest(format!("the request body is not valid JSON: {e}"))
+            // Point at the usual culprit: JSON has no NaN or infinities.
+            let text = String::from_utf8_lossy(&body);
+            let hint = if ["NaN", "Infinity", "inf"].iter().any(|t| text.contains(t)) {
+                " (JSON numbers must be finite: it has no NaN or Infinity)"
+            } else {
+                ""
+            };
+            ApiError::BadRequest(format!("the request body is not valid JSON: {e}{hint}"))
         }
     })?;
     let options = match parsed.options {
