@@ -494,11 +494,12 @@ async fn api_bad_inputs_get_the_right_4xx() {
     );
     // NaN is not JSON: 400.
     let nan = br#"{"skeleton": {"vertices": [[NaN,0,0],[1,0,0]], "radius": 1, "edges": [[0,1]]}}"#;
-    problem(
+    let p = problem(
         post_raw(nan.to_vec(), json_ct).await.unwrap(),
         StatusCode::BAD_REQUEST,
     )
     .await;
+    assert!(p["detail"].as_str().unwrap().contains("no NaN"), "{p}");
     // NaN in a .skel file: 422 naming the line.
     let skel =
         b"ID Cx Cy Cz RADIUS #NEIGHBORS NEIGHBORS_LIST\n2\n0 0 0 nan 0.1 1 1\n1 1 0 0 0.1 1 0\n";
