@@ -1360,6 +1360,15 @@ async fn openapi_spec_is_committed_and_matches_routes() {
     );
     let spec: Value = serde_json::from_str(&generated).unwrap();
     assert_eq!(spec["openapi"], "3.1.0");
+    // Every schema reference resolves.
+    let schemas = spec["components"]["schemas"].as_object().unwrap();
+    for piece in generated.split("\"#/components/schemas/").skip(1) {
+        let name = piece.split('"').next().unwrap();
+        assert!(
+            schemas.contains_key(name),
+            "dangling schema reference {name}"
+        );
+    }
     let dir = tempfile::tempdir().unwrap();
     let mut c = config(dir.path());
     c.workers = 0;

@@ -7,6 +7,7 @@ use super::job::{
     BranchingPoint, Histogram, JobDocument, JobFailure, JobInput, JobLinks, JobStatus, Quality,
     QualitySummary, ScaledJacobianStats, StageTiming, SurfaceInput,
 };
+use super::routes::meshes::FormatName;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
@@ -29,7 +30,8 @@ use utoipa::{Modify, OpenApi};
     ),
     components(schemas(
         Problem, JobDocument, JobStatus, JobFailure, JobInput, SurfaceInput, JobLinks,
-        QualitySummary, Quality, ScaledJacobianStats, Histogram, BranchingPoint, StageTiming
+        QualitySummary, Quality, ScaledJacobianStats, Histogram, BranchingPoint, StageTiming,
+        FormatName
     )),
     modifiers(&BearerAuth)
 )]

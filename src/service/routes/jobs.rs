@@ -39,6 +39,7 @@ pub struct CreateJobRequest {
     /// Where to POST the final job document (http or https).
     callback_url: Option<String>,
     /// Radius of vertices that have none (when `radii` and `radius` are absent).
+    #[schema(exclusive_minimum = 0)]
     default_radius: Option<f64>,
 }
 
@@ -47,12 +48,15 @@ pub struct CreateJobRequest {
 #[allow(dead_code)]
 pub struct SkeletonJson {
     /// Vertex positions `[x, y, z]`.
+    #[schema(min_items = 2)]
     vertices: Vec<[f64; 3]>,
-    /// One radius per vertex.
+    /// One radius per vertex, each > 0.
     radii: Option<Vec<f64>>,
     /// One radius for every vertex (when `radii` is absent).
+    #[schema(exclusive_minimum = 0)]
     radius: Option<f64>,
     /// Edges `[i, j]`, 0-based vertex indices.
+    #[schema(min_items = 1)]
     edges: Vec<[u32; 2]>,
 }
 
@@ -611,9 +615,11 @@ pub async fn get_job(
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct ListParams {
-    /// Only jobs in this status: queued, running, succeeded, failed, canceled.
+    /// Only jobs in this status.
+    #[param(value_type = Option<JobStatus>)]
     status: Option<String>,
     /// Page size, 1 to 100 (default 20).
+    #[param(minimum = 1, maximum = 100)]
     limit: Option<usize>,
     /// `next_cursor` of the previous page.
     cursor: Option<String>,

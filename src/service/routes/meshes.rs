@@ -79,8 +79,30 @@ pub async fn get_quality(
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct MeshParams {
-    /// `vtu` (default), `vtk`, `msh` (= `msh41`), `msh41`, `msh22`, `mesh`, `inp`.
+    /// The format (default `vtu`; `msh` means `msh41`).
+    #[param(value_type = Option<FormatName>)]
     format: Option<String>,
+}
+
+/// Mesh format names accepted by `?format=`.
+#[derive(Debug, utoipa::ToSchema)]
+#[allow(dead_code)] // documents the parameter; parsing uses `MeshFormat::from_name`
+#[schema(rename_all = "lowercase")]
+pub enum FormatName {
+    /// VTK XML unstructured grid.
+    Vtu,
+    /// Legacy VTK 4.2.
+    Vtk,
+    /// Gmsh MSH 4.1.
+    Msh,
+    /// Gmsh MSH 4.1.
+    Msh41,
+    /// Gmsh MSH 2.2.
+    Msh22,
+    /// MEDIT.
+    Mesh,
+    /// Abaqus / CalculiX.
+    Inp,
 }
 
 /// Downloads a finished job's mesh in one format.
