@@ -942,8 +942,9 @@ async fn api_kill_9_loses_no_accepted_job() {
     }
     // SIGTERM: a graceful exit with status 0.
     let pid = child.id().unwrap().to_string();
-    let killed = std::process::Command::new("kill")
-        .args(["-TERM", &pid])
+    // The shell's builtin `kill`: no procps needed.
+    let killed = std::process::Command::new("sh")
+        .args(["-c", &format!("kill -TERM {pid}")])
         .status()
         .unwrap();
     assert!(killed.success());
