@@ -21,9 +21,11 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod connection;
+pub mod fit;
 pub mod frames;
 pub mod hexmesh;
 pub mod io;
+pub mod optimize;
 pub mod pipeline;
 pub mod quality;
 pub mod skeleton;

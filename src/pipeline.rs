@@ -4,8 +4,10 @@
 //! Callers follow progress and request cancellation through an [`Observer`].
 
 use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
+use crate::fit::TubeTarget;
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
+use crate::optimize::{FitStats, OptimizeOptions, OptimizeStats, fit_boundary, optimize};
 use crate::quality::{QualitySummary, scaled_jacobians, summarize};
 use crate::skeleton::{Incidence, ResampleOptions, Skeleton, branches, resample};
 use glam::DVec3;
@@ -22,6 +24,14 @@ pub struct MeshOptions {
     pub resampling: ResampleOptions,
     /// Connection-surface parameters.
     pub connection: ConnectionOptions,
+    /// Fit the wall to the tube of the skeleton and optimize the geometry. Default value:
+    /// true.
+    pub optimize: bool,
+    /// Smooth-union blend of the target tube at junctions, relative to the radius. Default
+    /// value: 0.15.
+    pub tube_blend: f64,
+    /// Optimizer parameters.
+    pub optimization: OptimizeOptions,
 }
 
 impl MeshOptions {
@@ -30,6 +40,9 @@ impl MeshOptions {
         resample: true,
         resampling: ResampleOptions::DEFAULT,
         connection: ConnectionOptions::DEFAULT,
+        optimize: true,
+        tube_blend: 0.15,
+        optimization: OptimizeOptions::DEFAULT,
     };
 }
 
@@ -95,6 +108,21 @@ pub struct StageTiming {
     pub ms: f64,
 }
 
+/// The quality of the mesh after one stage.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StageQuality {
+    /// Stage name.
+    pub stage: String,
+    /// Hexes after the stage.
+    pub hex_count: usize,
+    /// Minimum scaled Jacobian.
+    pub min: f64,
+    /// Mean scaled Jacobian.
+    pub mean: f64,
+    /// Hexes with a scaled Jacobian ≤ 0.
+    pub inverted_count: usize,
+}
+
 /// Everything a run reports besides the mesh.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MeshReport {
@@ -123,6 +151,12 @@ pub struct MeshReport {
     pub entry_points_outside: usize,
     /// Per-stage timings, in order.
     pub timings_ms: Vec<StageTiming>,
+    /// Quality after each stage that changes the geometry.
+    pub stage_quality: Vec<StageQuality>,
+    /// What the boundary fit did, when it ran.
+    pub fit: Option<FitStats>,
+    /// What the optimizer did, when it ran.
+    pub optimization: Option<OptimizeStats>,
 }
 
 /// The result of a run.
@@ -138,7 +172,15 @@ pub struct MeshOutput {
     pub report: MeshReport,
 }
 
-const STAGES: [&str; 5] = ["resample", "connections", "frames", "chunks", "quality"];
+const STAGES: [&str; 7] = [
+    "resample",
+    "connections",
+    "frames",
+    "chunks",
+    "fit",
+    "optimize",
+    "quality",
+];
 
 struct Clock<'a> {
     observer: &'a dyn Observer,
@@ -215,7 +257,18 @@ pub fn mesh_skeleton(
     let branch_list = branches(&skeleton);
     let frames = compute_frames(&skeleton, &branch_list, &connections, &incident);
     clock.start("chunks")?;
-    let (mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
+    let (mut mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
+    let mut stage_quality = vec![stage_quality_of("chunks", &mesh)];
+    let (mut fit, mut optimization) = (None, None);
+    if opts.optimize {
+        clock.start("fit")?;
+        let target = TubeTarget::new(&skeleton, opts.tube_blend);
+        fit = Some(fit_boundary(&mut mesh, &target));
+        stage_quality.push(stage_quality_of("fit", &mesh));
+        clock.start("optimize")?;
+        optimization = Some(optimize(&mut mesh, Some(&target), &opts.optimization));
+        stage_quality.push(stage_quality_of("optimize", &mesh));
+    }
     clock.start("quality")?;
     let scaled_jacobian = scaled_jacobians(&mesh);
     let quality = summarize(&scaled_jacobian);
@@ -236,6 +289,9 @@ pub fn mesh_skeleton(
             .sum(),
         branching_points,
         timings_ms: clock.timings,
+        stage_quality,
+        fit,
+        optimization,
     };
     Ok(MeshOutput {
         skeleton,
@@ -243,6 +299,17 @@ pub fn mesh_skeleton(
         scaled_jacobian,
         report,
     })
+}
+
+fn stage_quality_of(stage: &str, mesh: &HexMesh) -> StageQuality {
+    let q = scaled_jacobians(mesh);
+    StageQuality {
+        stage: stage.to_string(),
+        hex_count: q.len(),
+        min: q.iter().copied().fold(f64::INFINITY, f64::min),
+        mean: q.iter().sum::<f64>() / q.len().max(1) as f64,
+        inverted_count: q.iter().filter(|&&s| s <= 0.0).count(),
+    }
 }
 
 /// The connection of vertex `v`: with `choose_best`, the applicable kind whose local mesh

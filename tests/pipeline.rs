@@ -9,8 +9,13 @@ use tubehex::Skeleton;
 use tubehex::connection::ConnectionKind;
 use tubehex::pipeline::{MeshOptions, Silent, mesh_skeleton};
 
+/// The coarse mesh (issue 2's construction alone: no fitting, no optimization).
 fn mesh(s: &Skeleton) -> tubehex::pipeline::MeshOutput {
-    mesh_skeleton(s, &MeshOptions::DEFAULT, &Silent).expect("meshing")
+    let opts = MeshOptions {
+        optimize: false,
+        ..MeshOptions::DEFAULT
+    };
+    mesh_skeleton(s, &opts, &Silent).expect("meshing")
 }
 
 #[test]

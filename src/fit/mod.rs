@@ -1,0 +1,27 @@
+//! The fit stage: the target boundary the mesh must follow, behind one interface
+//! ([`Target`]: closest point and normal), and the projection of the mesh boundary onto it.
+//!
+//! Without a surface, the target is the tube implied by the skeleton ([`TubeTarget`]): the
+//! smooth union of the round cones of its edges. A triangle surface can implement [`Target`]
+//! the same way.
+
+mod tube;
+
+pub use tube::TubeTarget;
+
+use glam::DVec3;
+
+/// A target boundary surface.
+pub trait Target: Sync {
+    /// The closest point of the surface to `p`, and the unit outward normal there.
+    fn closest(&self, p: DVec3) -> (DVec3, DVec3);
+    /// The unit outward normal at (or near) a point of the surface.
+    fn normal(&self, p: DVec3) -> DVec3 {
+        self.closest(p).1
+    }
+    /// Signed distance to the surface (negative inside), where defined.
+    fn signed_distance(&self, p: DVec3) -> f64 {
+        let (q, n) = self.closest(p);
+        (p - q).dot(n)
+    }
+}

@@ -1,0 +1,269 @@
+//! The tube implied by a skeleton: the smooth union of the round cones of its edges.
+//!
+//! Each edge (a, b) with radii (r_a, r_b) contributes φ_e(p) = |p − q(t)| − r(t), where q(t)
+//! is the closest point of the segment and r(t) the interpolated radius; the tube is
+//! φ = smin_k over branches of (min over the branch's edges of φ_e) ≤ 0: within a branch the
+//! cones meet smoothly already, across branches a polynomial smooth minimum, of blend width k
+//! a fraction of the local radius, fillets the junction so that no crease pins the boundary
+//! hexes there. Queries only look at the edges of a uniform grid cell.
+
+use super::Target;
+use crate::skeleton::Skeleton;
+use glam::DVec3;
+use std::collections::HashMap;
+
+/// The tube of a skeleton, as an implicit surface.
+#[derive(Debug, Clone)]
+pub struct TubeTarget {
+    a: Vec<DVec3>,
+    b: Vec<DVec3>,
+    ra: Vec<f64>,
+    rb: Vec<f64>,
+    /// Branch of each edge.
+    branch: Vec<u32>,
+    /// Blend width of the smooth union, relative to the radius.
+    blend: f64,
+    cell: f64,
+    origin: DVec3,
+    grid: HashMap<(i64, i64, i64), Vec<u32>>,
+}
+
+impl TubeTarget {
+    /// The tube of `skeleton`, with smooth-union blend `blend × radius` (e.g. 0.15).
+    pub fn new(skeleton: &Skeleton, blend: f64) -> TubeTarget {
+        let n = skeleton.edges.len();
+        let (mut a, mut b, mut ra, mut rb) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        let mut reaches = Vec::with_capacity(n);
+        for &[i, j] in &skeleton.edges {
+            let (pi, pj) = (
+                skeleton.positions[i as usize],
+                skeleton.positions[j as usize],
+            );
+            a.push(pi);
+            b.push(pj);
+            ra.push(skeleton.radii[i as usize]);
+            rb.push(skeleton.radii[j as usize]);
+            let r = skeleton.radii[i as usize].max(skeleton.radii[j as usize]);
+            reaches.push((pi - pj).length() + 2.0 * r * (2.0 + blend));
+        }
+        // Cells about the size of a typical edge's reach (the median: radii can vary 50×);
+        // each edge is listed in every cell its expanded box touches, so a query needs only
+        // its own cell.
+        let mut sorted = reaches.clone();
+        sorted.sort_by(f64::total_cmp);
+        let cell = sorted
+            .get(sorted.len() / 2)
+            .copied()
+            .unwrap_or(1.0)
+            .max(f64::MIN_POSITIVE);
+        let origin = skeleton
+            .positions
+            .iter()
+            .fold(DVec3::splat(f64::INFINITY), |m, p| m.min(*p));
+        let mut branch = vec![0u32; n];
+        for (i, br) in crate::skeleton::branches(skeleton).iter().enumerate() {
+            for &e in &br.edges {
+                branch[e as usize] = i as u32;
+            }
+        }
+        let mut t = TubeTarget {
+            a,
+            b,
+            ra,
+            rb,
+            branch,
+            blend,
+            cell,
+            origin,
+            grid: HashMap::new(),
+        };
+        for e in 0..n {
+            let reach = t.ra[e].max(t.rb[e]) * (2.0 + blend);
+            let lo = t.a[e].min(t.b[e]) - DVec3::splat(reach);
+            let hi = t.a[e].max(t.b[e]) + DVec3::splat(reach);
+            let (l, h) = (t.key(lo), t.key(hi));
+            for x in l.0..=h.0 {
+                for y in l.1..=h.1 {
+                    for z in l.2..=h.2 {
+                        t.grid.entry((x, y, z)).or_default().push(e as u32);
+                    }
+                }
+            }
+        }
+        t
+    }
+
+    fn key(&self, p: DVec3) -> (i64, i64, i64) {
+        let q = ((p - self.origin) / self.cell).floor();
+        (q.x as i64, q.y as i64, q.z as i64)
+    }
+
+    /// φ_e and its gradient.
+    fn edge_distance(&self, e: usize, p: DVec3) -> (f64, DVec3) {
+        let (a, b) = (self.a[e], self.b[e]);
+        let ab = b - a;
+        let l2 = ab.length_squared().max(f64::MIN_POSITIVE);
+        let raw = (p - a).dot(ab) / l2;
+        let t = raw.clamp(0.0, 1.0);
+        let dr = self.rb[e] - self.ra[e];
+        let r = self.ra[e] + dr * t;
+        let d = p - (a + ab * t);
+        let len = d.length();
+        let radial = if len > 0.0 { d / len } else { DVec3::ZERO };
+        // Inside the segment's span, the radius also changes with p along the axis.
+        let along = if raw > 0.0 && raw < 1.0 {
+            ab * (dr / l2)
+        } else {
+            DVec3::ZERO
+        };
+        (len - r, radial - along)
+    }
+
+    /// The implicit function φ (≈ signed distance, negative inside) and its gradient.
+    pub fn phi_gradient(&self, p: DVec3) -> (f64, DVec3) {
+        let Some(edges) = self.grid.get(&self.key(p)) else {
+            return (f64::INFINITY, DVec3::ZERO);
+        };
+        // (branch, distance, gradient, blend) of the nearest cone of each branch in the cell.
+        let mut per_branch: Vec<(u32, f64, DVec3, f64)> = Vec::with_capacity(8);
+        for &e in edges {
+            let e = e as usize;
+            let (de, ge) = self.edge_distance(e, p);
+            let k = self.blend * 0.5 * (self.ra[e] + self.rb[e]);
+            match per_branch.iter_mut().find(|x| x.0 == self.branch[e]) {
+                Some(entry) if de < entry.1 => *entry = (self.branch[e], de, ge, k),
+                Some(_) => {}
+                None => per_branch.push((self.branch[e], de, ge, k)),
+            }
+        }
+        per_branch.sort_by(|x, y| x.1.total_cmp(&y.1));
+        let mut acc: Option<(f64, DVec3)> = None;
+        for &(_, de, ge, k) in &per_branch {
+            acc = Some(match acc {
+                None => (de, ge),
+                Some((d, g)) => smooth_min(d, g, de, ge, k),
+            });
+        }
+        acc.unwrap_or((f64::INFINITY, DVec3::ZERO))
+    }
+
+    /// The implicit function φ (≈ signed distance, negative inside).
+    pub fn phi(&self, p: DVec3) -> f64 {
+        self.phi_gradient(p).0
+    }
+
+    /// The local radius scale near `p` (largest radius of the edges of its cell).
+    fn scale(&self, p: DVec3) -> f64 {
+        self.grid
+            .get(&self.key(p))
+            .map(|es| {
+                es.iter()
+                    .map(|&e| self.ra[e as usize].max(self.rb[e as usize]))
+                    .fold(0.0, f64::max)
+            })
+            .unwrap_or(1.0)
+            .max(f64::MIN_POSITIVE)
+    }
+}
+
+/// Polynomial smooth minimum of (a, ∇a) and (b, ∇b) with blend width k, and its gradient.
+fn smooth_min(a: f64, ga: DVec3, b: f64, gb: DVec3, k: f64) -> (f64, DVec3) {
+    let h = if k > 0.0 {
+        (k - (a - b).abs()).max(0.0) / k
+    } else {
+        0.0
+    };
+    // d smin/d(min) = 1 − h/2, d smin/d(other) = h/2.
+    let (m, gm, go) = if a <= b { (a, ga, gb) } else { (b, gb, ga) };
+    (m - h * h * k * 0.25, gm * (1.0 - 0.5 * h) + go * (0.5 * h))
+}
+
+impl Target for TubeTarget {
+    fn closest(&self, p: DVec3) -> (DVec3, DVec3) {
+        let scale = self.scale(p);
+        let mut x = p;
+        // Newton steps along the gradient: φ is close to a distance, so 2–4 suffice.
+        for _ in 0..8 {
+            let (f, g) = self.phi_gradient(x);
+            let g2 = g.length_squared();
+            if !f.is_finite() || g2 < 1e-24 {
+                break;
+            }
+            let step = g * (f / g2);
+            x -= step;
+            if step.length() < 1e-12 * scale {
+                break;
+            }
+        }
+        (x, self.phi_gradient(x).1.normalize_or_zero())
+    }
+
+    fn signed_distance(&self, p: DVec3) -> f64 {
+        self.phi(p)
+    }
+
+    fn normal(&self, p: DVec3) -> DVec3 {
+        self.phi_gradient(p).1.normalize_or_zero()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gradient_matches_finite_differences_at_a_junction() {
+        // A Y with radius varying along one arm.
+        let s = Skeleton {
+            positions: vec![
+                DVec3::ZERO,
+                DVec3::new(5.0, 0.0, 0.0),
+                DVec3::new(-2.5, 4.3, 0.0),
+                DVec3::new(-2.5, -4.3, 0.0),
+            ],
+            radii: vec![1.0, 0.5, 1.0, 1.0],
+            edges: vec![[0, 1], [0, 2], [0, 3]],
+        };
+        let t = TubeTarget::new(&s, 0.15);
+        for p in [
+            DVec3::new(2.0, 0.9, 0.2),
+            DVec3::new(0.5, 1.1, -0.3),
+            DVec3::new(-0.2, 0.3, 1.0),
+        ] {
+            let (_, g) = t.phi_gradient(p);
+            let h = 1e-6;
+            let fd = DVec3::new(
+                t.phi(p + DVec3::X * h) - t.phi(p - DVec3::X * h),
+                t.phi(p + DVec3::Y * h) - t.phi(p - DVec3::Y * h),
+                t.phi(p + DVec3::Z * h) - t.phi(p - DVec3::Z * h),
+            ) / (2.0 * h);
+            assert!((g - fd).length() < 1e-5, "{g:?} vs {fd:?}");
+        }
+    }
+
+    #[test]
+    fn straight_tube_projects_onto_its_cylinder() {
+        let s = Skeleton {
+            positions: (0..=10).map(|i| DVec3::new(i as f64, 0.0, 0.0)).collect(),
+            radii: vec![2.0; 11],
+            edges: (0..10).map(|i| [i, i + 1]).collect(),
+        };
+        let t = TubeTarget::new(&s, 0.15);
+        for p in [DVec3::new(5.0, 0.5, 0.3), DVec3::new(3.3, -4.0, 1.0)] {
+            let (q, n) = t.closest(p);
+            let radial = DVec3::new(0.0, p.y, p.z).normalize();
+            assert!(
+                (q - DVec3::new(p.x, 0.0, 0.0) - 2.0 * radial).length() < 1e-3,
+                "{q:?}"
+            );
+            assert!((n - radial).length() < 1e-3);
+            assert!(t.phi(q).abs() < 1e-8);
+        }
+        assert!(t.phi(DVec3::new(5.0, 0.0, 0.0)) < -1.9);
+    }
+}

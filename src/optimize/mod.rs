@@ -1,0 +1,537 @@
+//! The optimize stage: moves vertices to untangle inverted hexes, then to raise the scaled
+//! Jacobian, with boundary vertices sliding on a [`Target`] surface.
+//!
+//! One energy serves both phases. Per hex corner with edge vectors e₁, e₂, e₃ (Verdict's
+//! triads), f = (|e₁|² + |e₂|² + |e₃|²)^{3/2} / (3√3 · χ(J, ε)), J = det(e₁, e₂, e₃), where
+//! χ(J, ε) = (J + √(J² + ε²)) / 2 is Garanzha et al.'s regularized determinant: f is 1 for a
+//! cube corner, scale-free, finite for inverted corners while ε > 0 and a barrier as ε → 0.
+//! A vertex minimizes the sum of fᵖ over the corners it takes part in by a gradient step with
+//! backtracking. While untangling, ε shrinks each sweep and any energy decrease is taken; for
+//! quality, a step is kept only if it lowers the energy *and* the smallest scaled Jacobian of
+//! the hexes around the vertex stays ≥ min(its old value, `keep_threshold`): from an
+//! untangled mesh the global minimum never decreases and no hex inverts.
+//!
+//! Vertices are greedily coloured so that no two of a colour share a hex; colours run in a
+//! fixed order and the vertices of one colour move in parallel, so results do not depend on
+//! the thread count.
+//!
+//! Input: a mesh, an optional target surface for its wall, options. Output: the mesh moved in
+//! place, and [`OptimizeStats`].
+
+use crate::fit::Target;
+use crate::hexmesh::{BoundaryTag, HexMesh};
+use crate::quality::scaled_jacobian;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Verdict's corner triads (VTK order): corner c with edges towards a, b, d.
+const CORNERS: [[usize; 4]; 8] = [
+    [0, 1, 3, 4],
+    [1, 2, 0, 5],
+    [2, 3, 1, 6],
+    [3, 0, 2, 7],
+    [4, 7, 5, 0],
+    [5, 4, 6, 1],
+    [6, 5, 7, 2],
+    [7, 6, 4, 3],
+];
+
+/// Options of [`optimize`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct OptimizeOptions {
+    /// Maximum untangling sweeps. Default value: 60.
+    pub untangle_sweeps: usize,
+    /// Maximum quality sweeps. Default value: 40.
+    pub quality_sweeps: usize,
+    /// A step may lower a vertex's local minimum scaled Jacobian, but never below this.
+    /// Default value: 0.7.
+    pub keep_threshold: f64,
+    /// Only vertices of hexes whose scaled Jacobian is below this move in the quality phase.
+    /// Default value: 0.95.
+    pub active_below: f64,
+    /// Let wall vertices slide on the target (when one is given). Default value: true.
+    pub slide_boundary: bool,
+}
+
+impl OptimizeOptions {
+    /// The defaults.
+    pub const DEFAULT: OptimizeOptions = OptimizeOptions {
+        untangle_sweeps: 60,
+        quality_sweeps: 40,
+        keep_threshold: 0.7,
+        active_below: 0.95,
+        slide_boundary: true,
+    };
+}
+
+impl Default for OptimizeOptions {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// What [`optimize`] did.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct OptimizeStats {
+    /// Untangling sweeps run.
+    pub untangle_sweeps: usize,
+    /// Quality sweeps run.
+    pub quality_sweeps: usize,
+    /// Whether the mesh ended with no inverted hex.
+    pub untangled: bool,
+    /// Whether the quality phase stopped because it stopped improving.
+    pub converged: bool,
+    /// Minimum scaled Jacobian before and after.
+    pub min_before: f64,
+    /// Minimum scaled Jacobian after.
+    pub min_after: f64,
+    /// Number of colours of the parallel sweeps.
+    pub colours: usize,
+}
+
+/// How a vertex may move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Freedom {
+    Free,
+    Slide,
+    Fixed,
+}
+
+struct Adjacency {
+    offsets: Vec<u32>,
+    /// (hex, local index of the vertex in it)
+    entries: Vec<(u32, u8)>,
+}
+
+impl Adjacency {
+    fn new(mesh: &HexMesh) -> Adjacency {
+        let n = mesh.positions.len();
+        let mut offsets = vec![0u32; n + 1];
+        for h in &mesh.hexes {
+            for &v in h {
+                offsets[v as usize + 1] += 1;
+            }
+        }
+        for v in 0..n {
+            offsets[v + 1] += offsets[v];
+        }
+        let mut fill = offsets.clone();
+        let mut entries = vec![(0u32, 0u8); offsets[n] as usize];
+        for (hi, h) in mesh.hexes.iter().enumerate() {
+            for (k, &v) in h.iter().enumerate() {
+                entries[fill[v as usize] as usize] = (hi as u32, k as u8);
+                fill[v as usize] += 1;
+            }
+        }
+        Adjacency { offsets, entries }
+    }
+    fn of(&self, v: usize) -> &[(u32, u8)] {
+        &self.entries[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+}
+
+/// Greedy colouring: no two vertices of a colour share a hex. Returns the vertices per colour.
+fn colour(mesh: &HexMesh, adj: &Adjacency, movable: &[bool]) -> Vec<Vec<u32>> {
+    let n = mesh.positions.len();
+    let mut colour_of = vec![u32::MAX; n];
+    let mut classes: Vec<Vec<u32>> = Vec::new();
+    let mut used: Vec<u32> = Vec::new();
+    for v in 0..n {
+        if !movable[v] {
+            continue;
+        }
+        used.clear();
+        for &(h, _) in adj.of(v) {
+            for &w in &mesh.hexes[h as usize] {
+                let c = colour_of[w as usize];
+                if c != u32::MAX {
+                    used.push(c);
+                }
+            }
+        }
+        let mut c = 0u32;
+        while used.contains(&c) {
+            c += 1;
+        }
+        colour_of[v] = c;
+        if classes.len() <= c as usize {
+            classes.push(Vec::new());
+        }
+        classes[c as usize].push(v as u32);
+    }
+    classes
+}
+
+/// Energy of one corner and its gradient with respect to the corner's 4 nodes (c, a, b, d).
+fn corner_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
+    let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
+    let s = e1.length_squared() + e2.length_squared() + e3.length_squared();
+    let j = e1.dot(e2.cross(e3));
+    let eps = eps_rel * (s / 3.0).powf(1.5);
+    let root = (j * j + eps * eps).sqrt();
+    let chi = 0.5 * (j + root);
+    if chi <= 0.0 || !chi.is_finite() {
+        return (f64::INFINITY, [DVec3::ZERO; 4]);
+    }
+    let dchi = 0.5 * (1.0 + j / root);
+    let c = 1.0 / (3.0 * 3f64.sqrt());
+    let s15 = s.powf(1.5);
+    let f = c * s15 / chi;
+    // ∂f/∂e_i = c [3 √s e_i / χ − s^{3/2} χ'/χ² ∂J/∂e_i]; the ε term's own dependence on s is
+    // dropped (ε is a regularization that vanishes in the quality phase).
+    let sq = s.sqrt();
+    let gj = [e2.cross(e3), e3.cross(e1), e1.cross(e2)];
+    let ge = [e1, e2, e3];
+    let mut g = [DVec3::ZERO; 4];
+    for i in 0..3 {
+        g[i + 1] = c * (3.0 * sq * ge[i] / chi - s15 * dchi / (chi * chi) * gj[i]);
+    }
+    g[0] = -(g[1] + g[2] + g[3]);
+    let fp = f.powi(power);
+    let scale = power as f64 * f.powi(power - 1);
+    (fp, g.map(|x| x * scale))
+}
+
+/// Energy of vertex `v` at position `x` (its incident corners) and its gradient.
+fn vertex_energy(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    v: usize,
+    x: DVec3,
+    eps_rel: f64,
+    power: i32,
+) -> (f64, DVec3) {
+    let mut e = 0.0;
+    let mut g = DVec3::ZERO;
+    for &(h, k) in adj.of(v) {
+        let hex = &mesh.hexes[h as usize];
+        let pos = |i: usize| {
+            if i == k as usize {
+                x
+            } else {
+                mesh.positions[hex[i] as usize]
+            }
+        };
+        for t in &CORNERS {
+            let Some(slot) = t.iter().position(|&i| i == k as usize) else {
+                continue;
+            };
+            let (f, grad) = corner_energy(t.map(pos), eps_rel, power);
+            e += f;
+            g += grad[slot];
+        }
+    }
+    (e, g)
+}
+
+fn local_min_sj(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3) -> f64 {
+    adj.of(v)
+        .iter()
+        .map(|&(h, k)| {
+            let hex = &mesh.hexes[h as usize];
+            let p: [DVec3; 8] = std::array::from_fn(|i| {
+                if i == k as usize {
+                    x
+                } else {
+                    mesh.positions[hex[i] as usize]
+                }
+            });
+            scaled_jacobian(&p)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn mean_edge(mesh: &HexMesh, adj: &Adjacency, v: usize) -> f64 {
+    let x = mesh.positions[v];
+    let (mut sum, mut n) = (0.0, 0);
+    for &(h, k) in adj.of(v) {
+        let hex = &mesh.hexes[h as usize];
+        let k = k as usize;
+        // The three hex edges at node k: along the ring and to the opposite face.
+        let ring = if k < 4 {
+            [(k + 1) % 4, (k + 3) % 4, k + 4]
+        } else {
+            [4 + (k - 3) % 4, 4 + (k - 1) % 4, k - 4]
+        };
+        for i in ring {
+            sum += (mesh.positions[hex[i] as usize] - x).length();
+            n += 1;
+        }
+    }
+    if n == 0 { 0.0 } else { sum / n as f64 }
+}
+
+/// One trial move of vertex `v`; returns the accepted new position.
+#[allow(clippy::too_many_arguments)]
+fn try_move(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    v: usize,
+    freedom: Freedom,
+    target: Option<&dyn Target>,
+    eps_rel: f64,
+    untangling: bool,
+    keep: f64,
+) -> Option<DVec3> {
+    let x = mesh.positions[v];
+    let power = if untangling { 1 } else { 2 };
+    let (e0, g) = vertex_energy(mesh, adj, v, x, eps_rel, power);
+    let len = mean_edge(mesh, adj, v);
+    if !g.is_finite() || g.length_squared() == 0.0 || len == 0.0 {
+        return None;
+    }
+    let mut dir = -g;
+    let normal = if freedom == Freedom::Slide {
+        target.map(|t| t.normal(x))
+    } else {
+        None
+    };
+    if let Some(n) = normal {
+        dir -= n * n.dot(dir);
+    }
+    let dir = dir.normalize_or_zero();
+    if dir == DVec3::ZERO {
+        return None;
+    }
+    let old_min = if untangling {
+        f64::NEG_INFINITY
+    } else {
+        local_min_sj(mesh, adj, v, x)
+    };
+    let mut step = 0.25 * len;
+    for _ in 0..8 {
+        let mut y = x + dir * step;
+        if let (Some(t), Freedom::Slide) = (target, freedom) {
+            y = t.closest(y).0;
+        }
+        let (e1, _) = vertex_energy(mesh, adj, v, y, eps_rel, power);
+        if e1 < e0 && e1.is_finite() {
+            if untangling {
+                return Some(y);
+            }
+            if local_min_sj(mesh, adj, v, y) >= old_min.min(keep) {
+                return Some(y);
+            }
+        }
+        step *= 0.5;
+    }
+    None
+}
+
+fn freedoms(mesh: &HexMesh, target: Option<&dyn Target>, opts: &OptimizeOptions) -> Vec<Freedom> {
+    let mut freedom = vec![Freedom::Free; mesh.positions.len()];
+    for (q, tag) in mesh.boundary_quads.iter().zip(&mesh.boundary_tags) {
+        for &v in q {
+            let f = &mut freedom[v as usize];
+            *f = match (tag, *f) {
+                // Caps stay where they are (flat inlets and outlets), and so do their rims.
+                (BoundaryTag::Cap(_), _) | (_, Freedom::Fixed) => Freedom::Fixed,
+                (BoundaryTag::Wall, _) if target.is_some() && opts.slide_boundary => Freedom::Slide,
+                (BoundaryTag::Wall, _) => Freedom::Fixed,
+            };
+        }
+    }
+    freedom
+}
+
+/// Optimizes `mesh` in place (see the module documentation).
+pub fn optimize(
+    mesh: &mut HexMesh,
+    target: Option<&dyn Target>,
+    opts: &OptimizeOptions,
+) -> OptimizeStats {
+    let adj = Adjacency::new(mesh);
+    let freedom = freedoms(mesh, target, opts);
+    let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
+    let classes = colour(mesh, &adj, &movable);
+    let sj = |m: &HexMesh| -> Vec<f64> {
+        m.hexes
+            .par_iter()
+            .map(|h| scaled_jacobian(&h.map(|v| m.positions[v as usize])))
+            .collect()
+    };
+    let mut q = sj(mesh);
+    let mut stats = OptimizeStats {
+        min_before: q.iter().copied().fold(f64::INFINITY, f64::min),
+        colours: classes.len(),
+        ..OptimizeStats::default()
+    };
+    // Untangle: every vertex of a hex that is inverted (or nearly flat), ε shrinking.
+    let mut eps_rel = 0.1;
+    while stats.untangle_sweeps < opts.untangle_sweeps && q.iter().any(|&s| s <= 1e-3) {
+        let active = active_vertices(mesh, &q, 1e-3, 2);
+        sweep(
+            mesh,
+            &adj,
+            &classes,
+            &active,
+            &freedom,
+            target,
+            eps_rel,
+            true,
+            opts.keep_threshold,
+        );
+        eps_rel = (eps_rel * 0.7).max(1e-4);
+        q = sj(mesh);
+        stats.untangle_sweeps += 1;
+    }
+    stats.untangled = q.iter().all(|&s| s > 0.0);
+    // Quality: only from an untangled mesh, so that the acceptance test keeps it valid.
+    if stats.untangled {
+        let mut last = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
+        while stats.quality_sweeps < opts.quality_sweeps {
+            let active = active_vertices(mesh, &q, opts.active_below, 1);
+            let moved = sweep(
+                mesh,
+                &adj,
+                &classes,
+                &active,
+                &freedom,
+                target,
+                1e-9,
+                false,
+                opts.keep_threshold,
+            );
+            q = sj(mesh);
+            stats.quality_sweeps += 1;
+            let now = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
+            if moved == 0 || (now.0 - last.0 < 1e-4 && now.1 - last.1 < 1e-5) {
+                stats.converged = true;
+                break;
+            }
+            last = now;
+        }
+    }
+    stats.min_after = q.iter().copied().fold(f64::INFINITY, f64::min);
+    stats
+}
+
+fn mean(q: &[f64]) -> f64 {
+    if q.is_empty() {
+        0.0
+    } else {
+        q.iter().sum::<f64>() / q.len() as f64
+    }
+}
+
+/// Vertices of hexes whose scaled Jacobian is below `below`, grown by `rings` hex rings.
+fn active_vertices(mesh: &HexMesh, q: &[f64], below: f64, rings: usize) -> Vec<bool> {
+    let mut active = vec![false; mesh.positions.len()];
+    for (h, &s) in mesh.hexes.iter().zip(q) {
+        if s < below {
+            for &v in h {
+                active[v as usize] = true;
+            }
+        }
+    }
+    for _ in 1..rings {
+        let grown: Vec<bool> = active.clone();
+        for h in &mesh.hexes {
+            if h.iter().any(|&v| grown[v as usize]) {
+                for &v in h {
+                    active[v as usize] = true;
+                }
+            }
+        }
+    }
+    active
+}
+
+#[allow(clippy::too_many_arguments)]
+fn sweep(
+    mesh: &mut HexMesh,
+    adj: &Adjacency,
+    classes: &[Vec<u32>],
+    active: &[bool],
+    freedom: &[Freedom],
+    target: Option<&dyn Target>,
+    eps_rel: f64,
+    untangling: bool,
+    keep: f64,
+) -> usize {
+    let mut moved = 0;
+    for class in classes {
+        let updates: Vec<(u32, DVec3)> = class
+            .par_iter()
+            .filter(|&&v| active[v as usize])
+            .filter_map(|&v| {
+                try_move(
+                    mesh,
+                    adj,
+                    v as usize,
+                    freedom[v as usize],
+                    target,
+                    eps_rel,
+                    untangling,
+                    keep,
+                )
+                .map(|y| (v, y))
+            })
+            .collect();
+        moved += updates.len();
+        for (v, y) in updates {
+            mesh.positions[v as usize] = y;
+        }
+    }
+    moved
+}
+
+/// What [`fit_boundary`] did.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FitStats {
+    /// Wall vertices.
+    pub wall_vertices: usize,
+    /// Moved all the way onto the target.
+    pub projected: usize,
+    /// Moved part of the way (a full move would have lowered the quality too much).
+    pub partial: usize,
+    /// Largest distance from a wall vertex to the target afterwards.
+    pub max_distance: f64,
+}
+
+/// Moves wall vertices onto the target, each by the largest of 1, ½, ¼, … ¹⁄₁₆ of the way
+/// that keeps the hexes around it at a scaled Jacobian ≥ min(their old minimum, 0.2) — so
+/// the projection never inverts a hex (padding layers are thin; optimization.md pitfall 2).
+pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target) -> FitStats {
+    let adj = Adjacency::new(mesh);
+    let freedom = freedoms(mesh, Some(target), &OptimizeOptions::DEFAULT);
+    let movable: Vec<bool> = freedom.iter().map(|f| *f == Freedom::Slide).collect();
+    let classes = colour(mesh, &adj, &movable);
+    let mut stats = FitStats {
+        wall_vertices: movable.iter().filter(|m| **m).count(),
+        ..FitStats::default()
+    };
+    for class in &classes {
+        let updates: Vec<(u32, DVec3, bool)> = class
+            .par_iter()
+            .filter_map(|&v| {
+                let x = mesh.positions[v as usize];
+                let (q, _) = target.closest(x);
+                let old = local_min_sj(mesh, &adj, v as usize, x);
+                let mut t = 1.0;
+                while t >= 1.0 / 16.0 {
+                    let y = x + (q - x) * t;
+                    if local_min_sj(mesh, &adj, v as usize, y) >= old.min(0.2) {
+                        return Some((v, y, t == 1.0));
+                    }
+                    t *= 0.5;
+                }
+                None
+            })
+            .collect();
+        for (v, y, full) in updates {
+            mesh.positions[v as usize] = y;
+            if full {
+                stats.projected += 1;
+            } else {
+                stats.partial += 1;
+            }
+        }
+    }
+    stats.max_distance = (0..mesh.positions.len())
+        .filter(|&v| movable[v])
+        .map(|v| target.signed_distance(mesh.positions[v]).abs())
+        .fold(0.0, f64::max);
+    stats
+}
