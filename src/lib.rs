@@ -26,6 +26,7 @@ pub mod hexmesh;
 pub mod io;
 pub mod pipeline;
 pub mod quality;
+pub mod refine;
 pub mod skeleton;
 
 pub use hexmesh::HexMesh;

@@ -1,0 +1,513 @@
+//! Padding: one layer of hexes over the boundary, so that no hex keeps two faces on it.
+//!
+//! Input: a [`HexMesh`] and [`PadOptions`]. Output: the padded [`HexMesh`] and [`PadStats`].
+//!
+//! Every boundary quad of a padded tag (the wall; the caps too with
+//! [`PadOptions::pad_caps`]) becomes one new hex between the quad, moved inwards, and a new
+//! outer quad at the quad's original place. Each boundary vertex of a padded quad gets an outer
+//! copy at its original position — one per fan of padded quads around it, so that a vertex where
+//! two padded sheets only touch stays manifold — and the original vertex moves inwards by
+//! `thickness` × the mean length of its incident edges, along the area-weighted inward normal
+//! of its padded quads. A vertex that also lies on unpadded quads (the rim of an unpadded cap)
+//! moves within their plane, so an unpadded cap stays flat.
+//!
+//! Where a padded quad borders an unpadded one (the rim of an unpadded cap), the new hex's side
+//! face is boundary: it becomes a quad with the unpadded neighbour's tag, so the cap grows by
+//! one ring of thin quads and stays closed. The boundary keeps its components and genus.
+//!
+//! Moves never make a hex worse than allowed: every hex around a moved vertex must keep a scaled
+//! Jacobian ≥ min(its old value, 0.1), and every new hex a positive one. Where that fails, the
+//! moves of the hex's vertices are halved, again and again, down to [`MIN_FRACTION`]: the result
+//! is the largest fraction 2^-k that satisfies every affected hex. [`PadStats`] counts the
+//! vertices so limited, and the hexes that no fraction could satisfy.
+
+use super::numbering::EdgeIndex;
+use super::subdivide::{padded_positions, referenced_vertex_count};
+use crate::hexmesh::{BoundaryTag, HexMesh};
+use crate::quality::scaled_jacobian;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Options of [`pad`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PadOptions {
+    /// How far each boundary vertex moves inwards, relative to the mean length of its incident
+    /// edges. Non-finite or non-positive values fall back to the default. Default value: 0.25.
+    pub thickness: f64,
+    /// Pad the caps too. When false, caps stay flat (for inlet and outlet conditions) and grow
+    /// by the ring of the layer's side faces. Default value: false.
+    pub pad_caps: bool,
+}
+
+impl PadOptions {
+    /// The defaults.
+    pub const DEFAULT: PadOptions = PadOptions {
+        thickness: 0.25,
+        pad_caps: false,
+    };
+}
+
+impl Default for PadOptions {
+    fn default() -> Self {
+        PadOptions::DEFAULT
+    }
+}
+
+/// What [`pad`] did.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PadStats {
+    /// Boundary quads padded, which is also the number of new hexes.
+    pub padded_quads: usize,
+    /// New (outer) vertices.
+    pub new_vertices: usize,
+    /// New boundary quads from the layer's side faces along unpadded quads (cap rims).
+    pub side_quads: usize,
+    /// Vertices moved inwards.
+    pub moved_vertices: usize,
+    /// Moved vertices whose move was cut below the full thickness to keep hexes valid.
+    pub limited_vertices: usize,
+    /// Smallest fraction of the full move applied to a moved vertex (1 when none is limited).
+    pub min_fraction: f64,
+    /// Boundary vertices with no inward direction (zero normal): not moved, their new hexes
+    /// are flat. 0 on any sane mesh.
+    pub unmoved_vertices: usize,
+    /// Hexes still below their bound (min(old scaled Jacobian, 0.1); > 0 for new hexes) with
+    /// every vertex at [`MIN_FRACTION`]. 0 on any sane mesh.
+    pub unresolved_hexes: usize,
+}
+
+/// The smallest fraction of the full inward move that [`pad`] tries (2^-10).
+pub const MIN_FRACTION: f64 = 1.0 / 1024.0;
+
+/// Scaled-Jacobian floor for hexes around moved vertices (unless already below it).
+const SJ_FLOOR: f64 = 0.1;
+
+/// Adds one padding layer over the boundary quads of the padded tags (see the module docs).
+///
+/// The result has one new hex per padded quad, after the old ones (whose order is kept), and
+/// one outer vertex per padded boundary vertex (per fan), after the old ones. Boundary quads:
+/// the old list in order, padded quads replaced by their outer quads (same tag), then the side
+/// quads. Tolerates broken meshes (ids beyond `positions` get NaN positions; missing tags count
+/// as wall).
+pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
+    let thickness = if opts.thickness.is_finite() && opts.thickness > 0.0 {
+        opts.thickness
+    } else {
+        PadOptions::DEFAULT.thickness
+    };
+    let nv = referenced_vertex_count(mesh);
+    let orig = padded_positions(mesh, nv);
+    let quads = &mesh.boundary_quads;
+    let nq = quads.len();
+    let tag = |i: usize| {
+        mesh.boundary_tags
+            .get(i)
+            .copied()
+            .unwrap_or(BoundaryTag::Wall)
+    };
+    let padded: Vec<bool> = (0..nq)
+        .map(|i| match tag(i) {
+            BoundaryTag::Wall => true,
+            BoundaryTag::Cap(_) => opts.pad_caps,
+        })
+        .collect();
+
+    // Boundary edges, grouped: (smaller vertex, larger vertex, quad, side k = edge q[k] q[k+1]).
+    let mut edges: Vec<(u32, u32, u32, u8)> = Vec::with_capacity(4 * nq);
+    for (qi, q) in quads.iter().enumerate() {
+        for k in 0..4 {
+            let (a, b) = (q[k], q[(k + 1) % 4]);
+            edges.push((a.min(b), a.max(b), qi as u32, k as u8));
+        }
+    }
+    edges.par_sort_unstable();
+
+    // Corner slots 4 q + k of padded quads, joined across padded-padded edges: each class is
+    // one fan of padded quads around a vertex, and gets one outer vertex.
+    let mut uf = UnionFind::new(4 * nq);
+    let mut sides: Vec<(usize, usize, BoundaryTag)> = Vec::new();
+    for group in edges.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
+        let is_padded = |e: &(u32, u32, u32, u8)| padded[e.2 as usize];
+        if let [e1, e2] = group
+            && is_padded(e1)
+            && is_padded(e2)
+        {
+            let (q1, k1) = (e1.2 as usize, e1.3 as usize);
+            let (q2, k2) = (e2.2 as usize, e2.3 as usize);
+            for s1 in [k1, (k1 + 1) % 4] {
+                for s2 in [k2, (k2 + 1) % 4] {
+                    if quads[q1][s1] == quads[q2][s2] {
+                        uf.union(4 * q1 + s1, 4 * q2 + s2);
+                    }
+                }
+            }
+            continue;
+        }
+        // The layer's side face along this edge is boundary: tag it like the unpadded
+        // neighbour (an open or non-manifold input edge keeps the quad's own tag).
+        let other = group
+            .iter()
+            .find(|e| !is_padded(e))
+            .map(|e| tag(e.2 as usize));
+        for e in group.iter().filter(|e| is_padded(e)) {
+            let (q, k) = (e.2 as usize, e.3 as usize);
+            sides.push((q, k, other.unwrap_or(tag(q))));
+        }
+    }
+    sides.sort_unstable_by_key(|s| (s.0, s.1));
+
+    // Outer vertices, numbered by first appearance (quad order, then corner order).
+    let mut class_of_root = vec![u32::MAX; 4 * nq];
+    let mut outer = vec![u32::MAX; 4 * nq];
+    let mut origin: Vec<u32> = Vec::new();
+    for qi in (0..nq).filter(|&q| padded[q]) {
+        for k in 0..4 {
+            let r = uf.find(4 * qi + k);
+            if class_of_root[r] == u32::MAX {
+                class_of_root[r] = (nv + origin.len()) as u32;
+                origin.push(quads[qi][k]);
+            }
+            outer[4 * qi + k] = class_of_root[r];
+        }
+    }
+    let mut moved = vec![false; nv];
+    for &v in &origin {
+        moved[v as usize] = true;
+    }
+
+    // Inward directions: area-weighted inward normal of the padded quads, projected onto the
+    // plane of the unpadded quads at the vertex if any.
+    let mut n_padded = vec![DVec3::ZERO; nv];
+    let mut n_other = vec![DVec3::ZERO; nv];
+    for (qi, q) in quads.iter().enumerate() {
+        let p = q.map(|v| orig[v as usize]);
+        let area = 0.5 * (p[2] - p[0]).cross(p[3] - p[1]);
+        if !area.is_finite() {
+            continue;
+        }
+        let acc = if padded[qi] {
+            &mut n_padded
+        } else {
+            &mut n_other
+        };
+        for &v in q {
+            if moved[v as usize] {
+                acc[v as usize] += area;
+            }
+        }
+    }
+    let adjacency = VertexHexes::new(&mesh.hexes, nv);
+    let mean_edge = mean_incident_edge_length(&mesh.hexes, &orig, &moved);
+    let project = |d: DVec3, v: usize| {
+        let u = n_other[v].normalize_or_zero();
+        d - d.dot(u) * u
+    };
+    let mut delta = vec![DVec3::ZERO; nv];
+    let mut unmoved = 0;
+    for &v in &origin {
+        let v = v as usize;
+        if delta[v] != DVec3::ZERO {
+            continue; // several fans: one move
+        }
+        let scale = n_padded[v].length();
+        let mut d = project(-n_padded[v], v);
+        let usable = d.length() > 1e-6 * scale;
+        if !usable {
+            // No usable normal: towards the centres of the incident hexes.
+            let hexes = adjacency.of(v);
+            let c = hexes
+                .iter()
+                .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
+                .sum::<DVec3>()
+                / hexes.len().max(1) as f64;
+            d = project(c - orig[v], v);
+        }
+        let d = d.normalize_or_zero();
+        if d == DVec3::ZERO || !mean_edge[v].is_finite() {
+            unmoved += 1;
+        } else {
+            delta[v] = thickness * mean_edge[v] * d;
+        }
+    }
+
+    // The new hexes: moved quad below, outer quad on top, so the outer face is the quad's
+    // orientation, outwards.
+    let nh = mesh.hexes.len();
+    let pad_hexes: Vec<[u32; 8]> = (0..nq)
+        .filter(|&q| padded[q])
+        .map(|qi| {
+            let q = quads[qi];
+            let o = [0, 1, 2, 3].map(|k| outer[4 * qi + k]);
+            [q[0], q[1], q[2], q[3], o[0], o[1], o[2], o[3]]
+        })
+        .collect();
+    let all_hex = |h: usize| -> &[u32; 8] {
+        if h < nh {
+            &mesh.hexes[h]
+        } else {
+            &pad_hexes[h - nh]
+        }
+    };
+    // Hexes around moved vertices: old and new ones, by vertex.
+    let mut pad_adjacency = VertexHexes::new(&pad_hexes, nv + origin.len());
+    pad_adjacency.offset_ids(nh as u32);
+
+    let mut work = orig.clone();
+    work.extend(origin.iter().map(|&v| orig[v as usize]));
+    let mut fraction = vec![0.0f64; nv];
+    let mut affected: Vec<u32> = Vec::new();
+    let mut stamp = vec![u32::MAX; nh + pad_hexes.len()];
+    for &v in &origin {
+        let v = v as usize;
+        if delta[v] == DVec3::ZERO || fraction[v] != 0.0 {
+            continue;
+        }
+        fraction[v] = 1.0;
+        work[v] = orig[v] + delta[v];
+        for &h in adjacency.of(v).iter().chain(pad_adjacency.of(v)) {
+            if stamp[h as usize] != 0 {
+                stamp[h as usize] = 0;
+                affected.push(h);
+            }
+        }
+    }
+    // Every new hex is checked (also those of unmoved vertices).
+    for h in nh..nh + pad_hexes.len() {
+        if stamp[h] != 0 {
+            stamp[h] = 0;
+            affected.push(h as u32);
+        }
+    }
+    let old_sj: Vec<f64> = {
+        let mut old = vec![f64::NAN; nh];
+        let values: Vec<(u32, f64)> = affected
+            .par_iter()
+            .filter(|&&h| (h as usize) < nh)
+            .map(|&h| {
+                let p = mesh.hexes[h as usize].map(|v| orig[v as usize]);
+                (h, scaled_jacobian(&p))
+            })
+            .collect();
+        for (h, s) in values {
+            old[h as usize] = s;
+        }
+        old
+    };
+    let acceptable = |work: &[DVec3], h: usize| {
+        let s = scaled_jacobian(&all_hex(h).map(|v| work[v as usize]));
+        if h < nh {
+            s >= old_sj[h].min(SJ_FLOOR)
+        } else {
+            s > 0.0
+        }
+    };
+
+    // Halve the moves of the vertices of failing hexes until every hex passes or is stuck.
+    let mut check = affected;
+    let mut unresolved = 0;
+    let mut round = 1u32;
+    let mut halved_in = vec![0u32; nv];
+    while !check.is_empty() {
+        let bad: Vec<u32> = check
+            .par_iter()
+            .copied()
+            .filter(|&h| !acceptable(&work, h as usize))
+            .collect();
+        round += 1;
+        let mut halved: Vec<usize> = Vec::new();
+        for &h in &bad {
+            let mut any = false;
+            for &v in all_hex(h as usize) {
+                let v = v as usize;
+                if v >= nv || fraction[v] == 0.0 {
+                    continue;
+                }
+                if halved_in[v] == round {
+                    any = true;
+                } else if fraction[v] > MIN_FRACTION {
+                    any = true;
+                    halved_in[v] = round;
+                    fraction[v] *= 0.5;
+                    work[v] = orig[v] + fraction[v] * delta[v];
+                    halved.push(v);
+                }
+            }
+            if !any {
+                unresolved += 1;
+            }
+        }
+        check = Vec::new();
+        for v in halved {
+            for &h in adjacency.of(v).iter().chain(pad_adjacency.of(v)) {
+                if stamp[h as usize] != round {
+                    stamp[h as usize] = round;
+                    check.push(h);
+                }
+            }
+        }
+    }
+
+    let moved_vertices = origin
+        .iter()
+        .filter(|&&v| fraction[v as usize] > 0.0)
+        .map(|&v| v as usize)
+        .collect::<std::collections::BTreeSet<_>>();
+    let limited = moved_vertices
+        .iter()
+        .filter(|&&v| fraction[v] < 1.0)
+        .count();
+    let min_fraction = moved_vertices
+        .iter()
+        .map(|&v| fraction[v])
+        .fold(1.0, f64::min);
+
+    // Assemble.
+    let mut hexes = Vec::with_capacity(nh + pad_hexes.len());
+    hexes.extend_from_slice(&mesh.hexes);
+    hexes.extend_from_slice(&pad_hexes);
+    let mut boundary_quads = Vec::with_capacity(nq + sides.len());
+    let mut boundary_tags = Vec::with_capacity(nq + sides.len());
+    for (qi, q) in quads.iter().enumerate() {
+        boundary_quads.push(if padded[qi] {
+            [0, 1, 2, 3].map(|k| outer[4 * qi + k])
+        } else {
+            *q
+        });
+        boundary_tags.push(tag(qi));
+    }
+    for &(qi, k, t) in &sides {
+        let q = quads[qi];
+        let k1 = (k + 1) % 4;
+        boundary_quads.push([q[k], q[k1], outer[4 * qi + k1], outer[4 * qi + k]]);
+        boundary_tags.push(t);
+    }
+    let stats = PadStats {
+        padded_quads: pad_hexes.len(),
+        new_vertices: origin.len(),
+        side_quads: sides.len(),
+        moved_vertices: moved_vertices.len(),
+        limited_vertices: limited,
+        min_fraction,
+        unmoved_vertices: unmoved,
+        unresolved_hexes: unresolved,
+    };
+    let out = HexMesh {
+        positions: work,
+        hexes,
+        boundary_quads,
+        boundary_tags,
+        caps: mesh.caps.clone(),
+    };
+    (out, stats)
+}
+
+fn hex_centre(p: &[DVec3], h: &[u32; 8]) -> DVec3 {
+    h.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.125
+}
+
+/// Mean length of the distinct edges at each vertex flagged in `want` (NaN elsewhere).
+fn mean_incident_edge_length(hexes: &[[u32; 8]], p: &[DVec3], want: &[bool]) -> Vec<f64> {
+    let edges = EdgeIndex::new(hexes, p.len());
+    let lengths = edges.map(|a, b| {
+        if want[a as usize] || want[b as usize] {
+            (a, b, (p[a as usize] - p[b as usize]).length())
+        } else {
+            (a, b, f64::NAN)
+        }
+    });
+    let mut sum = vec![0.0; p.len()];
+    let mut count = vec![0u32; p.len()];
+    for (a, b, l) in lengths {
+        for v in [a, b] {
+            if want[v as usize] {
+                sum[v as usize] += l;
+                count[v as usize] += 1;
+            }
+        }
+    }
+    sum.iter()
+        .zip(&count)
+        .map(|(s, &c)| if c > 0 { s / c as f64 } else { f64::NAN })
+        .collect()
+}
+
+/// The hexes at each vertex (compressed rows).
+struct VertexHexes {
+    start: Vec<usize>,
+    hexes: Vec<u32>,
+}
+
+impl VertexHexes {
+    fn new(hexes: &[[u32; 8]], vertex_count: usize) -> Self {
+        let mut start = vec![0usize; vertex_count + 1];
+        for h in hexes {
+            for &v in h {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for v in 0..vertex_count {
+            start[v + 1] += start[v];
+        }
+        let mut cursor = start.clone();
+        let mut list = vec![0u32; start[vertex_count]];
+        for (hi, h) in hexes.iter().enumerate() {
+            for &v in h {
+                let c = &mut cursor[v as usize];
+                list[*c] = hi as u32;
+                *c += 1;
+            }
+        }
+        // A hex with a repeated vertex is listed once.
+        let mut out = Vec::with_capacity(list.len());
+        let mut new_start = vec![0usize; vertex_count + 1];
+        for v in 0..vertex_count {
+            let row = &list[start[v]..start[v + 1]];
+            for (i, &h) in row.iter().enumerate() {
+                if i == 0 || row[i - 1] != h {
+                    out.push(h);
+                }
+            }
+            new_start[v + 1] = out.len();
+        }
+        VertexHexes {
+            start: new_start,
+            hexes: out,
+        }
+    }
+
+    fn offset_ids(&mut self, by: u32) {
+        for h in &mut self.hexes {
+            *h += by;
+        }
+    }
+
+    fn of(&self, v: usize) -> &[u32] {
+        match (self.start.get(v), self.start.get(v + 1)) {
+            (Some(&a), Some(&b)) => &self.hexes[a..b],
+            _ => &[],
+        }
+    }
+}
+
+/// Union-find with path halving and union by index (deterministic).
+struct UnionFind(Vec<usize>);
+
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        UnionFind((0..n).collect())
+    }
+    fn find(&mut self, mut x: usize) -> usize {
+        while self.0[x] != x {
+            self.0[x] = self.0[self.0[x]];
+            x = self.0[x];
+        }
+        x
+    }
+    fn union(&mut self, a: usize, b: usize) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            self.0[ra.max(rb)] = ra.min(rb);
+        }
+    }
+}
