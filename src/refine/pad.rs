@@ -205,9 +205,10 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
     };
     let mut delta = vec![DVec3::ZERO; nv];
     let mut unmoved = 0;
+    let mut seen = vec![false; nv];
     for &v in &origin {
         let v = v as usize;
-        if delta[v] != DVec3::ZERO {
+        if std::mem::replace(&mut seen[v], true) {
             continue; // several fans: one move
         }
         let scale = n_padded[v].length();
@@ -509,5 +510,171 @@ impl UnionFind {
         if ra != rb {
             self.0[ra.max(rb)] = ra.min(rb);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hexmesh::check_topology;
+    use crate::quality::scaled_jacobians;
+    use crate::refine::testing::{block, enclosed_volume, faces_on, hex_volume};
+
+    fn is_wall(t: BoundaryTag) -> bool {
+        t == BoundaryTag::Wall
+    }
+
+    #[test]
+    fn cube_block_gets_one_wall_layer_and_flat_caps() {
+        let m = block(2, 0.0);
+        assert_eq!(faces_on(&m, is_wall).iter().filter(|&&n| n >= 2).count(), 8);
+        let (p, stats) = pad(&m, &PadOptions::DEFAULT);
+        // 16 wall quads → 16 hexes; 24 wall vertices; 2 rims of 8 edges → 16 side quads.
+        assert_eq!(p.hexes.len(), 8 + 16);
+        assert_eq!(stats.padded_quads, 16);
+        assert_eq!(stats.new_vertices, 24);
+        assert_eq!(p.positions.len(), 27 + 24);
+        assert_eq!(stats.side_quads, 16);
+        assert_eq!(p.boundary_quads.len(), 16 + 8 + 16);
+        assert_eq!((stats.limited_vertices, stats.unresolved_hexes), (0, 0));
+        assert_eq!(stats.unmoved_vertices, 0);
+        let t = check_topology(&p);
+        assert!(t.is_valid(), "{t:?}");
+        assert_eq!((t.boundary_components, t.boundary_genus), (1, 0));
+        assert!(faces_on(&p, is_wall).iter().all(|&n| n <= 1));
+        // Each cap: its 4 quads and 8 side quads, flat, a disk (χ = 1).
+        for (cap, x) in [(0, 0.0), (1, 1.0)] {
+            let quads: Vec<[u32; 4]> = p
+                .boundary_quads
+                .iter()
+                .zip(&p.boundary_tags)
+                .filter(|(_, t)| **t == BoundaryTag::Cap(cap))
+                .map(|(q, _)| *q)
+                .collect();
+            assert_eq!(quads.len(), 12);
+            let mut verts: Vec<u32> = quads.iter().flatten().copied().collect();
+            verts.sort_unstable();
+            verts.dedup();
+            assert!(
+                verts
+                    .iter()
+                    .all(|&v| (p.positions[v as usize].x - x).abs() < 1e-12)
+            );
+            let mut edges: Vec<(u32, u32)> = quads
+                .iter()
+                .flat_map(|q| {
+                    (0..4).map(move |k| (q[k].min(q[(k + 1) % 4]), q[k].max(q[(k + 1) % 4])))
+                })
+                .collect();
+            edges.sort_unstable();
+            edges.dedup();
+            let chi = verts.len() as i64 - edges.len() as i64 + quads.len() as i64;
+            assert_eq!(chi, 1, "cap {cap}");
+        }
+        // The outer surface is where it was: same enclosed volume, every hex positive.
+        assert!((enclosed_volume(&p) - 1.0).abs() < 1e-12);
+        let sum: f64 = (0..p.hexes.len()).map(|h| hex_volume(&p, h)).sum();
+        assert!((sum - 1.0).abs() < 1e-12);
+        assert!((0..p.hexes.len()).all(|h| hex_volume(&p, h) > 0.0));
+        assert!(scaled_jacobians(&p).iter().all(|&s| s > 0.0));
+        // A corner vertex moved diagonally by 0.25 × its mean edge (0.5): inside by 0.125/√2
+        // in y and z, still on its cap.
+        let corner = p.positions[0];
+        let d = 0.125 / 2f64.sqrt();
+        assert!(
+            (corner - DVec3::new(0.0, d, d)).length() < 1e-12,
+            "{corner}"
+        );
+    }
+
+    #[test]
+    fn padded_caps_give_a_closed_layer() {
+        let m = block(2, 0.3);
+        let opts = PadOptions {
+            pad_caps: true,
+            ..PadOptions::DEFAULT
+        };
+        let (p, stats) = pad(&m, &opts);
+        assert_eq!(p.hexes.len(), 8 + 24);
+        assert_eq!(stats.new_vertices, 26);
+        assert_eq!(stats.side_quads, 0);
+        let t = check_topology(&p);
+        assert!(t.is_valid(), "{t:?}");
+        assert_eq!((t.boundary_components, t.boundary_genus), (1, 0));
+        // No hex with two boundary faces at all, and caps are still tagged (4 quads each).
+        assert!(faces_on(&p, |_| true).iter().all(|&n| n <= 1));
+        for cap in 0..2 {
+            let n = p
+                .boundary_tags
+                .iter()
+                .filter(|t| **t == BoundaryTag::Cap(cap))
+                .count();
+            assert_eq!(n, 4);
+        }
+        assert!(scaled_jacobians(&p).iter().all(|&s| s > 0.0));
+    }
+
+    #[test]
+    fn too_thick_layers_are_limited_not_inverted() {
+        let m = block(1, 0.0);
+        let opts = PadOptions {
+            thickness: 3.0,
+            pad_caps: true,
+        };
+        let (p, stats) = pad(&m, &opts);
+        assert!(stats.limited_vertices > 0, "{stats:?}");
+        assert!(stats.min_fraction < 1.0);
+        assert_eq!(stats.unresolved_hexes, 0);
+        let sj = scaled_jacobians(&p);
+        assert!(sj[0] >= 0.1, "{sj:?}");
+        assert!(sj.iter().all(|&s| s > 0.0), "{sj:?}");
+        assert!(check_topology(&p).is_valid());
+    }
+
+    #[test]
+    fn bad_thickness_falls_back_and_empty_mesh_is_empty() {
+        let m = block(2, 0.0);
+        let (a, _) = pad(&m, &PadOptions::DEFAULT);
+        for thickness in [f64::NAN, -1.0, 0.0, f64::INFINITY] {
+            let (b, _) = pad(
+                &m,
+                &PadOptions {
+                    thickness,
+                    pad_caps: false,
+                },
+            );
+            assert_eq!(a, b);
+        }
+        let (e, s) = pad(&HexMesh::default(), &PadOptions::DEFAULT);
+        assert_eq!(e, HexMesh::default());
+        assert_eq!((s.padded_quads, s.min_fraction), (0, 1.0));
+    }
+
+    #[test]
+    fn a_pinched_vertex_gets_one_outer_copy_per_fan() {
+        // Two unit cubes touching at one vertex (id 7 of the first = id 0 of the second).
+        let mut m = block(1, 0.0);
+        let second = block(1, 0.0);
+        let shift = DVec3::ONE;
+        let remap = |v: u32| if v == 0 { 7 } else { v + 7 };
+        m.positions
+            .extend(second.positions[1..].iter().map(|p| *p + shift));
+        m.hexes.push(second.hexes[0].map(remap));
+        m.boundary_quads
+            .extend(second.boundary_quads.iter().map(|q| q.map(remap)));
+        m.boundary_tags
+            .extend(std::iter::repeat_n(BoundaryTag::Wall, 6));
+        let opts = PadOptions {
+            pad_caps: true,
+            ..PadOptions::DEFAULT
+        };
+        let (p, stats) = pad(&m, &opts);
+        assert_eq!(stats.new_vertices, 16);
+        // The two normals cancel at the pinch: it cannot move, and says so.
+        assert_eq!(stats.unmoved_vertices, 1);
+        assert!(stats.unresolved_hexes > 0);
+        let t = check_topology(&p);
+        assert!(t.is_valid(), "{t:?}");
+        assert_eq!(t.boundary_components, 2);
     }
 }

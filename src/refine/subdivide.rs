@@ -360,6 +360,32 @@ mod tests {
     }
 
     #[test]
+    fn blocks_keep_volume_topology_and_orientation() {
+        use crate::quality::scaled_jacobians;
+        use crate::refine::testing::{block, enclosed_volume, hex_volume};
+        let cube = block(2, 0.0);
+        for levels in 1..=2 {
+            let m = subdivide(&cube, levels);
+            assert!((enclosed_volume(&m) - 1.0).abs() < 1e-12);
+            let sum: f64 = (0..m.hexes.len()).map(|h| hex_volume(&m, h)).sum();
+            assert!((sum - 1.0).abs() < 1e-12);
+            assert!(
+                scaled_jacobians(&m)
+                    .iter()
+                    .all(|&s| (s - 1.0).abs() < 1e-12)
+            );
+        }
+        // A twisted block: children stay positive, topology valid.
+        let twisted = block(2, 1.0);
+        assert!(scaled_jacobians(&twisted).iter().all(|&s| s > 0.0));
+        let m = subdivide(&twisted, 2);
+        assert_eq!(m.hexes.len(), 8 * 64);
+        assert!(check_topology(&m).is_valid());
+        assert!(scaled_jacobians(&m).iter().all(|&s| s > 0.0));
+        assert!((0..m.hexes.len()).all(|h| hex_volume(&m, h) > 0.0));
+    }
+
+    #[test]
     fn broken_meshes_do_not_panic() {
         // A hex referring past the positions, and a boundary quad that is no hex face.
         let mut m = unit_cube();
