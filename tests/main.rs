@@ -10,3 +10,6 @@ mod formats;
 
 /// Skeleton readers and validation: shared data, self-made data, bad inputs, fuzzing.
 mod readers;
+
+/// Refinement: subdivision and padding on hand-made blocks and coarse pipeline meshes.
+mod refine;

@@ -16,10 +16,20 @@
 //! one ring of thin quads and stays closed. The boundary keeps its components and genus.
 //!
 //! Moves never make a hex worse than allowed: every hex around a moved vertex must keep a scaled
-//! Jacobian ≥ min(its old value, 0.1), and every new hex a positive one. Where that fails, the
-//! moves of the hex's vertices are halved, again and again, down to [`MIN_FRACTION`]: the result
-//! is the largest fraction 2^-k that satisfies every affected hex. [`PadStats`] counts the
-//! vertices so limited, and the hexes that no fraction could satisfy.
+//! Jacobian ≥ 0.1; one already below 0.1 at least half its old value (any move lowers such a
+//! hex a little, so "≥ its old value" would stop the layer exactly where it is needed most); one
+//! already inverted may lose at most 0.1 (the untangler repairs it). Every new hex must be
+//! positive, except those on quads of hexes inverted before padding and those at vertices where
+//! the boundary folds: no move can make them valid, so they do not limit the moves. Where a hex
+//! fails, the moves of its vertices are halved, again and again, down to [`MIN_FRACTION`] (times
+//! shortest / mean incident edge length, so that near-collapsed edges are respected too): each
+//! vertex gets the largest fraction 2^-k that satisfies every affected hex. [`PadStats`] counts
+//! the vertices so limited, and the hexes that no fraction could satisfy.
+//!
+//! The direction of a move is the area-weighted inward normal, unless it makes more than about
+//! 73° with the normal of one of the vertex's padded quad corners (a saddle or a crease at a
+//! branching point): then no thin layer on that corner could be positive, and the direction that
+//! maximizes the smallest angle cosine with those corner normals is used instead.
 
 use super::numbering::EdgeIndex;
 use super::subdivide::{padded_positions, referenced_vertex_count};
@@ -65,6 +75,9 @@ pub struct PadStats {
     pub side_quads: usize,
     /// Vertices moved inwards.
     pub moved_vertices: usize,
+    /// Vertices moved along the max-min direction of their padded quad corners instead of the
+    /// area-weighted normal, which made more than 73° with one of the corners.
+    pub redirected_vertices: usize,
     /// Moved vertices whose move was cut below the full thickness to keep hexes valid.
     pub limited_vertices: usize,
     /// Smallest fraction of the full move applied to a moved vertex (1 when none is limited).
@@ -72,16 +85,52 @@ pub struct PadStats {
     /// Boundary vertices with no inward direction (zero normal): not moved, their new hexes
     /// are flat. 0 on any sane mesh.
     pub unmoved_vertices: usize,
-    /// Hexes still below their bound (min(old scaled Jacobian, 0.1); > 0 for new hexes) with
-    /// every vertex at [`MIN_FRACTION`]. 0 on any sane mesh.
+    /// Hexes still below their bound (see the module docs) with every vertex at its smallest
+    /// fraction. 0 on any sane mesh.
     pub unresolved_hexes: usize,
+    /// Hexes around moved vertices that were inverted (scaled Jacobian ≤ 0) before padding: they
+    /// may lose up to 0.1 of scaled Jacobian, and are left to the untangler.
+    pub inverted_before: usize,
+    /// Boundary vertices where the padded boundary folds: no direction makes a positive angle
+    /// cosine with all their padded quad corners, so no thin layer there can be positive. Found
+    /// next to inverted hexes; 0 on meshes without inverted hexes.
+    pub folded_vertices: usize,
+    /// New hexes that may be inverted whatever the moves, so they do not limit them: those on
+    /// quads of hexes inverted before padding (a flat or folded quad gives a flat new hex) and
+    /// those at folded vertices. 0 on meshes without inverted hexes.
+    pub exempt_new_hexes: usize,
 }
 
-/// The smallest fraction of the full inward move that [`pad`] tries (2^-10).
+/// The smallest fraction of the full inward move that [`pad`] tries (2^-10), for a vertex
+/// whose incident edges have about the same length; scaled by shortest / mean edge length.
 pub const MIN_FRACTION: f64 = 1.0 / 1024.0;
 
 /// Scaled-Jacobian floor for hexes around moved vertices (unless already below it).
 const SJ_FLOOR: f64 = 0.1;
+
+/// Share of its old scaled Jacobian a hex already below [`SJ_FLOOR`] keeps at least.
+const KEEP: f64 = 0.5;
+
+/// How much worse a hex inverted before padding may get.
+const INVERTED_SLACK: f64 = 0.1;
+
+/// The least scaled Jacobian a hex of old value `old` may have after the moves: the floor; for a
+/// hex already below it, half its value (every move lowers such a hex a little, so
+/// min(old, floor) would stop the layer exactly where it is most needed); for an inverted hex,
+/// its value minus [`INVERTED_SLACK`]. Every bound is reached by small enough moves.
+fn bound(old: f64) -> f64 {
+    if old >= SJ_FLOOR {
+        SJ_FLOOR
+    } else if old > 0.0 {
+        KEEP * old
+    } else {
+        old - INVERTED_SLACK
+    }
+}
+
+/// The area-weighted normal is kept when it makes at most acos(0.3) ≈ 73° with the normal of
+/// every padded quad corner at the vertex; otherwise the max-min direction replaces it.
+const GOOD_CORNER_COSINE: f64 = 0.3;
 
 /// Adds one padding layer over the boundary quads of the padded tags (see the module docs).
 ///
@@ -197,38 +246,79 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
             }
         }
     }
-    let adjacency = VertexHexes::new(&mesh.hexes, nv);
-    let mean_edge = mean_incident_edge_length(&mesh.hexes, &orig, &moved);
+    let adjacency = VertexCells::new(&mesh.hexes, nv);
+    let quad_adjacency = VertexCells::new(quads, nv);
+    let edge_lengths = incident_edge_lengths(&mesh.hexes, &orig, &moved);
     let project = |d: DVec3, v: usize| {
         let u = n_other[v].normalize_or_zero();
         d - d.dot(u) * u
     };
     let mut delta = vec![DVec3::ZERO; nv];
+    let mut floor = vec![MIN_FRACTION; nv];
     let mut unmoved = 0;
+    let mut redirected = 0;
+    let mut folded = vec![false; nv];
     let mut seen = vec![false; nv];
     for &v in &origin {
         let v = v as usize;
         if std::mem::replace(&mut seen[v], true) {
             continue; // several fans: one move
         }
-        let scale = n_padded[v].length();
-        let mut d = project(-n_padded[v], v);
-        let usable = d.length() > 1e-6 * scale;
-        if !usable {
-            // No usable normal: towards the centres of the incident hexes.
-            let hexes = adjacency.of(v);
-            let c = hexes
-                .iter()
-                .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
-                .sum::<DVec3>()
-                / hexes.len().max(1) as f64;
-            d = project(c - orig[v], v);
+        // Outward unit normals of the padded quads' corners at v, in the allowed plane.
+        let mut corners: Vec<DVec3> = Vec::new();
+        for &qi in quad_adjacency.of(v) {
+            let q = quads[qi as usize];
+            if !padded[qi as usize] {
+                continue;
+            }
+            for k in (0..4).filter(|&k| q[k] as usize == v) {
+                let o = orig[v];
+                let (next, prev) = (orig[q[(k + 1) % 4] as usize], orig[q[(k + 3) % 4] as usize]);
+                let c = project((next - o).cross(prev - o), v).normalize_or_zero();
+                if c != DVec3::ZERO && c.is_finite() {
+                    corners.push(c);
+                }
+            }
         }
-        let d = d.normalize_or_zero();
-        if d == DVec3::ZERO || !mean_edge[v].is_finite() {
+        let score = |d: DVec3| {
+            corners
+                .iter()
+                .map(|c| c.dot(d))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let best = max_min_direction(&corners);
+        folded[v] = !corners.is_empty() && best.is_none();
+        let scale = n_padded[v].length();
+        let mut out = project(n_padded[v], v);
+        if out.length() > 1e-6 * scale {
+            out = out.normalize();
+            if score(out) < GOOD_CORNER_COSINE
+                && let Some(m) = best
+                && score(m) > score(out)
+            {
+                out = m;
+                redirected += 1;
+            }
+        } else {
+            // No usable normal: the direction that best sees every corner, else away from the
+            // centres of the incident hexes.
+            out = best.unwrap_or_else(|| {
+                let hexes = adjacency.of(v);
+                let c = hexes
+                    .iter()
+                    .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
+                    .sum::<DVec3>()
+                    / hexes.len().max(1) as f64;
+                project(orig[v] - c, v).normalize_or_zero()
+            });
+        }
+        let (mean_edge, shortest_edge) = edge_lengths[v];
+        if out == DVec3::ZERO || !out.is_finite() || !mean_edge.is_finite() {
             unmoved += 1;
         } else {
-            delta[v] = thickness * mean_edge[v] * d;
+            delta[v] = -thickness * mean_edge * out;
+            // Halving stops once the move is below 2^-10 × thickness of the shortest edge.
+            floor[v] = MIN_FRACTION * (shortest_edge / mean_edge).clamp(0.0, 1.0);
         }
     }
 
@@ -251,7 +341,7 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         }
     };
     // Hexes around moved vertices: old and new ones, by vertex.
-    let mut pad_adjacency = VertexHexes::new(&pad_hexes, nv + origin.len());
+    let mut pad_adjacency = VertexCells::new(&pad_hexes, nv + origin.len());
     pad_adjacency.offset_ids(nh as u32);
 
     let mut work = orig.clone();
@@ -295,12 +385,24 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         }
         old
     };
+    // New hexes on quads of already inverted hexes, or at folded vertices, may be inverted
+    // whatever the moves.
+    let exempt: Vec<bool> = (0..nq)
+        .filter(|&q| padded[q])
+        .map(|qi| {
+            let q = quads[qi];
+            q.iter().any(|&v| folded[v as usize])
+                || adjacency.of(q[0] as usize).iter().any(|&h| {
+                    let hex = &mesh.hexes[h as usize];
+                    q.iter().all(|v| hex.contains(v)) && old_sj[h as usize] <= 0.0
+                })
+        })
+        .collect();
     let acceptable = |work: &[DVec3], h: usize| {
-        let s = scaled_jacobian(&all_hex(h).map(|v| work[v as usize]));
         if h < nh {
-            s >= old_sj[h].min(SJ_FLOOR)
+            scaled_jacobian(&all_hex(h).map(|v| work[v as usize])) >= bound(old_sj[h])
         } else {
-            s > 0.0
+            exempt[h - nh] || scaled_jacobian(&all_hex(h).map(|v| work[v as usize])) > 0.0
         }
     };
 
@@ -326,7 +428,7 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
                 }
                 if halved_in[v] == round {
                     any = true;
-                } else if fraction[v] > MIN_FRACTION {
+                } else if fraction[v] > floor[v] {
                     any = true;
                     halved_in[v] = round;
                     fraction[v] *= 0.5;
@@ -391,7 +493,11 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         limited_vertices: limited,
         min_fraction,
         unmoved_vertices: unmoved,
+        redirected_vertices: redirected,
         unresolved_hexes: unresolved,
+        inverted_before: old_sj.iter().filter(|&&s| s <= 0.0).count(),
+        exempt_new_hexes: exempt.iter().filter(|&&f| f).count(),
+        folded_vertices: folded.iter().filter(|&&f| f).count(),
     };
     let out = HexMesh {
         positions: work,
@@ -403,12 +509,36 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
     (out, stats)
 }
 
+/// The unit direction d maximizing min_k c_k · d over unit vectors `c`: the direction of the
+/// point of their convex hull nearest the origin (Gilbert's algorithm). None if no direction
+/// found has a positive dot with every vector (the hull holds the origin), or `c` is empty.
+fn max_min_direction(c: &[DVec3]) -> Option<DVec3> {
+    let mut x = *c.first()?;
+    for _ in 0..500 {
+        let (k, m) = c
+            .iter()
+            .enumerate()
+            .map(|(k, ck)| (k, ck.dot(x)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        let gap = x.length_squared() - m;
+        if gap <= 1e-12 {
+            break;
+        }
+        let d = c[k] - x;
+        x += (gap / d.length_squared()).clamp(0.0, 1.0) * d;
+    }
+    let d = x.normalize_or_zero();
+    let worst = c.iter().map(|ck| ck.dot(d)).fold(f64::INFINITY, f64::min);
+    (worst > 0.0).then_some(d)
+}
+
 fn hex_centre(p: &[DVec3], h: &[u32; 8]) -> DVec3 {
     h.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.125
 }
 
-/// Mean length of the distinct edges at each vertex flagged in `want` (NaN elsewhere).
-fn mean_incident_edge_length(hexes: &[[u32; 8]], p: &[DVec3], want: &[bool]) -> Vec<f64> {
+/// Mean and shortest length of the distinct edges at each vertex flagged in `want` (NaN
+/// elsewhere).
+fn incident_edge_lengths(hexes: &[[u32; 8]], p: &[DVec3], want: &[bool]) -> Vec<(f64, f64)> {
     let edges = EdgeIndex::new(hexes, p.len());
     let lengths = edges.map(|a, b| {
         if want[a as usize] || want[b as usize] {
@@ -418,29 +548,36 @@ fn mean_incident_edge_length(hexes: &[[u32; 8]], p: &[DVec3], want: &[bool]) -> 
         }
     });
     let mut sum = vec![0.0; p.len()];
+    let mut shortest = vec![f64::INFINITY; p.len()];
     let mut count = vec![0u32; p.len()];
     for (a, b, l) in lengths {
         for v in [a, b] {
             if want[v as usize] {
                 sum[v as usize] += l;
+                shortest[v as usize] = shortest[v as usize].min(l);
                 count[v as usize] += 1;
             }
         }
     }
-    sum.iter()
-        .zip(&count)
-        .map(|(s, &c)| if c > 0 { s / c as f64 } else { f64::NAN })
+    (0..p.len())
+        .map(|v| {
+            if count[v] > 0 {
+                (sum[v] / count[v] as f64, shortest[v])
+            } else {
+                (f64::NAN, f64::NAN)
+            }
+        })
         .collect()
 }
 
-/// The hexes at each vertex (compressed rows).
-struct VertexHexes {
+/// The cells (hexes or quads) at each vertex, by index (compressed rows).
+struct VertexCells {
     start: Vec<usize>,
     hexes: Vec<u32>,
 }
 
-impl VertexHexes {
-    fn new(hexes: &[[u32; 8]], vertex_count: usize) -> Self {
+impl VertexCells {
+    fn new<const N: usize>(hexes: &[[u32; N]], vertex_count: usize) -> Self {
         let mut start = vec![0usize; vertex_count + 1];
         for h in hexes {
             for &v in h {
@@ -459,7 +596,7 @@ impl VertexHexes {
                 *c += 1;
             }
         }
-        // A hex with a repeated vertex is listed once.
+        // A cell with a repeated vertex is listed once.
         let mut out = Vec::with_capacity(list.len());
         let mut new_start = vec![0usize; vertex_count + 1];
         for v in 0..vertex_count {
@@ -471,7 +608,7 @@ impl VertexHexes {
             }
             new_start[v + 1] = out.len();
         }
-        VertexHexes {
+        VertexCells {
             start: new_start,
             hexes: out,
         }
@@ -670,9 +807,12 @@ mod tests {
         };
         let (p, stats) = pad(&m, &opts);
         assert_eq!(stats.new_vertices, 16);
-        // The two normals cancel at the pinch: it cannot move, and says so.
+        // The two normals cancel at the pinch: it cannot move, no direction sees both cubes'
+        // corners (a fold), and the 6 new hexes there are exempt.
         assert_eq!(stats.unmoved_vertices, 1);
-        assert!(stats.unresolved_hexes > 0);
+        assert_eq!(stats.folded_vertices, 1);
+        assert_eq!(stats.exempt_new_hexes, 6);
+        assert_eq!(stats.unresolved_hexes, 0);
         let t = check_topology(&p);
         assert!(t.is_valid(), "{t:?}");
         assert_eq!(t.boundary_components, 2);
