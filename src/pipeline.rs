@@ -7,26 +7,21 @@ use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::quality::{QualitySummary, scaled_jacobians, summarize};
-use crate::skeleton::{ResampleOptions, Skeleton, branches, resample};
+use crate::skeleton::{Incidence, ResampleOptions, Skeleton, branches, resample};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
 
 /// Options of the whole pipeline.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MeshOptions {
     /// Resample the skeleton first. Default value: true.
-    #[serde(default = "yes")]
     pub resample: bool,
     /// Resampling parameters.
     pub resampling: ResampleOptions,
     /// Connection-surface parameters.
     pub connection: ConnectionOptions,
-}
-
-fn yes() -> bool {
-    true
 }
 
 impl MeshOptions {
@@ -36,6 +31,12 @@ impl MeshOptions {
         resampling: ResampleOptions::DEFAULT,
         connection: ConnectionOptions::DEFAULT,
     };
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
 }
 
 /// Follows a pipeline run: told when each stage starts, asked whether to stop.
@@ -115,7 +116,8 @@ pub struct MeshReport {
     pub boundary_quad_count: usize,
     /// Scaled-Jacobian summary.
     pub quality: QualitySummary,
-    /// Every branching point (degree ≥ 3) with its construction.
+    /// Every branching point (degree ≥ 3), and every bend that got a cube, with its
+    /// construction.
     pub branching_points: Vec<BranchingPointReport>,
     /// Total entry points outside their quad.
     pub entry_points_outside: usize,
@@ -197,7 +199,7 @@ pub fn mesh_skeleton(
     let branching_points = choices
         .iter()
         .enumerate()
-        .filter(|(v, _)| incident[*v].len() >= 3)
+        .filter(|(v, (c, _, _))| incident[*v].len() >= 3 || c.kind() == ConnectionKind::Cube)
         .map(|(v, (c, kinds, local))| BranchingPointReport {
             vertex: v as u32,
             position: skeleton.positions[v].to_array(),
@@ -248,11 +250,27 @@ pub fn mesh_skeleton(
 /// applicable kinds and the local minimum of the chosen one (NaN for joints and extremities).
 fn choose_connection(
     skeleton: &Skeleton,
-    incident: &[Vec<u32>],
+    incident: &Incidence,
     v: usize,
     opts: &ConnectionOptions,
 ) -> (Connection, Vec<ConnectionKind>, f64) {
     let x = skeleton.positions[v];
+    let other = |e: u32| {
+        let [a, b] = skeleton.edges[e as usize];
+        if a as usize == v { b } else { a }
+    };
+    // Fast path for the vast majority: extremities and joints that are not sharp bends.
+    match incident[v] {
+        [_] => return (Connection::Cap, Vec::new(), f64::NAN),
+        [e0, e1] => {
+            let d0 = skeleton.positions[other(e0) as usize] - x;
+            let d1 = skeleton.positions[other(e1) as usize] - x;
+            if d0.dot(d1) <= -0.5 * d0.length() * d1.length() {
+                return (Connection::Dihedron, Vec::new(), f64::NAN);
+            }
+        }
+        _ => {}
+    }
     let neighbours: Vec<u32> = incident[v]
         .iter()
         .map(|&e| {
@@ -266,7 +284,7 @@ fn choose_connection(
         .collect();
     let mut cands = connection::candidates(&dirs, opts);
     let kinds: Vec<ConnectionKind> = cands.iter().map(Connection::kind).collect();
-    if dirs.len() < 3 {
+    if cands.len() == 1 && dirs.len() < 3 {
         return (cands.swap_remove(0), kinds, f64::NAN);
     }
     let scored: Vec<f64> = if opts.choose_best || cands.len() == 1 {
