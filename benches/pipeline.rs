@@ -2,12 +2,16 @@
 //!
 //! - `coarse/tree_<edges>`: the coarse mesher (connections, frames, chunks, quality) on a
 //!   generated bifurcating tree, reported as hexes per second.
+//! - `refine/subdivide/<hexes>` and `refine/pad/<hexes>`: one level of 1→8 subdivision and one
+//!   padding layer on the coarse mesh of a generated tree of ~100k hexes, reported as input
+//!   hexes per second.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use glam::DVec3;
 use std::hint::black_box;
 use tubehex::Skeleton;
 use tubehex::pipeline::{MeshOptions, Silent, mesh_skeleton};
+use tubehex::refine::{PadOptions, pad, subdivide};
 
 /// A bifurcating tree of `depth` levels whose branches have `edges_per_branch` edges about
 /// one radius long; each level halves the length, shrinks the radius by 0.8 and turns the
@@ -66,5 +70,26 @@ fn coarse(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, coarse);
+fn refine(c: &mut Criterion) {
+    let mut group = c.benchmark_group("refine");
+    group.sample_size(10);
+    let mut opts = MeshOptions::DEFAULT;
+    opts.resample = false;
+    // 1023 branches of 25 edges: about 100k coarse hexes.
+    let Ok(out) = mesh_skeleton(&generated_tree(10, 25), &opts, &Silent) else {
+        return;
+    };
+    let mesh = out.mesh;
+    let hexes = mesh.hexes.len();
+    group.throughput(Throughput::Elements(hexes as u64));
+    group.bench_with_input(BenchmarkId::new("subdivide", hexes), &mesh, |b, m| {
+        b.iter(|| black_box(subdivide(m, 1).hexes.len()))
+    });
+    group.bench_with_input(BenchmarkId::new("pad", hexes), &mesh, |b, m| {
+        b.iter(|| black_box(pad(m, &PadOptions::DEFAULT).0.hexes.len()))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, coarse, refine);
 criterion_main!(benches);
