@@ -28,6 +28,7 @@ pub mod io;
 pub mod optimize;
 pub mod pipeline;
 pub mod quality;
+pub mod refine;
 pub mod skeleton;
 
 pub use hexmesh::HexMesh;

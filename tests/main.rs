@@ -13,3 +13,6 @@ mod readers;
 
 /// The command line: exit codes, one-line errors, output files.
 mod cli;
+
+/// Refinement: subdivision and padding on hand-made blocks and coarse pipeline meshes.
+mod refine;
