@@ -9,6 +9,7 @@ use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::optimize::{FitStats, OptimizeOptions, OptimizeStats, fit_boundary, optimize};
 use crate::quality::{QualitySummary, scaled_jacobians, summarize};
+use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{Incidence, ResampleOptions, Skeleton, branches, resample};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -24,6 +25,12 @@ pub struct MeshOptions {
     pub resampling: ResampleOptions,
     /// Connection-surface parameters.
     pub connection: ConnectionOptions,
+    /// Global 1 → 8 subdivisions after the coarse mesh. Default value: 1.
+    pub subdivision_levels: u32,
+    /// Add a padding layer over the wall. Default value: true.
+    pub pad: bool,
+    /// Padding parameters.
+    pub padding: PadOptions,
     /// Fit the wall to the tube of the skeleton and optimize the geometry. Default value:
     /// true.
     pub optimize: bool,
@@ -40,9 +47,23 @@ impl MeshOptions {
         resample: true,
         resampling: ResampleOptions::DEFAULT,
         connection: ConnectionOptions::DEFAULT,
+        subdivision_levels: 1,
+        pad: true,
+        padding: PadOptions::DEFAULT,
         optimize: true,
         tube_blend: 0.15,
         optimization: OptimizeOptions::DEFAULT,
+    };
+}
+
+impl MeshOptions {
+    /// The coarse mesh only (the paper's sections 3 and 4.2): no subdivision, padding,
+    /// fitting or optimization.
+    pub const COARSE: MeshOptions = MeshOptions {
+        subdivision_levels: 0,
+        pad: false,
+        optimize: false,
+        ..MeshOptions::DEFAULT
     };
 }
 
@@ -153,6 +174,8 @@ pub struct MeshReport {
     pub timings_ms: Vec<StageTiming>,
     /// Quality after each stage that changes the geometry.
     pub stage_quality: Vec<StageQuality>,
+    /// What the padding did, when it ran.
+    pub padding: Option<PadStats>,
     /// What the boundary fit did, when it ran.
     pub fit: Option<FitStats>,
     /// What the optimizer did, when it ran.
@@ -259,14 +282,36 @@ pub fn mesh_skeleton(
     clock.start("chunks")?;
     let (mut mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
     let mut stage_quality = vec![stage_quality_of("chunks", &mesh)];
-    let (mut fit, mut optimization) = (None, None);
-    if opts.optimize {
+    let (mut fit, mut optimization, mut padding) = (None, None, None);
+    let target = opts
+        .optimize
+        .then(|| TubeTarget::new(&skeleton, opts.tube_blend));
+    if let Some(target) = &target {
+        // Untangle and improve the coarse mesh first: subdivision and padding need valid
+        // hexes, and moving few vertices is cheap.
+        clock.start("untangle")?;
+        fit_boundary(&mut mesh, target);
+        optimize(&mut mesh, Some(target), &opts.optimization);
+        stage_quality.push(stage_quality_of("untangle", &mesh));
+    }
+    if opts.subdivision_levels > 0 {
+        clock.start("subdivide")?;
+        mesh = subdivide(&mesh, opts.subdivision_levels);
+        stage_quality.push(stage_quality_of("subdivide", &mesh));
+    }
+    if opts.pad {
+        clock.start("pad")?;
+        let (padded, stats) = pad(&mesh, &opts.padding);
+        mesh = padded;
+        padding = Some(stats);
+        stage_quality.push(stage_quality_of("pad", &mesh));
+    }
+    if let Some(target) = &target {
         clock.start("fit")?;
-        let target = TubeTarget::new(&skeleton, opts.tube_blend);
-        fit = Some(fit_boundary(&mut mesh, &target));
+        fit = Some(fit_boundary(&mut mesh, target));
         stage_quality.push(stage_quality_of("fit", &mesh));
         clock.start("optimize")?;
-        optimization = Some(optimize(&mut mesh, Some(&target), &opts.optimization));
+        optimization = Some(optimize(&mut mesh, Some(target), &opts.optimization));
         stage_quality.push(stage_quality_of("optimize", &mesh));
     }
     clock.start("quality")?;
@@ -290,6 +335,7 @@ pub fn mesh_skeleton(
         branching_points,
         timings_ms: clock.timings,
         stage_quality,
+        padding,
         fit,
         optimization,
     };

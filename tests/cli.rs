@@ -38,7 +38,13 @@ fn mesh_writes_the_file_and_the_report() {
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.starts_with("$MeshFormat\n4.1 0 8"));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
-    assert_eq!(r["hex_count"], 4 * r["skeleton_edges"].as_u64().unwrap());
+    // The default pipeline: coarse chunks, then one subdivision (×8) and a padding layer.
+    let stages = r["stage_quality"].as_array().unwrap();
+    assert_eq!(
+        stages[0]["hex_count"],
+        4 * r["skeleton_edges"].as_u64().unwrap()
+    );
+    assert_eq!(r["hex_count"], stages[stages.len() - 1]["hex_count"]);
     assert_eq!(r["branching_points"][0]["degree"], 3);
     assert!(
         r["timings_ms"]

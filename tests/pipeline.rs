@@ -11,11 +11,7 @@ use tubehex::pipeline::{MeshOptions, Silent, mesh_skeleton};
 
 /// The coarse mesh (issue 2's construction alone: no fitting, no optimization).
 fn mesh(s: &Skeleton) -> tubehex::pipeline::MeshOutput {
-    let opts = MeshOptions {
-        optimize: false,
-        ..MeshOptions::DEFAULT
-    };
-    mesh_skeleton(s, &opts, &Silent).expect("meshing")
+    mesh_skeleton(s, &MeshOptions::COARSE, &Silent).expect("meshing")
 }
 
 #[test]

@@ -200,7 +200,7 @@ fn coarse_meshes(include_shared: bool) -> Vec<(String, HexMesh)> {
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default();
             let (s, _) = read_skeleton(path, &opts).unwrap_or_else(|e| panic!("{name}: {e}"));
-            let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent)
+            let out = mesh_skeleton(&s, &MeshOptions::COARSE, &Silent)
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
             (name, out.mesh)
         })
