@@ -130,20 +130,31 @@ impl TubeTarget {
             return (f64::INFINITY, DVec3::ZERO);
         };
         // (branch, distance, gradient, blend) of the nearest cone of each branch in the cell.
-        let mut per_branch: Vec<(u32, f64, DVec3, f64)> = Vec::with_capacity(8);
+        // A fixed buffer: cells rarely see more than a few branches; beyond 16 the extra ones
+        // join the plain minimum of the last entry.
+        let mut per_branch = [(u32::MAX, f64::INFINITY, DVec3::ZERO, 0.0f64); 16];
+        let mut count = 0;
         for &e in edges {
             let e = e as usize;
             let (de, ge) = self.edge_distance(e, p);
             let k = self.blend * 0.5 * (self.ra[e] + self.rb[e]);
-            match per_branch.iter_mut().find(|x| x.0 == self.branch[e]) {
-                Some(entry) if de < entry.1 => *entry = (self.branch[e], de, ge, k),
-                Some(_) => {}
-                None => per_branch.push((self.branch[e], de, ge, k)),
+            let b = self.branch[e];
+            let slot = match per_branch[..count].iter().position(|x| x.0 == b) {
+                Some(i) => i,
+                None if count < per_branch.len() => {
+                    count += 1;
+                    count - 1
+                }
+                None => count - 1,
+            };
+            if de < per_branch[slot].1 {
+                per_branch[slot] = (b, de, ge, k);
             }
         }
-        per_branch.sort_by(|x, y| x.1.total_cmp(&y.1));
+        let list = &mut per_branch[..count];
+        list.sort_by(|x, y| x.1.total_cmp(&y.1));
         let mut acc: Option<(f64, DVec3)> = None;
-        for &(_, de, ge, k) in &per_branch {
+        for &(_, de, ge, k) in list.iter() {
             acc = Some(match acc {
                 None => (de, ge),
                 Some((d, g)) => smooth_min(d, g, de, ge, k),

@@ -36,6 +36,29 @@ const CORNERS: [[usize; 4]; 8] = [
     [7, 6, 4, 3],
 ];
 
+/// For each local node k, the 4 corners whose triad involves it, with its slot in the triad.
+const INVOLVED: [[(usize, usize); 4]; 8] = {
+    let mut table = [[(0usize, 0usize); 4]; 8];
+    let mut k = 0;
+    while k < 8 {
+        let mut n = 0;
+        let mut c = 0;
+        while c < 8 {
+            let mut slot = 0;
+            while slot < 4 {
+                if CORNERS[c][slot] == k {
+                    table[k][n] = (c, slot);
+                    n += 1;
+                }
+                slot += 1;
+            }
+            c += 1;
+        }
+        k += 1;
+    }
+    table
+};
+
 /// Options of [`optimize`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
@@ -52,6 +75,8 @@ pub struct OptimizeOptions {
     pub active_below: f64,
     /// Let wall vertices slide on the target (when one is given). Default value: true.
     pub slide_boundary: bool,
+    /// Maximum max-min polish sweeps on the worst hexes. Default value: 20.
+    pub polish_sweeps: usize,
 }
 
 impl OptimizeOptions {
@@ -62,6 +87,7 @@ impl OptimizeOptions {
         keep_threshold: 0.7,
         active_below: 0.95,
         slide_boundary: true,
+        polish_sweeps: 20,
     };
 }
 
@@ -78,6 +104,8 @@ pub struct OptimizeStats {
     pub untangle_sweeps: usize,
     /// Quality sweeps run.
     pub quality_sweeps: usize,
+    /// Max-min polish sweeps run.
+    pub polish_sweeps: usize,
     /// Whether the mesh ended with no inverted hex.
     pub untangled: bool,
     /// Whether the quality phase stopped because it stopped improving.
@@ -168,19 +196,20 @@ fn corner_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
     let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
     let s = e1.length_squared() + e2.length_squared() + e3.length_squared();
     let j = e1.dot(e2.cross(e3));
-    let eps = eps_rel * (s / 3.0).powf(1.5);
+    let sq = s.sqrt();
+    let s15 = s * sq;
+    let c = 1.0 / (3.0 * 3f64.sqrt());
+    // ε scales like a volume: (s/3)^{3/2}.
+    let eps = eps_rel * s15 * c;
     let root = (j * j + eps * eps).sqrt();
     let chi = 0.5 * (j + root);
     if chi <= 0.0 || !chi.is_finite() {
         return (f64::INFINITY, [DVec3::ZERO; 4]);
     }
     let dchi = 0.5 * (1.0 + j / root);
-    let c = 1.0 / (3.0 * 3f64.sqrt());
-    let s15 = s.powf(1.5);
     let f = c * s15 / chi;
     // ∂f/∂e_i = c [3 √s e_i / χ − s^{3/2} χ'/χ² ∂J/∂e_i]; the ε term's own dependence on s is
     // dropped (ε is a regularization that vanishes in the quality phase).
-    let sq = s.sqrt();
     let gj = [e2.cross(e3), e3.cross(e1), e1.cross(e2)];
     let ge = [e1, e2, e3];
     let mut g = [DVec3::ZERO; 4];
@@ -213,11 +242,10 @@ fn vertex_energy(
                 mesh.positions[hex[i] as usize]
             }
         };
-        for t in &CORNERS {
-            let Some(slot) = t.iter().position(|&i| i == k as usize) else {
-                continue;
-            };
-            let (f, grad) = corner_energy(t.map(pos), eps_rel, power);
+        for &(corner, slot) in &INVOLVED[k as usize] {
+            let t = &CORNERS[corner];
+            let (f, grad) =
+                corner_energy([pos(t[0]), pos(t[1]), pos(t[2]), pos(t[3])], eps_rel, power);
             e += f;
             g += grad[slot];
         }
@@ -377,11 +405,13 @@ pub fn optimize(
         stats.untangle_sweeps += 1;
     }
     stats.untangled = q.iter().all(|&s| s > 0.0);
-    // Quality: only from an untangled mesh, so that the acceptance test keeps it valid.
+    // Quality: only from an untangled mesh, so that the acceptance test keeps it valid. A
+    // vertex is tried again only if a hex around it changed in the previous sweep.
     if stats.untangled {
         let mut last = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
+        let mut changed = vec![true; mesh.hexes.len()];
         while stats.quality_sweeps < opts.quality_sweeps {
-            let active = active_vertices(mesh, &q, opts.active_below, 1);
+            let active = active_changed(mesh, &adj, &q, &changed, opts.active_below);
             let moved = sweep(
                 mesh,
                 &adj,
@@ -393,14 +423,44 @@ pub fn optimize(
                 false,
                 opts.keep_threshold,
             );
+            changed = hexes_touching(mesh, &moved);
             q = sj(mesh);
             stats.quality_sweeps += 1;
             let now = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
-            if moved == 0 || (now.0 - last.0 < 1e-4 && now.1 - last.1 < 1e-5) {
+            if moved.is_empty() || (now.0 - last.0 < 1e-4 && now.1 - last.1 < 1e-5) {
                 stats.converged = true;
                 break;
             }
             last = now;
+        }
+        // Max-min polish of the worst hexes: a pattern search on the smallest scaled
+        // Jacobian around each of their vertices, kept only when it rises.
+        for _ in 0..opts.polish_sweeps {
+            let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
+            let active = active_vertices(mesh, &q, worst + 0.1, 1);
+            let moved = polish(mesh, &adj, &classes, &active, &freedom, target);
+            stats.polish_sweeps += 1;
+            q = sj(mesh);
+            if moved == 0 {
+                break;
+            }
+        }
+        // The polish trades some mean for the minimum: recover the mean without letting any
+        // hex fall below the minimum reached.
+        let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut changed = vec![true; mesh.hexes.len()];
+        for _ in 0..opts.quality_sweeps / 2 {
+            let active = active_changed(mesh, &adj, &q, &changed, opts.active_below);
+            let keep = floor.max(opts.keep_threshold.min(floor + 0.05));
+            let moved = sweep(
+                mesh, &adj, &classes, &active, &freedom, target, 1e-9, false, keep,
+            );
+            changed = hexes_touching(mesh, &moved);
+            stats.quality_sweeps += 1;
+            q = sj(mesh);
+            if moved.is_empty() {
+                break;
+            }
         }
     }
     stats.min_after = q.iter().copied().fold(f64::INFINITY, f64::min);
@@ -449,6 +509,64 @@ fn sweep(
     eps_rel: f64,
     untangling: bool,
     keep: f64,
+) -> Vec<u32> {
+    let mut moved = Vec::new();
+    for class in classes {
+        let updates: Vec<(u32, DVec3)> = class
+            .par_iter()
+            .filter(|&&v| active[v as usize])
+            .filter_map(|&v| {
+                let f = freedom[v as usize];
+                try_move(mesh, adj, v as usize, f, target, eps_rel, untangling, keep)
+                    .map(|y| (v, y))
+            })
+            .collect();
+        for (v, y) in updates {
+            mesh.positions[v as usize] = y;
+            moved.push(v);
+        }
+    }
+    moved
+}
+
+/// Hexes with a vertex in `moved`.
+fn hexes_touching(mesh: &HexMesh, moved: &[u32]) -> Vec<bool> {
+    let mut flag = vec![false; mesh.positions.len()];
+    for &v in moved {
+        flag[v as usize] = true;
+    }
+    mesh.hexes
+        .iter()
+        .map(|h| h.iter().any(|&v| flag[v as usize]))
+        .collect()
+}
+
+/// Vertices of changed hexes whose scaled Jacobian is below `below`.
+fn active_changed(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    q: &[f64],
+    changed: &[bool],
+    below: f64,
+) -> Vec<bool> {
+    (0..mesh.positions.len())
+        .map(|v| {
+            adj.of(v)
+                .iter()
+                .any(|&(h, _)| changed[h as usize] && q[h as usize] < below)
+        })
+        .collect()
+}
+
+/// One max-min polish sweep: a pattern search on the smallest scaled Jacobian around each
+/// active vertex. Returns the number of vertices moved.
+fn polish(
+    mesh: &mut HexMesh,
+    adj: &Adjacency,
+    classes: &[Vec<u32>],
+    active: &[bool],
+    freedom: &[Freedom],
+    target: Option<&dyn Target>,
 ) -> usize {
     let mut moved = 0;
     for class in classes {
@@ -456,17 +574,7 @@ fn sweep(
             .par_iter()
             .filter(|&&v| active[v as usize])
             .filter_map(|&v| {
-                try_move(
-                    mesh,
-                    adj,
-                    v as usize,
-                    freedom[v as usize],
-                    target,
-                    eps_rel,
-                    untangling,
-                    keep,
-                )
-                .map(|y| (v, y))
+                polish_vertex(mesh, adj, v as usize, freedom[v as usize], target).map(|y| (v, y))
             })
             .collect();
         moved += updates.len();
@@ -475,6 +583,59 @@ fn sweep(
         }
     }
     moved
+}
+
+fn polish_vertex(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    v: usize,
+    freedom: Freedom,
+    target: Option<&dyn Target>,
+) -> Option<DVec3> {
+    let x = mesh.positions[v];
+    let current = local_min_sj(mesh, adj, v, x);
+    let len = mean_edge(mesh, adj, v);
+    let slide = freedom == Freedom::Slide;
+    let normal = if slide {
+        target.map(|t| t.normal(x))
+    } else {
+        None
+    };
+    // The axes, and the descent direction of a high power of the energy (close to max-min).
+    let (_, g) = vertex_energy(mesh, adj, v, x, 1e-9, 8);
+    let dirs = [
+        DVec3::X,
+        -DVec3::X,
+        DVec3::Y,
+        -DVec3::Y,
+        DVec3::Z,
+        -DVec3::Z,
+        (-g).normalize_or_zero(),
+    ];
+    let mut best = (current, x);
+    for h in [0.1, 0.03, 0.01] {
+        for d in dirs {
+            let d = match normal {
+                Some(n) => d - n * n.dot(d),
+                None => d,
+            };
+            if d.length_squared() < 1e-12 {
+                continue;
+            }
+            let mut y = x + d.normalize() * (h * len);
+            if let (true, Some(t)) = (slide, target) {
+                y = t.closest(y).0;
+            }
+            let m = local_min_sj(mesh, adj, v, y);
+            if m > best.0 + 1e-6 {
+                best = (m, y);
+            }
+        }
+        if best.1 != x {
+            break;
+        }
+    }
+    (best.1 != x).then_some(best.1)
 }
 
 /// What [`fit_boundary`] did.
