@@ -12,13 +12,23 @@ use std::time::{Duration, Instant};
 use tubehex::service::{AppState, Config, Server};
 
 /// The minimum scaled-Jacobian floor of the quality issue, asserted on `/quality` for the
-/// self-made skeletons. Off (`None`) until the optimizer lands: set it to `Some(0.5)` then.
-const MIN_SJ_FLOOR: Option<f64> = None;
+/// [`CLEAN`] skeletons meshed with the default pipeline (with the optimizer). `None` switches
+/// it off.
+const MIN_SJ_FLOOR: Option<f64> = Some(0.5);
+/// The same floor for the shared Table-1 models (default pipeline, release builds only);
+/// off until the optimizer reaches it on every model (dinopet: 0.27 today).
+const SHARED_MIN_SJ_FLOOR: Option<f64> = None;
 
-/// Self-made skeletons whose coarse meshes have no inverted hex today.
+/// Self-made skeletons meshed with the default pipeline, no inverted hex, [`MIN_SJ_FLOOR`].
 const CLEAN: &[&str] = &["straight_tube", "y", "t", "plus", "jack"];
-/// The other self-made skeletons (posted as multipart files).
+/// The other self-made skeletons (posted as multipart files, coarse mesh only: the default
+/// pipeline takes seconds on them).
 const OTHERS: &[&str] = &["arc", "star7", "star12", "ring_arms", "grid3x3", "tree"];
+
+/// Whether the tests run optimized, so that the full pipeline on larger models is affordable.
+fn optimized_build() -> bool {
+    !cfg!(debug_assertions)
+}
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -28,6 +38,26 @@ fn data(name: &str) -> PathBuf {
 
 fn read_data(name: &str) -> Vec<u8> {
     std::fs::read(data(name)).unwrap_or_else(|e| panic!("{}: {e}", data(name).display()))
+}
+
+/// Options of the coarse mesh only (`MeshOptions::COARSE`): fast, for tests about the service
+/// rather than the mesh.
+fn coarse() -> Value {
+    json!({"subdivision_levels": 0, "pad": false, "optimize": false})
+}
+
+/// [`coarse`] with more options.
+fn coarse_with(more: Value) -> Value {
+    let mut o = coarse();
+    for (k, v) in more.as_object().unwrap() {
+        o[k] = v.clone();
+    }
+    o
+}
+
+/// A coarse job on the small Y.
+fn y_job() -> Value {
+    json!({ "skeleton": y_skeleton(), "options": coarse() })
 }
 
 /// A small Y skeleton, inline.
@@ -126,7 +156,7 @@ impl TestServer {
         id
     }
 
-    async fn submit_file(&self, name: &str, bytes: Vec<u8>, options: Option<&str>) -> String {
+    async fn submit_file(&self, name: &str, bytes: Vec<u8>, options: Option<&Value>) -> String {
         let mut form = reqwest::multipart::Form::new().part(
             "skeleton",
             reqwest::multipart::Part::bytes(bytes).file_name(name.to_string()),
@@ -333,16 +363,11 @@ async fn check_result(s: &TestServer, id: &str, doc: &Value) -> Value {
         .iter()
         .map(|t| t["stage"].as_str().unwrap())
         .collect();
+    assert_eq!(stages.first(), Some(&"resample"), "{stages:?}");
     assert_eq!(
-        stages,
-        [
-            "resample",
-            "connections",
-            "frames",
-            "chunks",
-            "quality",
-            "write"
-        ]
+        stages[stages.len() - 2..],
+        ["quality", "write"],
+        "{stages:?}"
     );
     let (status, _, q) = s.bytes(&format!("/v1/jobs/{id}/quality")).await;
     assert_eq!(status, StatusCode::OK);
@@ -398,7 +423,11 @@ async fn api_self_made_skeletons_json_and_multipart() {
     }
     for name in OTHERS {
         let file = format!("{name}.json");
-        ids.push((*name, s.submit_file(&file, read_data(name), None).await));
+        let options = coarse();
+        ids.push((
+            *name,
+            s.submit_file(&file, read_data(name), Some(&options)).await,
+        ));
     }
     for (name, id) in &ids {
         let doc = s.wait(id).await;
@@ -432,7 +461,16 @@ async fn api_shared_skeletons() {
         }
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         let bytes = std::fs::read(&path).unwrap();
-        ids.push((name.clone(), s.submit_file(&name, bytes, None).await));
+        // The full pipeline when optimized; the coarse mesh in debug builds.
+        let options = if optimized_build() {
+            json!({})
+        } else {
+            coarse()
+        };
+        ids.push((
+            name.clone(),
+            s.submit_file(&name, bytes, Some(&options)).await,
+        ));
     }
     for (name, id) in &ids {
         let doc = s.wait(id).await;
@@ -452,7 +490,7 @@ async fn api_shared_skeletons() {
             "{name}: {} hexes, min SJ {:.3}, inverted {}",
             q["hex_count"], q["scaled_jacobian"]["min"], q["inverted_count"]
         );
-        if let Some(floor) = MIN_SJ_FLOOR {
+        if let Some(floor) = SHARED_MIN_SJ_FLOOR.filter(|_| optimized_build()) {
             let min = q["scaled_jacobian"]["min"].as_f64().unwrap();
             assert!(min >= floor, "{name}: min SJ {min} < {floor}");
         }
@@ -541,6 +579,14 @@ async fn api_bad_inputs_get_the_right_4xx() {
             "callback_url",
         ),
         (json!({"options": {}}), "missing field `skeleton`"),
+        (
+            json!({"skeleton": y_skeleton(), "options": {"subdivision_levels": 9}}),
+            "options.subdivision_levels = 9",
+        ),
+        (
+            json!({"skeleton": y_skeleton(), "options": {"optimization": {"quality_sweeps": 1000000}}}),
+            "options.optimization.quality_sweeps",
+        ),
     ];
     for (body, expected) in cases {
         let resp = s.post("/v1/jobs").json(&body).send().await.unwrap();
@@ -575,7 +621,7 @@ async fn api_bad_inputs_get_the_right_4xx() {
     )
     .await;
     // Unknown mesh format: 400; unknown job: 404; malformed id: 404; bad listing: 400.
-    let id = s.submit(&json!({ "skeleton": y_skeleton() })).await;
+    let id = s.submit(&y_job()).await;
     s.wait(&id).await;
     let p = problem(
         s.get(&format!("/v1/jobs/{id}/mesh?format=stl"))
@@ -681,7 +727,7 @@ async fn send_huge_body(base: &str) -> (String, String) {
 async fn api_cancel_delete_and_unfinished_results() {
     // No workers: jobs stay queued.
     let s = TestServer::with(|c| c.workers = 0).await;
-    let id = s.submit(&json!({ "skeleton": y_skeleton() })).await;
+    let id = s.submit(&y_job()).await;
     let (status, doc) = s.job(&id).await;
     assert_eq!(
         (status, doc["status"].as_str()),
@@ -740,10 +786,10 @@ async fn api_cancel_delete_and_unfinished_results() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn api_cancel_running_job_and_time_limit() {
-    // A long job (a fine resampling of the tree), canceled while it runs.
+    // A long job (the tree with the full pipeline: seconds), canceled while it runs.
     let s = TestServer::start().await;
     let tree: Value = serde_json::from_slice(&read_data("tree")).unwrap();
-    let body = json!({"skeleton": tree, "options": {"resampling": {"sampling": 0.05}}});
+    let body = json!({ "skeleton": tree });
     let id = s.submit(&body).await;
     let t = Instant::now();
     loop {
@@ -771,7 +817,7 @@ async fn api_cancel_running_job_and_time_limit() {
     s.stop().await;
     // A zero time limit fails every job at its first check.
     let s = TestServer::with(|c| c.limits.job_timeout = Duration::ZERO).await;
-    let id = s.submit(&json!({ "skeleton": y_skeleton() })).await;
+    let id = s.submit(&y_job()).await;
     let doc = s.wait(&id).await;
     assert_eq!(doc["status"], "failed");
     assert_eq!(doc["error"]["code"], "time_limit", "{doc}");
@@ -785,7 +831,7 @@ async fn api_restart_keeps_every_job() {
     let s = TestServer::on(dir.path(), |c| c.workers = 0).await;
     let mut ids = Vec::new();
     for _ in 0..3 {
-        ids.push(s.submit(&json!({ "skeleton": y_skeleton() })).await);
+        ids.push(s.submit(&y_job()).await);
     }
     s.stop().await;
     // Second run: they run.
@@ -828,9 +874,9 @@ async fn api_shutdown_requeues_running_jobs() {
         c.shutdown_grace = Duration::ZERO;
     })
     .await;
-    // A job of about a second: the tree finely resampled.
+    // A job of seconds: the tree with the full pipeline.
     let tree: Value = serde_json::from_slice(&read_data("tree")).unwrap();
-    let body = json!({"skeleton": tree, "options": {"resampling": {"sampling": 0.01}}});
+    let body = json!({ "skeleton": tree });
     let id = s.submit(&body).await;
     let t = Instant::now();
     while s.job(&id).await.1["status"] == "queued" {
@@ -848,10 +894,27 @@ async fn api_shutdown_requeues_running_jobs() {
         assert_eq!(doc["attempts"], 0, "{doc}");
     }
     s.stop().await;
+    // Next start: it runs again, as its first attempt (then cancel it: it is long).
     let s = TestServer::on(dir.path(), |_| {}).await;
-    let doc = s.wait(&id).await;
-    assert_eq!(doc["status"], "succeeded", "{doc}");
+    let t = Instant::now();
+    let doc = loop {
+        let (_, doc) = s.job(&id).await;
+        if doc["status"] != "queued" {
+            break doc;
+        }
+        assert!(t.elapsed() < Duration::from_secs(30));
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    };
     assert_eq!(doc["attempts"], 1, "{doc}");
+    if doc["status"] == "running" {
+        s.post(&format!("/v1/jobs/{id}/cancel"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(s.wait(&id).await["status"], "canceled");
+    } else {
+        assert_eq!(doc["status"], "succeeded", "{doc}");
+    }
     s.stop().await;
 }
 
@@ -900,7 +963,7 @@ async fn api_kill_9_loses_no_accepted_job() {
     let client = reqwest::Client::new();
     let tree: Value = serde_json::from_slice(&read_data("tree")).unwrap();
     let mut ids = Vec::new();
-    for i in 0..12 {
+    for i in 0..20 {
         let skeleton = if i % 3 == 0 {
             tree.clone()
         } else {
@@ -908,7 +971,7 @@ async fn api_kill_9_loses_no_accepted_job() {
         };
         let resp = client
             .post(format!("{base}/v1/jobs"))
-            .json(&json!({ "skeleton": skeleton }))
+            .json(&json!({ "skeleton": skeleton, "options": coarse() }))
             .send()
             .await
             .unwrap();
@@ -978,7 +1041,7 @@ async fn api_keys_isolate_jobs() {
         StatusCode::OK
     );
     s.key = Some("alpha-key".into());
-    let id = s.submit(&json!({ "skeleton": y_skeleton() })).await;
+    let id = s.submit(&y_job()).await;
     s.wait(&id).await;
     s.key = Some("beta-key".into());
     for path in [
@@ -1030,7 +1093,7 @@ async fn api_keys_isolate_jobs() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn api_idempotency_key() {
     let s = TestServer::with(|c| c.workers = 0).await;
-    let body = json!({ "skeleton": y_skeleton() });
+    let body = y_job();
     let send = |key: &'static str, body: Value| {
         s.post("/v1/jobs")
             .header("idempotency-key", key)
@@ -1045,7 +1108,8 @@ async fn api_idempotency_key() {
     assert_eq!(again.headers()["idempotent-replayed"], "true");
     let again: Value = again.json().await.unwrap();
     assert_eq!(first["id"], again["id"]);
-    let other = json!({ "skeleton": y_skeleton(), "options": {"resample": false} });
+    let other =
+        json!({ "skeleton": y_skeleton(), "options": coarse_with(json!({"resample": false})) });
     problem(
         send("k1", other).await.unwrap(),
         StatusCode::UNPROCESSABLE_ENTITY,
@@ -1064,14 +1128,9 @@ async fn api_queue_full_answers_503() {
     })
     .await;
     for _ in 0..2 {
-        s.submit(&json!({ "skeleton": y_skeleton() })).await;
+        s.submit(&y_job()).await;
     }
-    let resp = s
-        .post("/v1/jobs")
-        .json(&json!({ "skeleton": y_skeleton() }))
-        .send()
-        .await
-        .unwrap();
+    let resp = s.post("/v1/jobs").json(&y_job()).send().await.unwrap();
     assert!(resp.headers().contains_key("retry-after"));
     problem(resp, StatusCode::SERVICE_UNAVAILABLE).await;
     s.stop().await;
@@ -1082,7 +1141,7 @@ async fn api_etags_gzip_and_listing() {
     let s = TestServer::start().await;
     let mut ids = Vec::new();
     for _ in 0..5 {
-        ids.push(s.submit(&json!({ "skeleton": y_skeleton() })).await);
+        ids.push(s.submit(&y_job()).await);
     }
     for id in &ids {
         s.wait(id).await;
@@ -1205,11 +1264,11 @@ async fn api_callbacks_are_signed_and_retried() {
     tokio::spawn(async move { axum::serve(listener, receiver).await });
     let s = TestServer::with(|c| c.callbacks.secret = Some("s3cret".into())).await;
     let id = s
-        .submit(&json!({ "skeleton": y_skeleton(), "callback_url": hook }))
+        .submit(&json!({ "skeleton": y_skeleton(), "options": coarse(), "callback_url": hook }))
         .await;
     // A callback to nowhere never fails its job.
     let dead = s
-        .submit(&json!({ "skeleton": y_skeleton(), "callback_url": "http://127.0.0.1:9/none" }))
+        .submit(&json!({ "skeleton": y_skeleton(), "options": coarse(), "callback_url": "http://127.0.0.1:9/none" }))
         .await;
     assert_eq!(s.wait(&id).await["status"], "succeeded");
     assert_eq!(s.wait(&dead).await["status"], "succeeded");
@@ -1246,7 +1305,7 @@ async fn api_callbacks_are_signed_and_retried() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn api_health_metrics_openapi() {
     let s = TestServer::start().await;
-    let id = s.submit(&json!({ "skeleton": y_skeleton() })).await;
+    let id = s.submit(&y_job()).await;
     s.wait(&id).await;
     let health: Value = s
         .get("/healthz")
@@ -1284,8 +1343,8 @@ async fn api_health_metrics_openapi() {
     let committed =
         std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("openapi/openapi.json"))
             .expect("openapi/openapi.json is committed");
-    assert_eq!(
-        spec, committed,
+    assert!(
+        spec == committed,
         "served spec differs from openapi/openapi.json"
     );
     // Request ids: generated, and echoed when given.
@@ -1311,7 +1370,7 @@ async fn api_oneshot_router() {
     let dir = tempfile::tempdir().unwrap();
     let state = AppState::open(config(dir.path())).await.unwrap();
     let app = tubehex::service::app(state.clone());
-    let body = serde_json::to_vec(&json!({ "skeleton": y_skeleton() })).unwrap();
+    let body = serde_json::to_vec(&y_job()).unwrap();
     let resp = app
         .clone()
         .oneshot(

@@ -14,6 +14,9 @@ mod readers;
 /// The command line: exit codes, one-line errors, output files.
 mod cli;
 
+/// Refinement: subdivision and padding on hand-made blocks and coarse pipeline meshes.
+mod refine;
+
 /// The HTTP service: a real server on an ephemeral port driven by reqwest, oneshot router calls.
 mod api;
 

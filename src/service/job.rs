@@ -211,6 +211,25 @@ pub struct Quality {
     pub inverted_count: usize,
     /// Every branching point.
     pub branching_points: Vec<BranchingPoint>,
+    /// Quality after each pipeline stage that changes the geometry (coarse, subdivision,
+    /// padding, fit, optimization), in order.
+    #[serde(default)]
+    pub stages: Vec<StageQuality>,
+}
+
+/// The mesh quality after one pipeline stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct StageQuality {
+    /// Stage name.
+    pub stage: String,
+    /// Hexes after the stage.
+    pub hex_count: usize,
+    /// Minimum scaled Jacobian.
+    pub min: Option<f64>,
+    /// Mean scaled Jacobian.
+    pub mean: Option<f64>,
+    /// Hexes with a scaled Jacobian ≤ 0.
+    pub inverted_count: usize,
 }
 
 /// Counts of the skeleton a job meshed.
@@ -280,6 +299,17 @@ impl JobResult {
                         candidates: b.candidates.iter().map(|k| k.name().to_string()).collect(),
                         entry_points_outside: b.entry_points_outside,
                         local_min_scaled_jacobian: finite(b.local_min_scaled_jacobian),
+                    })
+                    .collect(),
+                stages: report
+                    .stage_quality
+                    .iter()
+                    .map(|q| StageQuality {
+                        stage: q.stage.clone(),
+                        hex_count: q.hex_count,
+                        min: finite(q.min),
+                        mean: finite(q.mean),
+                        inverted_count: q.inverted_count,
                     })
                     .collect(),
             },

@@ -5,7 +5,7 @@
 use super::error::Problem;
 use super::job::{
     BranchingPoint, Histogram, JobDocument, JobFailure, JobInput, JobLinks, JobStatus, Quality,
-    QualitySummary, ScaledJacobianStats, StageTiming, SurfaceInput,
+    QualitySummary, ScaledJacobianStats, StageQuality, StageTiming, SurfaceInput,
 };
 use super::routes::meshes::FormatName;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
@@ -31,6 +31,7 @@ use utoipa::{Modify, OpenApi};
     components(schemas(
         Problem, JobDocument, JobStatus, JobFailure, JobInput, SurfaceInput, JobLinks,
         QualitySummary, Quality, ScaledJacobianStats, Histogram, BranchingPoint, StageTiming,
+        StageQuality,
         FormatName
     )),
     modifiers(&BearerAuth)

@@ -283,18 +283,19 @@ enum RunEnd {
 
 struct JobObserver<'a> {
     id: JobId,
+    /// The pipeline's stage count, as last told (writing the files comes after).
+    stages: std::sync::atomic::AtomicUsize,
     control: &'a RunControl,
     deadline: Instant,
     store: &'a dyn JobStore,
     rt: &'a Handle,
 }
 
-/// Stages of a run as shown in `progress`: the pipeline's five, then writing the files.
-const RUN_STAGES: f64 = 6.0;
-
 impl Observer for JobObserver<'_> {
-    fn stage(&self, name: &'static str, index: usize, _count: usize) {
-        let progress = index as f64 / RUN_STAGES;
+    /// Progress counts the pipeline's stages plus one for writing the files.
+    fn stage(&self, name: &'static str, index: usize, count: usize) {
+        self.stages.store(count, Ordering::SeqCst);
+        let progress = index as f64 / (count + 1) as f64;
         if let Err(e) =
             self.rt
                 .block_on(self.store.set_progress(self.id, name.to_string(), progress))
@@ -443,6 +444,7 @@ impl Runner {
         let deadline = started + self.config.limits.job_timeout;
         let observer = JobObserver {
             id: job.id,
+            stages: std::sync::atomic::AtomicUsize::new(0),
             control,
             deadline,
             store: self.store.as_ref(),
@@ -510,7 +512,8 @@ impl Runner {
         if observer.canceled() {
             return stopped(control.reason());
         }
-        observer.stage("write", 5, 6);
+        let stages = observer.stages.load(Ordering::SeqCst);
+        observer.stage("write", stages, stages);
         let t = Instant::now();
         // One format at a time: at most one file's bytes in memory besides the mesh.
         let mut result = JobResult::from_report(&out.report);

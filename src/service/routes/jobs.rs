@@ -117,6 +117,12 @@ struct Checked {
     surface: Option<SurfaceInput>,
 }
 
+/// Most global subdivisions a job may ask for.
+const MAX_SUBDIVISION_LEVELS: u32 = 3;
+/// Most optimizer sweeps of each kind a job may ask for (the job time limit is only checked
+/// between stages).
+const MAX_SWEEPS: usize = 1000;
+
 fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
     let opts: MeshOptions =
         serde_json::from_str(text).map_err(|e| ApiError::Unprocessable(format!("options: {e}")))?;
@@ -146,6 +152,43 @@ fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
             c.cube_angle_deg,
             "between 0 and 90",
         );
+    }
+    if opts.subdivision_levels > MAX_SUBDIVISION_LEVELS {
+        return Err(ApiError::Unprocessable(format!(
+            "options.subdivision_levels = {}: at most {MAX_SUBDIVISION_LEVELS} \
+             (each level multiplies the hexes by 8)",
+            opts.subdivision_levels
+        )));
+    }
+    if !(opts.tube_blend.is_finite() && opts.tube_blend >= 0.0) {
+        return bad("tube_blend", opts.tube_blend, "a number ≥ 0");
+    }
+    if !opts.padding.thickness.is_finite() {
+        return bad(
+            "padding.thickness",
+            opts.padding.thickness,
+            "a finite number",
+        );
+    }
+    let o = &opts.optimization;
+    for (what, v) in [
+        ("untangle_sweeps", o.untangle_sweeps),
+        ("quality_sweeps", o.quality_sweeps),
+        ("polish_sweeps", o.polish_sweeps),
+    ] {
+        if v > MAX_SWEEPS {
+            return Err(ApiError::Unprocessable(format!(
+                "options.optimization.{what} = {v}: at most {MAX_SWEEPS}"
+            )));
+        }
+    }
+    for (what, v) in [
+        ("keep_threshold", o.keep_threshold),
+        ("active_below", o.active_below),
+    ] {
+        if !(v.is_finite() && (-1.0..=1.0).contains(&v)) {
+            return bad(&format!("optimization.{what}"), v, "between -1 and 1");
+        }
     }
     Ok(opts)
 }
@@ -310,7 +353,7 @@ fn validate(sub: &Submission, limits: &Limits) -> Result<Checked, ApiError> {
             limits.max_vertices
         )));
     }
-    if sub.options.resample {
+    let skeleton_vertices = if sub.options.resample {
         let estimate = resampled_estimate(&skeleton, sub.options.resampling.sampling);
         if estimate > limits.max_vertices as f64 {
             return Err(ApiError::TooLarge(format!(
@@ -319,6 +362,21 @@ fn validate(sub: &Submission, limits: &Limits) -> Result<Checked, ApiError> {
                 sub.options.resampling.sampling, limits.max_vertices
             )));
         }
+        estimate
+    } else {
+        vertices as f64
+    };
+    // Coarse: 4 hexes per skeleton edge; each subdivision level × 8; padding up to × 2.
+    let hexes = skeleton_vertices
+        * 4.0
+        * 8f64.powi(sub.options.subdivision_levels as i32)
+        * if sub.options.pad { 2.0 } else { 1.0 };
+    if hexes > limits.max_hexes as f64 {
+        return Err(ApiError::TooLarge(format!(
+            "the mesh would have about {hexes:.0} hexes, more than the limit of {}; use fewer \
+             options.subdivision_levels or a larger options.resampling.sampling",
+            limits.max_hexes
+        )));
     }
     let mut notes: Vec<String> = warnings.iter().map(|w| w.to_string()).collect();
     let surface = match &sub.surface {
