@@ -4,9 +4,14 @@
 //! `GET /v1/jobs/{id}` and of `POST /v1/jobs`, and the server's peak memory (VmHWM).
 //!
 //! ```text
-//! cargo bench --bench load                     # 16 clients × 25 jobs
+//! cargo bench --bench load                     # 16 clients × 25 coarse jobs
 //! LOAD_CLIENTS=64 LOAD_JOBS=10 cargo bench --bench load
+//! LOAD_PIPELINE=full LOAD_CLIENTS=8 LOAD_JOBS=4 cargo bench --bench load
 //! ```
+//!
+//! LOAD_PIPELINE=coarse (default) meshes with `MeshOptions::COARSE` (about a millisecond of
+//! meshing: the numbers are the service's own cost); `full` uses the default pipeline
+//! (subdivision, padding, fitting, optimization: about a second of CPU per job).
 //!
 //! Bounded: LOAD_CLIENTS × LOAD_JOBS jobs and at most LOAD_MAX_SECS (default 300) seconds;
 //! traffic goes to 127.0.0.1 only.
@@ -64,6 +69,7 @@ async fn client(
     base: String,
     index: usize,
     jobs: usize,
+    options: Value,
     deadline: Instant,
 ) -> ClientStats {
     let mut stats = ClientStats::default();
@@ -74,7 +80,7 @@ async fn client(
         let t = Instant::now();
         let resp = match http
             .post(format!("{base}/v1/jobs"))
-            .json(&json!({ "skeleton": skeleton(index * jobs + j) }))
+            .json(&json!({ "skeleton": skeleton(index * jobs + j), "options": options }))
             .send()
             .await
         {
@@ -133,6 +139,11 @@ async fn main() {
     let clients = env_usize("LOAD_CLIENTS", 16);
     let jobs = env_usize("LOAD_JOBS", 25);
     let max_secs = env_usize("LOAD_MAX_SECS", 300) as u64;
+    let pipeline = std::env::var("LOAD_PIPELINE").unwrap_or_else(|_| "coarse".into());
+    let options = match pipeline.as_str() {
+        "full" => json!({}),
+        _ => json!({"subdivision_levels": 0, "pad": false, "optimize": false}),
+    };
     let dir = tempfile::tempdir().expect("temp dir");
     let mut child = tokio::process::Command::new(env!("CARGO_BIN_EXE_tubehex"))
         .args(["serve", "--addr", "127.0.0.1:0"])
@@ -166,13 +177,22 @@ async fn main() {
         .expect("client");
     let idle_rss = peak_rss_kib(pid).unwrap_or(0);
     println!(
-        "load: {clients} clients x {jobs} jobs against tubehex serve (pid {pid}, {} cores)",
+        "load: {clients} clients x {jobs} {pipeline} jobs against tubehex serve (pid {pid}, {} cores)",
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     let start = Instant::now();
     let deadline = start + Duration::from_secs(max_secs);
     let tasks: Vec<_> = (0..clients)
-        .map(|i| tokio::spawn(client(http.clone(), base.clone(), i, jobs, deadline)))
+        .map(|i| {
+            tokio::spawn(client(
+                http.clone(),
+                base.clone(),
+                i,
+                jobs,
+                options.clone(),
+                deadline,
+            ))
+        })
         .collect();
     let mut total = ClientStats::default();
     for t in tasks {
