@@ -36,6 +36,13 @@ const CORNERS: [[usize; 4]; 8] = [
     [7, 6, 4, 3],
 ];
 
+/// Coefficients of the nodes in Verdict's principal axes (the centre triad).
+const CENTRE_SIGNS: [[f64; 8]; 3] = [
+    [-1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0],
+    [-1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0],
+    [-1.0, -1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0],
+];
+
 /// For each local node k, the 4 corners whose triad involves it, with its slot in the triad.
 const INVOLVED: [[(usize, usize); 4]; 8] = {
     let mut table = [[(0usize, 0usize); 4]; 8];
@@ -63,7 +70,7 @@ const INVOLVED: [[(usize, usize); 4]; 8] = {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct OptimizeOptions {
-    /// Maximum untangling sweeps. Default value: 60.
+    /// Maximum untangling sweeps. Default value: 100.
     pub untangle_sweeps: usize,
     /// Maximum quality sweeps. Default value: 40.
     pub quality_sweeps: usize,
@@ -82,7 +89,7 @@ pub struct OptimizeOptions {
 impl OptimizeOptions {
     /// The defaults.
     pub const DEFAULT: OptimizeOptions = OptimizeOptions {
-        untangle_sweeps: 60,
+        untangle_sweeps: 100,
         quality_sweeps: 40,
         keep_threshold: 0.7,
         active_below: 0.95,
@@ -249,6 +256,15 @@ fn vertex_energy(
             e += f;
             g += grad[slot];
         }
+        // Verdict's ninth triad, the principal axes: linear in all 8 nodes.
+        let p: [DVec3; 8] = std::array::from_fn(pos);
+        let axes = CENTRE_SIGNS.map(|signs| (0..8).map(|i| p[i] * signs[i]).sum::<DVec3>());
+        let (f, grad) = corner_energy([DVec3::ZERO, axes[0], axes[1], axes[2]], eps_rel, power);
+        e += f;
+        let k = k as usize;
+        g += grad[1] * CENTRE_SIGNS[0][k]
+            + grad[2] * CENTRE_SIGNS[1][k]
+            + grad[3] * CENTRE_SIGNS[2][k];
     }
     (e, g)
 }
@@ -328,7 +344,7 @@ fn try_move(
         local_min_sj(mesh, adj, v, x)
     };
     let mut step = 0.25 * len;
-    for _ in 0..8 {
+    for _ in 0..5 {
         let mut y = x + dir * step;
         if let (Some(t), Freedom::Slide) = (target, freedom) {
             y = t.closest(y).0;
@@ -387,6 +403,18 @@ pub fn optimize(
     };
     // Untangle: every vertex of a hex that is inverted (or nearly flat), ε shrinking.
     let mut eps_rel = 0.1;
+    // Wall vertices leave the surface while untangling (tubes that meet at a tight junction
+    // may need it); the fit afterwards brings them back under the acceptance test.
+    let loose: Vec<Freedom> = freedom
+        .iter()
+        .map(|&f| {
+            if f == Freedom::Slide {
+                Freedom::Free
+            } else {
+                f
+            }
+        })
+        .collect();
     while stats.untangle_sweeps < opts.untangle_sweeps && q.iter().any(|&s| s <= 1e-3) {
         let active = active_vertices(mesh, &q, 1e-3, 2);
         sweep(
@@ -394,7 +422,7 @@ pub fn optimize(
             &adj,
             &classes,
             &active,
-            &freedom,
+            &loose,
             target,
             eps_rel,
             true,
@@ -407,7 +435,9 @@ pub fn optimize(
     stats.untangled = q.iter().all(|&s| s > 0.0);
     // Quality: only from an untangled mesh, so that the acceptance test keeps it valid. A
     // vertex is tried again only if a hex around it changed in the previous sweep.
-    if stats.untangled {
+    // Quality: the acceptance test never lets a vertex's worst hex get worse below
+    // `keep_threshold`, so it runs on partly tangled meshes too.
+    {
         let mut last = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
         let mut changed = vec![true; mesh.hexes.len()];
         while stats.quality_sweeps < opts.quality_sweeps {
@@ -437,11 +467,12 @@ pub fn optimize(
         // Jacobian around each of their vertices, kept only when it rises.
         for _ in 0..opts.polish_sweeps {
             let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
-            let active = active_vertices(mesh, &q, worst + 0.1, 1);
+            let active = active_vertices(mesh, &q, worst + 0.02, 1);
             let moved = polish(mesh, &adj, &classes, &active, &freedom, target);
             stats.polish_sweeps += 1;
             q = sj(mesh);
-            if moved == 0 {
+            let now = q.iter().copied().fold(f64::INFINITY, f64::min);
+            if moved == 0 || now < worst + 1e-4 {
                 break;
             }
         }
