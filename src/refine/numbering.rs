@@ -2,14 +2,17 @@
 //!
 //! Input: the hexes (8 vertex ids each, VTK order) and the vertex count. Output: an
 //! [`EdgeIndex`] and a [`FaceIndex`], which give every undirected edge and every face (shared
-//! by one or two hexes) one dense id, and answer "which id has edge (a, b) / face (a, b, c, d)".
+//! by one or two hexes) one dense id, tell each hex the ids of its 12 edges and 6 faces, and
+//! answer "which id has edge (a, b) / face (a, b, c, d)".
 //!
-//! Every edge and face is filed in the bucket of its smallest vertex; a bucket holds the sorted,
-//! deduplicated remaining vertex ids. Ids run through the buckets in vertex order, so they depend
-//! only on the mesh, never on the thread count.
+//! Every hex edge (face) occurrence is filed in the bucket of its smallest vertex, with the
+//! remaining vertex ids as key and its slot (12 h + local edge, 6 h + local face) as payload.
+//! Each bucket is sorted; equal keys are one edge (face). Ids run through the buckets in vertex
+//! order, so they depend only on the mesh, never on the thread count.
 
 use crate::hexmesh::HEX_FACES;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU32, Ordering};
 
 /// The 12 edges of a hex as local node pairs (VTK order).
 pub(crate) const HEX_EDGES: [[usize; 2]; 12] = [
@@ -27,48 +30,45 @@ pub(crate) const HEX_EDGES: [[usize; 2]; 12] = [
     [3, 7],
 ];
 
-/// Vertices per parallel block when buckets are deduplicated.
-const BLOCK: usize = 4096;
+/// Vertices per parallel block.
+const BLOCK: usize = 2048;
 
-/// Buckets of keys filed under their smallest vertex, deduplicated, with dense ids.
+/// Occurrences filed under their smallest vertex, sorted per bucket, with dense ids.
 struct Buckets<K> {
-    /// Start of each vertex's bucket in `keys` (length: vertices + 1).
+    /// Start of each vertex's bucket in `entries` (length: vertices + 1).
     start: Vec<usize>,
-    /// Number of distinct keys at the front of each bucket.
-    len: Vec<u32>,
     /// Id of the first key of each vertex's bucket (length: vertices + 1).
     base: Vec<usize>,
-    /// The keys; each bucket's distinct keys first, sorted, then leftovers.
-    keys: Vec<K>,
+    /// (key, slot) of every occurrence, sorted within each bucket.
+    entries: Vec<(K, u32)>,
+    /// The id of every slot.
+    slot_ids: Vec<u32>,
 }
 
 impl<K: Copy + Ord + Default + Send + Sync> Buckets<K> {
-    /// Files `items` (smallest vertex, key) and deduplicates each bucket.
-    fn new(vertex_count: usize, count: usize, items: impl Fn(&mut dyn FnMut(u32, K))) -> Self {
+    /// Files `count` occurrences; `items()` yields (smallest vertex, key) in slot order.
+    fn new<I: Iterator<Item = (u32, K)>>(
+        vertex_count: usize,
+        count: usize,
+        items: impl Fn() -> I,
+    ) -> Self {
         let mut start = vec![0usize; vertex_count + 1];
-        items(&mut |v, _| start[v as usize + 1] += 1);
+        for (v, _) in items() {
+            start[v as usize + 1] += 1;
+        }
         for v in 0..vertex_count {
             start[v + 1] += start[v];
         }
-        debug_assert_eq!(start[vertex_count], count);
         let mut cursor = start.clone();
-        let mut keys = vec![K::default(); count];
-        items(&mut |v, k| {
+        let mut entries = vec![(K::default(), 0u32); count];
+        for (slot, (v, k)) in items().enumerate() {
             let c = &mut cursor[v as usize];
-            keys[*c] = k;
+            entries[*c] = (k, slot as u32);
             *c += 1;
-        });
-        // Sort and deduplicate every bucket, in parallel over blocks of vertices.
-        let mut blocks: Vec<(usize, &mut [K])> = Vec::new();
-        let mut rest: &mut [K] = &mut keys;
-        let mut v0 = 0;
-        while v0 < vertex_count {
-            let v1 = (v0 + BLOCK).min(vertex_count);
-            let (head, tail) = rest.split_at_mut(start[v1] - start[v0]);
-            blocks.push((v0, head));
-            rest = tail;
-            v0 = v1;
         }
+        drop(cursor);
+        // Sort each bucket and count its distinct keys, in parallel over blocks of vertices.
+        let blocks = split_blocks(&mut entries, &start);
         let lens: Vec<Vec<u32>> = blocks
             .into_par_iter()
             .map(|(v0, slice)| {
@@ -78,28 +78,38 @@ impl<K: Copy + Ord + Default + Send + Sync> Buckets<K> {
                     .map(|v| {
                         let b = &mut slice[start[v] - offset..start[v + 1] - offset];
                         b.sort_unstable();
-                        let mut n = 0;
-                        for i in 0..b.len() {
-                            if n == 0 || b[i] != b[n - 1] {
-                                b[n] = b[i];
-                                n += 1;
-                            }
-                        }
-                        n as u32
+                        distinct(b)
                     })
                     .collect()
             })
             .collect();
-        let len: Vec<u32> = lens.into_iter().flatten().collect();
-        let mut base = vec![0usize; vertex_count + 1];
-        for v in 0..vertex_count {
-            base[v + 1] = base[v] + len[v] as usize;
+        let mut base = Vec::with_capacity(vertex_count + 1);
+        base.push(0usize);
+        for n in lens.iter().flatten() {
+            base.push(base[base.len() - 1] + *n as usize);
         }
+        // Ids of every slot, in parallel over blocks: each slot is written by one block.
+        let ids: Vec<AtomicU32> = (0..count).map(|_| AtomicU32::new(0)).collect();
+        (0..vertex_count.div_ceil(BLOCK))
+            .into_par_iter()
+            .for_each(|b| {
+                for v in b * BLOCK..((b + 1) * BLOCK).min(vertex_count) {
+                    let mut id = base[v] as u32;
+                    let bucket = &entries[start[v]..start[v + 1]];
+                    for (i, (k, slot)) in bucket.iter().enumerate() {
+                        if i > 0 && bucket[i - 1].0 != *k {
+                            id += 1;
+                        }
+                        ids[*slot as usize].store(id, Ordering::Relaxed);
+                    }
+                }
+            });
+        let slot_ids = ids.into_iter().map(AtomicU32::into_inner).collect();
         Buckets {
             start,
-            len,
             base,
-            keys,
+            entries,
+            slot_ids,
         }
     }
 
@@ -108,41 +118,68 @@ impl<K: Copy + Ord + Default + Send + Sync> Buckets<K> {
         self.base.last().copied().unwrap_or(0)
     }
 
-    /// The distinct keys of vertex `v`'s bucket.
-    fn bucket(&self, v: usize) -> &[K] {
-        &self.keys[self.start[v]..self.start[v] + self.len[v] as usize]
-    }
-
     /// Id of key `k` in vertex `v`'s bucket.
     fn find(&self, v: u32, k: K) -> Option<u32> {
         let v = v as usize;
-        if v >= self.len.len() {
-            return None;
+        let (a, b) = (*self.start.get(v)?, *self.start.get(v + 1)?);
+        let bucket = &self.entries[a..b];
+        let mut id = self.base[v];
+        for (i, (key, _)) in bucket.iter().enumerate() {
+            if i > 0 && bucket[i - 1].0 != *key {
+                id += 1;
+            }
+            if *key == k {
+                return Some(id as u32);
+            }
         }
-        let b = self.bucket(v);
-        let i = if b.len() <= 16 {
-            b.iter().position(|x| *x == k)?
-        } else {
-            b.binary_search(&k).ok()?
-        };
-        Some((self.base[v] + i) as u32)
+        None
     }
 
-    /// For every distinct key in id order, `f(smallest vertex, key)`, computed in parallel.
-    fn map<T: Send>(&self, f: impl Fn(u32, K) -> T + Sync) -> Vec<T> {
-        let vertex_count = self.len.len();
-        let blocks: Vec<Vec<T>> = (0..vertex_count.div_ceil(BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let v1 = ((b + 1) * BLOCK).min(vertex_count);
-                (b * BLOCK..v1)
-                    .flat_map(|v| self.bucket(v).iter().map(move |k| (v, *k)))
-                    .map(|(v, k)| f(v as u32, k))
-                    .collect()
-            })
-            .collect();
-        blocks.into_iter().flatten().collect()
+    /// `out[id] = f(smallest vertex, key)` for every distinct key, in parallel.
+    /// `out` must hold [`count`](Self::count) values.
+    fn fill<T: Send>(&self, out: &mut [T], f: impl Fn(u32, K) -> T + Sync) {
+        let vertex_count = self.start.len() - 1;
+        let blocks = split_blocks(out, &self.base);
+        blocks.into_par_iter().for_each(|(v0, slice)| {
+            let mut i = 0;
+            for v in v0..(v0 + BLOCK).min(vertex_count) {
+                let bucket = &self.entries[self.start[v]..self.start[v + 1]];
+                for (j, (k, _)) in bucket.iter().enumerate() {
+                    if j == 0 || bucket[j - 1].0 != *k {
+                        slice[i] = f(v as u32, *k);
+                        i += 1;
+                    }
+                }
+            }
+        });
     }
+}
+
+/// Number of distinct keys in a sorted bucket.
+fn distinct<K: PartialEq>(b: &[(K, u32)]) -> u32 {
+    let mut n = 0;
+    for i in 0..b.len() {
+        if i == 0 || b[i - 1].0 != b[i].0 {
+            n += 1;
+        }
+    }
+    n
+}
+
+/// `data` split at `offsets[v0]` for v0 = 0, BLOCK, 2 BLOCK, …: (v0, that block's slice).
+fn split_blocks<'a, T>(data: &'a mut [T], offsets: &[usize]) -> Vec<(usize, &'a mut [T])> {
+    let vertex_count = offsets.len().saturating_sub(1);
+    let mut blocks = Vec::with_capacity(vertex_count.div_ceil(BLOCK));
+    let mut rest = data;
+    let mut v0 = 0;
+    while v0 < vertex_count {
+        let v1 = (v0 + BLOCK).min(vertex_count);
+        let (head, tail) = rest.split_at_mut(offsets[v1] - offsets[v0]);
+        blocks.push((v0, head));
+        rest = tail;
+        v0 = v1;
+    }
+    blocks
 }
 
 /// Dense ids of the undirected edges of a hex mesh.
@@ -151,13 +188,10 @@ pub(crate) struct EdgeIndex(Buckets<u32>);
 impl EdgeIndex {
     /// Numbers the edges of `hexes`, whose vertex ids must be below `vertex_count`.
     pub(crate) fn new(hexes: &[[u32; 8]], vertex_count: usize) -> Self {
-        EdgeIndex(Buckets::new(vertex_count, hexes.len() * 12, |emit| {
-            for h in hexes {
-                for [i, j] in HEX_EDGES {
-                    let (a, b) = (h[i].min(h[j]), h[i].max(h[j]));
-                    emit(a, b);
-                }
-            }
+        EdgeIndex(Buckets::new(vertex_count, hexes.len() * 12, || {
+            hexes
+                .iter()
+                .flat_map(|h| HEX_EDGES.map(|[i, j]| (h[i].min(h[j]), h[i].max(h[j]))))
         }))
     }
 
@@ -166,14 +200,19 @@ impl EdgeIndex {
         self.0.count()
     }
 
+    /// Ids of the 12 edges of hex `h` (in [`HEX_EDGES`] order).
+    pub(crate) fn of_hex(&self, h: usize) -> &[u32] {
+        &self.0.slot_ids[12 * h..12 * h + 12]
+    }
+
     /// Id of edge (a, b), either direction, if it is an edge of the hexes.
     pub(crate) fn find(&self, a: u32, b: u32) -> Option<u32> {
         self.0.find(a.min(b), a.max(b))
     }
 
-    /// `f(a, b)` for every edge (a ≤ b) in id order, computed in parallel.
-    pub(crate) fn map<T: Send>(&self, f: impl Fn(u32, u32) -> T + Sync) -> Vec<T> {
-        self.0.map(f)
+    /// `out[id] = f(a, b)` for every edge (a ≤ b), in parallel; `out` holds `count()` values.
+    pub(crate) fn fill<T: Send>(&self, out: &mut [T], f: impl Fn(u32, u32) -> T + Sync) {
+        self.0.fill(out, f)
     }
 }
 
@@ -190,13 +229,10 @@ fn face_key(q: [u32; 4]) -> (u32, [u32; 3]) {
 impl FaceIndex {
     /// Numbers the faces of `hexes`, whose vertex ids must be below `vertex_count`.
     pub(crate) fn new(hexes: &[[u32; 8]], vertex_count: usize) -> Self {
-        FaceIndex(Buckets::new(vertex_count, hexes.len() * 6, |emit| {
-            for h in hexes {
-                for f in &HEX_FACES {
-                    let (a, k) = face_key(f.map(|i| h[i]));
-                    emit(a, k);
-                }
-            }
+        FaceIndex(Buckets::new(vertex_count, hexes.len() * 6, || {
+            hexes
+                .iter()
+                .flat_map(|h| HEX_FACES.map(|f| face_key(f.map(|i| h[i]))))
         }))
     }
 
@@ -205,15 +241,20 @@ impl FaceIndex {
         self.0.count()
     }
 
+    /// Ids of the 6 faces of hex `h` (in [`HEX_FACES`] order).
+    pub(crate) fn of_hex(&self, h: usize) -> &[u32] {
+        &self.0.slot_ids[6 * h..6 * h + 6]
+    }
+
     /// Id of the face with these 4 vertices (any order), if it is a face of the hexes.
     pub(crate) fn find(&self, q: [u32; 4]) -> Option<u32> {
         let (a, k) = face_key(q);
         self.0.find(a, k)
     }
 
-    /// `f(sorted vertices)` for every face in id order, computed in parallel.
-    pub(crate) fn map<T: Send>(&self, f: impl Fn([u32; 4]) -> T + Sync) -> Vec<T> {
-        self.0.map(|a, k| f([a, k[0], k[1], k[2]]))
+    /// `out[id] = f(sorted vertices)` for every face, in parallel; `out` holds `count()` values.
+    pub(crate) fn fill<T: Send>(&self, out: &mut [T], f: impl Fn([u32; 4]) -> T + Sync) {
+        self.0.fill(out, |a, k| f([a, k[0], k[1], k[2]]))
     }
 }
 
@@ -249,35 +290,41 @@ mod tests {
         // 2 cubes sharing a face: 12 + 12 − 4 edges, 6 + 6 − 1 faces.
         assert_eq!(e.count(), 20);
         assert_eq!(f.count(), 11);
-        // Every hex edge and face is found, ids are dense and each id is hit.
+        // Every hex edge and face is found, with the id recorded for the hex; ids are dense.
         let mut seen_e = vec![false; e.count()];
         let mut seen_f = vec![false; f.count()];
-        for h in &hexes {
-            for [i, j] in HEX_EDGES {
+        for (hi, h) in hexes.iter().enumerate() {
+            for (k, [i, j]) in HEX_EDGES.into_iter().enumerate() {
                 let id = e.find(h[i], h[j]);
                 assert_eq!(id, e.find(h[j], h[i]));
-                seen_e[id.unwrap() as usize] = true;
+                assert_eq!(id, Some(e.of_hex(hi)[k]));
+                seen_e[e.of_hex(hi)[k] as usize] = true;
             }
-            for q in &HEX_FACES {
+            for (k, q) in HEX_FACES.iter().enumerate() {
                 let q = q.map(|i| h[i]);
-                let id = f.find(q).unwrap();
-                assert_eq!(Some(id), f.find([q[2], q[0], q[3], q[1]]));
-                seen_f[id as usize] = true;
+                let id = f.find(q);
+                assert_eq!(id, f.find([q[2], q[0], q[3], q[1]]));
+                assert_eq!(id, Some(f.of_hex(hi)[k]));
+                seen_f[f.of_hex(hi)[k] as usize] = true;
             }
         }
         assert!(seen_e.iter().all(|s| *s) && seen_f.iter().all(|s| *s));
         // The shared face x = 1 is one id for both hexes.
-        assert_eq!(f.find([1, 4, 7, 10]), f.find([10, 7, 4, 1]));
+        assert_eq!(f.of_hex(0)[3], f.of_hex(1)[5]);
         // Absent edges and faces are not found; out-of-range vertices neither.
         assert_eq!(e.find(0, 2), None);
         assert_eq!(e.find(0, 99), None);
         assert_eq!(f.find([0, 1, 2, 3]), None);
-        // Edge list in id order matches find.
-        for (id, [a, b]) in e.map(|a, b| [a, b]).into_iter().enumerate() {
+        // Values in id order match find.
+        let mut pairs = vec![[0u32; 2]; e.count()];
+        e.fill(&mut pairs, |a, b| [a, b]);
+        for (id, [a, b]) in pairs.into_iter().enumerate() {
             assert!(a <= b);
             assert_eq!(e.find(a, b), Some(id as u32));
         }
-        for (id, q) in f.map(|q| q).into_iter().enumerate() {
+        let mut quads = vec![[0u32; 4]; f.count()];
+        f.fill(&mut quads, |q| q);
+        for (id, q) in quads.into_iter().enumerate() {
             assert_eq!(f.find(q), Some(id as u32));
         }
     }

@@ -286,31 +286,38 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
                 .map(|c| c.dot(d))
                 .fold(f64::INFINITY, f64::min)
         };
-        let best = max_min_direction(&corners);
-        folded[v] = !corners.is_empty() && best.is_none();
         let scale = n_padded[v].length();
         let mut out = project(n_padded[v], v);
-        if out.length() > 1e-6 * scale {
+        let area_usable = out.length() > 1e-6 * scale;
+        if area_usable {
             out = out.normalize();
-            if score(out) < GOOD_CORNER_COSINE
-                && let Some(m) = best
-                && score(m) > score(out)
-            {
-                out = m;
-                redirected += 1;
-            }
+        }
+        let area_score = if area_usable {
+            score(out)
         } else {
-            // No usable normal: the direction that best sees every corner, else away from the
-            // centres of the incident hexes.
-            out = best.unwrap_or_else(|| {
-                let hexes = adjacency.of(v);
-                let c = hexes
-                    .iter()
-                    .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
-                    .sum::<DVec3>()
-                    / hexes.len().max(1) as f64;
-                project(orig[v] - c, v).normalize_or_zero()
-            });
+            f64::NEG_INFINITY
+        };
+        if area_score < GOOD_CORNER_COSINE {
+            let best = max_min_direction(&corners);
+            folded[v] = !corners.is_empty() && best.is_none() && area_score <= 0.0;
+            match best {
+                Some(m) if score(m) > area_score => {
+                    out = m;
+                    redirected += usize::from(area_usable);
+                }
+                _ if !area_usable => {
+                    // No usable normal and no direction seeing every corner: away from the
+                    // centres of the incident hexes.
+                    let hexes = adjacency.of(v);
+                    let c = hexes
+                        .iter()
+                        .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
+                        .sum::<DVec3>()
+                        / hexes.len().max(1) as f64;
+                    out = project(orig[v] - c, v).normalize_or_zero();
+                }
+                _ => {}
+            }
         }
         let (mean_edge, shortest_edge) = edge_lengths[v];
         if out == DVec3::ZERO || !out.is_finite() || !mean_edge.is_finite() {
@@ -521,7 +528,7 @@ fn max_min_direction(c: &[DVec3]) -> Option<DVec3> {
             .map(|(k, ck)| (k, ck.dot(x)))
             .min_by(|a, b| a.1.total_cmp(&b.1))?;
         let gap = x.length_squared() - m;
-        if gap <= 1e-12 {
+        if gap <= 1e-9 * x.length_squared() {
             break;
         }
         let d = c[k] - x;
@@ -540,7 +547,8 @@ fn hex_centre(p: &[DVec3], h: &[u32; 8]) -> DVec3 {
 /// elsewhere).
 fn incident_edge_lengths(hexes: &[[u32; 8]], p: &[DVec3], want: &[bool]) -> Vec<(f64, f64)> {
     let edges = EdgeIndex::new(hexes, p.len());
-    let lengths = edges.map(|a, b| {
+    let mut lengths = vec![(0u32, 0u32, f64::NAN); edges.count()];
+    edges.fill(&mut lengths, |a, b| {
         if want[a as usize] || want[b as usize] {
             (a, b, (p[a as usize] - p[b as usize]).length())
         } else {

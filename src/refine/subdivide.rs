@@ -154,12 +154,16 @@ pub(crate) fn padded_positions(mesh: &HexMesh, count: usize) -> Vec<DVec3> {
 /// One level of subdivision, or None if the vertex ids would overflow.
 fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
     let nv = referenced_vertex_count(mesh);
-    let old = padded_positions(mesh, nv);
+    let nh = mesh.hexes.len();
+    // Slots 12 h + e must fit in u32.
+    if 12 * nh > u32::MAX as usize {
+        return None;
+    }
     let (edges, faces) = rayon::join(
         || EdgeIndex::new(&mesh.hexes, nv),
         || FaceIndex::new(&mesh.hexes, nv),
     );
-    let (ne, nf, nh) = (edges.count(), faces.count(), mesh.hexes.len());
+    let (ne, nf) = (edges.count(), faces.count());
     let edge0 = nv;
     let face0 = edge0 + ne;
     let hex0 = face0 + nf;
@@ -169,28 +173,37 @@ fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
         return None;
     }
 
-    // New positions: old | edge midpoints | face centres | hex centres.
-    let p = &old;
-    let (edge_points, (face_points, hex_points)) = rayon::join(
-        || edges.map(|a, b| (p[a as usize] + p[b as usize]) * 0.5),
-        || {
-            rayon::join(
-                || faces.map(|q| q.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.25),
-                || {
-                    mesh.hexes
-                        .par_iter()
-                        .map(|h| h.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.125)
-                        .collect::<Vec<_>>()
-                },
-            )
-        },
-    );
-    let mut positions = old;
-    positions.reserve(ne + nf + nh);
-    positions.extend_from_slice(&edge_points);
-    positions.extend_from_slice(&face_points);
-    positions.extend_from_slice(&hex_points);
-    drop((edge_points, face_points, hex_points));
+    // Positions: old | edge midpoints | face centres | hex centres, filled in place.
+    let mut positions = Vec::with_capacity(total + mesh.boundary_quads.len());
+    positions.extend_from_slice(&mesh.positions);
+    positions.resize(nv, DVec3::NAN);
+    positions.resize(total, DVec3::ZERO);
+    {
+        let (p, new) = positions.split_at_mut(nv);
+        let p = &*p;
+        let (edge_points, rest) = new.split_at_mut(ne);
+        let (face_points, hex_points) = rest.split_at_mut(nf);
+        rayon::join(
+            || edges.fill(edge_points, |a, b| (p[a as usize] + p[b as usize]) * 0.5),
+            || {
+                rayon::join(
+                    || {
+                        faces.fill(face_points, |q| {
+                            q.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.25
+                        })
+                    },
+                    || {
+                        hex_points
+                            .par_iter_mut()
+                            .zip(mesh.hexes.par_iter())
+                            .for_each(|(c, h)| {
+                                *c = h.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.125
+                            })
+                    },
+                )
+            },
+        );
+    }
 
     // Children: 8 per hex, child k of hex h at 8 h + k.
     let template = HexTemplate::new();
@@ -200,15 +213,11 @@ fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
         .zip(mesh.hexes.par_iter())
         .enumerate()
         .for_each(|(hi, (out, h))| {
+            let (e, f) = (edges.of_hex(hi), faces.of_hex(hi));
             let ids: [u32; 27] = std::array::from_fn(|g| match template.nodes[g] {
                 Node::Corner(c) => h[c],
-                // Always found: every edge and face of every hex was numbered.
-                Node::Edge(e) => edges
-                    .find(h[HEX_EDGES[e][0]], h[HEX_EDGES[e][1]])
-                    .map_or(u32::MAX, |id| edge0 as u32 + id),
-                Node::Face(f) => faces
-                    .find(HEX_FACES[f].map(|i| h[i]))
-                    .map_or(u32::MAX, |id| face0 as u32 + id),
+                Node::Edge(k) => edge0 as u32 + e[k],
+                Node::Face(k) => face0 as u32 + f[k],
                 Node::Centre => (hex0 + hi) as u32,
             });
             for (child, nodes) in out.iter_mut().zip(&template.children) {
@@ -235,36 +244,49 @@ fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
             ])
         })
         .collect();
+    let mut boundary_quads = vec![[0u32; 4]; 4 * mesh.boundary_quads.len()];
+    boundary_quads
+        .par_chunks_mut(4)
+        .zip(split.par_iter())
+        .for_each(|(out, g)| {
+            if let Some(g) = g {
+                for (o, c) in out.iter_mut().zip(&QUAD_CHILDREN) {
+                    *o = c.map(|i| g[i]);
+                }
+            }
+        });
     // Quads that are no hex face get their own new vertices, shared among them.
     let mut extra_edges: HashMap<(u32, u32), u32> = HashMap::new();
     let mut extra_faces: HashMap<[u32; 4], u32> = HashMap::new();
-    let mut boundary_quads = Vec::with_capacity(4 * mesh.boundary_quads.len());
-    for (q, s) in mesh.boundary_quads.iter().zip(split) {
-        let g = match s {
-            Some(g) => g,
-            None => {
-                let mut e = |i: usize, j: usize| {
-                    let (a, b) = (q[i].min(q[j]), q[i].max(q[j]));
-                    if let Some(id) = edges.find(a, b) {
-                        return edge0 as u32 + id;
-                    }
-                    *extra_edges.entry((a, b)).or_insert_with(|| {
-                        positions.push((positions[a as usize] + positions[b as usize]) * 0.5);
-                        positions.len() as u32 - 1
-                    })
-                };
-                let (e01, e30, e12, e23) = (e(0, 1), e(3, 0), e(1, 2), e(2, 3));
-                let mut key = *q;
-                key.sort_unstable();
-                let f = *extra_faces.entry(key).or_insert_with(|| {
-                    let c = q.iter().map(|&v| positions[v as usize]).sum::<DVec3>() * 0.25;
-                    positions.push(c);
-                    positions.len() as u32 - 1
-                });
-                [q[0], e01, q[1], e30, f, e12, q[3], e23, q[2]]
+    for (qi, q) in mesh.boundary_quads.iter().enumerate() {
+        if split[qi].is_some() {
+            continue;
+        }
+        let mut e = |i: usize, j: usize| {
+            let (a, b) = (q[i].min(q[j]), q[i].max(q[j]));
+            if let Some(id) = edges.find(a, b) {
+                return edge0 as u32 + id;
             }
+            *extra_edges.entry((a, b)).or_insert_with(|| {
+                positions.push((positions[a as usize] + positions[b as usize]) * 0.5);
+                positions.len() as u32 - 1
+            })
         };
-        boundary_quads.extend(QUAD_CHILDREN.iter().map(|c| c.map(|i| g[i])));
+        let (e01, e30, e12, e23) = (e(0, 1), e(3, 0), e(1, 2), e(2, 3));
+        let mut key = *q;
+        key.sort_unstable();
+        let f = *extra_faces.entry(key).or_insert_with(|| {
+            let c = q.iter().map(|&v| positions[v as usize]).sum::<DVec3>() * 0.25;
+            positions.push(c);
+            positions.len() as u32 - 1
+        });
+        let g = [q[0], e01, q[1], e30, f, e12, q[3], e23, q[2]];
+        for (o, c) in boundary_quads[4 * qi..4 * qi + 4]
+            .iter_mut()
+            .zip(&QUAD_CHILDREN)
+        {
+            *o = c.map(|i| g[i]);
+        }
     }
     let boundary_tags = mesh
         .boundary_tags
