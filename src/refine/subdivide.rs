@@ -47,6 +47,21 @@ struct HexTemplate {
     nodes: [Node; 27],
     /// Child `k` (the one at parent corner `k`): its 8 nodes as grid indices, VTK order.
     children: [[usize; 8]; 8],
+    /// The same nodes as indices into a hex's local ids laid out as
+    /// `8 corners | 12 edges | 6 faces | centre`.
+    child_slots: [[usize; 8]; 8],
+}
+
+impl Node {
+    /// Index in the `8 corners | 12 edges | 6 faces | centre` layout.
+    fn slot(self) -> usize {
+        match self {
+            Node::Corner(c) => c,
+            Node::Edge(e) => 8 + e,
+            Node::Face(f) => 20 + f,
+            Node::Centre => 26,
+        }
+    }
 }
 
 fn grid(p: [usize; 3]) -> usize {
@@ -91,7 +106,12 @@ impl HexTemplate {
         let children = std::array::from_fn(|k| {
             std::array::from_fn(|j| grid(std::array::from_fn(|a| CORNER[k][a] + CORNER[j][a])))
         });
-        HexTemplate { nodes, children }
+        let child_slots = children.map(|c: [usize; 8]| c.map(|g| nodes[g].slot()));
+        HexTemplate {
+            nodes,
+            children,
+            child_slots,
+        }
     }
 }
 
@@ -213,15 +233,17 @@ fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
         .zip(mesh.hexes.par_iter())
         .enumerate()
         .for_each(|(hi, (out, h))| {
-            let (e, f) = (edges.of_hex(hi), faces.of_hex(hi));
-            let ids: [u32; 27] = std::array::from_fn(|g| match template.nodes[g] {
-                Node::Corner(c) => h[c],
-                Node::Edge(k) => edge0 as u32 + e[k],
-                Node::Face(k) => face0 as u32 + f[k],
-                Node::Centre => (hex0 + hi) as u32,
-            });
-            for (child, nodes) in out.iter_mut().zip(&template.children) {
-                *child = nodes.map(|g| ids[g]);
+            let mut ids = [0u32; 27];
+            ids[..8].copy_from_slice(h);
+            for (id, e) in ids[8..20].iter_mut().zip(edges.of_hex(hi)) {
+                *id = edge0 as u32 + e;
+            }
+            for (id, f) in ids[20..26].iter_mut().zip(faces.of_hex(hi)) {
+                *id = face0 as u32 + f;
+            }
+            ids[26] = (hex0 + hi) as u32;
+            for (child, slots) in out.iter_mut().zip(&template.child_slots) {
+                *child = slots.map(|g| ids[g]);
             }
         });
 
