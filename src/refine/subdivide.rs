@@ -41,14 +41,10 @@ enum Node {
     Centre,
 }
 
-/// The subdivision template of one hex.
+/// The subdivision template of one hex: child `k` (the one at parent corner `k`) has its 8
+/// nodes, in VTK order, at these indices into the hex's local ids laid out as
+/// `8 corners | 12 edges | 6 faces | centre`.
 struct HexTemplate {
-    /// The 27 grid nodes, index `x + 3 y + 9 z`.
-    nodes: [Node; 27],
-    /// Child `k` (the one at parent corner `k`): its 8 nodes as grid indices, VTK order.
-    children: [[usize; 8]; 8],
-    /// The same nodes as indices into a hex's local ids laid out as
-    /// `8 corners | 12 edges | 6 faces | centre`.
     child_slots: [[usize; 8]; 8],
 }
 
@@ -72,45 +68,49 @@ fn corner_index(c: [usize; 3]) -> usize {
     CORNER.iter().position(|x| *x == c).unwrap_or(0)
 }
 
-impl HexTemplate {
-    fn new() -> Self {
-        let mut nodes = [Node::Centre; 27];
-        for z in 0..3 {
-            for y in 0..3 {
-                for x in 0..3 {
-                    let g = [x, y, z];
-                    let mids: Vec<usize> = (0..3).filter(|&a| g[a] == 1).collect();
-                    // The parent corners whose span is this node: each mid coordinate 0 or 1,
-                    // the others g / 2.
-                    let corners: Vec<usize> = (0..1usize << mids.len())
-                        .map(|bits| {
-                            let mut c = g.map(|v| v / 2);
-                            for (i, &a) in mids.iter().enumerate() {
-                                c[a] = (bits >> i) & 1;
-                            }
-                            corner_index(c)
-                        })
-                        .collect();
-                    let same = |set: &[usize]| {
-                        set.len() == corners.len() && set.iter().all(|c| corners.contains(c))
-                    };
-                    nodes[grid(g)] = match mids.len() {
-                        0 => Node::Corner(corners[0]),
-                        1 => Node::Edge(HEX_EDGES.iter().position(|e| same(e)).unwrap_or(0)),
-                        2 => Node::Face(HEX_FACES.iter().position(|f| same(f)).unwrap_or(0)),
-                        _ => Node::Centre,
-                    };
-                }
+/// The 3 × 3 × 3 grid of a subdivided hex: what each node (index `x + 3 y + 9 z`) is in the
+/// parent, and the 8 children's nodes as grid indices (child `k` at parent corner `k`).
+fn grid_template() -> ([Node; 27], [[usize; 8]; 8]) {
+    let mut nodes = [Node::Centre; 27];
+    for z in 0..3 {
+        for y in 0..3 {
+            for x in 0..3 {
+                let g = [x, y, z];
+                let mids: Vec<usize> = (0..3).filter(|&a| g[a] == 1).collect();
+                // The parent corners whose span is this node: each mid coordinate 0 or 1,
+                // the others g / 2.
+                let corners: Vec<usize> = (0..1usize << mids.len())
+                    .map(|bits| {
+                        let mut c = g.map(|v| v / 2);
+                        for (i, &a) in mids.iter().enumerate() {
+                            c[a] = (bits >> i) & 1;
+                        }
+                        corner_index(c)
+                    })
+                    .collect();
+                let same = |set: &[usize]| {
+                    set.len() == corners.len() && set.iter().all(|c| corners.contains(c))
+                };
+                nodes[grid(g)] = match mids.len() {
+                    0 => Node::Corner(corners[0]),
+                    1 => Node::Edge(HEX_EDGES.iter().position(|e| same(e)).unwrap_or(0)),
+                    2 => Node::Face(HEX_FACES.iter().position(|f| same(f)).unwrap_or(0)),
+                    _ => Node::Centre,
+                };
             }
         }
-        let children = std::array::from_fn(|k| {
-            std::array::from_fn(|j| grid(std::array::from_fn(|a| CORNER[k][a] + CORNER[j][a])))
-        });
-        let child_slots = children.map(|c: [usize; 8]| c.map(|g| nodes[g].slot()));
+    }
+    let children = std::array::from_fn(|k| {
+        std::array::from_fn(|j| grid(std::array::from_fn(|a| CORNER[k][a] + CORNER[j][a])))
+    });
+    (nodes, children)
+}
+
+impl HexTemplate {
+    fn new() -> Self {
+        let (nodes, children) = grid_template();
         HexTemplate {
-            nodes,
-            children,
-            child_slots,
+            child_slots: children.map(|c| c.map(|g| nodes[g].slot())),
         }
     }
 }
@@ -350,9 +350,9 @@ mod tests {
 
     #[test]
     fn template_is_the_octants_of_the_unit_cube() {
-        let t = HexTemplate::new();
+        let (nodes, children) = grid_template();
         // Grid nodes are classified by how many coordinates are mid (1).
-        let kinds = t.nodes.iter().fold([0; 4], |mut n, k| {
+        let kinds = nodes.iter().fold([0; 4], |mut n, k| {
             n[match k {
                 Node::Corner(_) => 0,
                 Node::Edge(_) => 1,
@@ -364,14 +364,14 @@ mod tests {
         assert_eq!(kinds, [8, 12, 6, 1]);
         // Each edge and face appears once.
         for e in 0..12 {
-            assert_eq!(t.nodes.iter().filter(|n| **n == Node::Edge(e)).count(), 1);
+            assert_eq!(nodes.iter().filter(|n| **n == Node::Edge(e)).count(), 1);
         }
         for f in 0..6 {
-            assert_eq!(t.nodes.iter().filter(|n| **n == Node::Face(f)).count(), 1);
+            assert_eq!(nodes.iter().filter(|n| **n == Node::Face(f)).count(), 1);
         }
         // Children are unit-half cubes with SJ 1, child k holding parent corner k at node k.
-        for (k, c) in t.children.iter().enumerate() {
-            assert_eq!(t.nodes[c[k]], Node::Corner(k));
+        for (k, c) in children.iter().enumerate() {
+            assert_eq!(nodes[c[k]], Node::Corner(k));
             let p = c.map(|g| DVec3::new((g % 3) as f64, (g / 3 % 3) as f64, (g / 9) as f64));
             assert!((scaled_jacobian(&p) - 1.0).abs() < 1e-12);
         }
