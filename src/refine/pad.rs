@@ -31,7 +31,6 @@
 //! branching point): then no thin layer on that corner could be positive, and the direction that
 //! maximizes the smallest angle cosine with those corner normals is used instead.
 
-use super::numbering::EdgeIndex;
 use super::subdivide::{padded_positions, referenced_vertex_count};
 use crate::hexmesh::{BoundaryTag, HexMesh};
 use crate::quality::scaled_jacobian;
@@ -248,85 +247,96 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
     }
     let adjacency = VertexCells::new(&mesh.hexes, nv);
     let quad_adjacency = VertexCells::new(quads, nv);
-    let edge_lengths = incident_edge_lengths(&mesh.hexes, &orig, &moved);
     let project = |d: DVec3, v: usize| {
         let u = n_other[v].normalize_or_zero();
         d - d.dot(u) * u
     };
+    // One move per vertex (a vertex with several fans appears several times in `origin`).
+    let mut movers: Vec<u32> = origin.clone();
+    movers.par_sort_unstable();
+    movers.dedup();
+    let moves: Vec<Move> = movers
+        .par_iter()
+        .map(|&v| {
+            let v = v as usize;
+            // Outward unit normals of the padded quads' corners at v, in the allowed plane.
+            let mut corners: Vec<DVec3> = Vec::new();
+            for &qi in quad_adjacency.of(v) {
+                let q = quads[qi as usize];
+                if !padded[qi as usize] {
+                    continue;
+                }
+                for k in (0..4).filter(|&k| q[k] as usize == v) {
+                    let o = orig[v];
+                    let next = orig[q[(k + 1) % 4] as usize];
+                    let prev = orig[q[(k + 3) % 4] as usize];
+                    let c = project((next - o).cross(prev - o), v).normalize_or_zero();
+                    if c != DVec3::ZERO && c.is_finite() {
+                        corners.push(c);
+                    }
+                }
+            }
+            let score = |d: DVec3| {
+                corners
+                    .iter()
+                    .map(|c| c.dot(d))
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let mut m = Move::default();
+            let scale = n_padded[v].length();
+            let mut out = project(n_padded[v], v);
+            let area_usable = out.length() > 1e-6 * scale;
+            if area_usable {
+                out = out.normalize();
+            }
+            let area_score = if area_usable {
+                score(out)
+            } else {
+                f64::NEG_INFINITY
+            };
+            if area_score < GOOD_CORNER_COSINE {
+                let best = max_min_direction(&corners);
+                m.folded = !corners.is_empty() && best.is_none() && area_score <= 0.0;
+                match best {
+                    Some(d) if score(d) > area_score => {
+                        out = d;
+                        m.redirected = area_usable;
+                    }
+                    _ if !area_usable => {
+                        // No usable normal and no direction seeing every corner: away from
+                        // the centres of the incident hexes.
+                        let hexes = adjacency.of(v);
+                        let c = hexes
+                            .iter()
+                            .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
+                            .sum::<DVec3>()
+                            / hexes.len().max(1) as f64;
+                        out = project(orig[v] - c, v).normalize_or_zero();
+                    }
+                    _ => {}
+                }
+            }
+            let (mean_edge, shortest_edge) =
+                incident_edge_lengths(v, adjacency.of(v), &mesh.hexes, &orig);
+            if out != DVec3::ZERO && out.is_finite() && mean_edge.is_finite() && mean_edge > 0.0 {
+                m.delta = -thickness * mean_edge * out;
+                // Halving stops once the move is below 2^-10 × thickness of the shortest edge.
+                m.floor = MIN_FRACTION * (shortest_edge / mean_edge).clamp(0.0, 1.0);
+            }
+            m
+        })
+        .collect();
     let mut delta = vec![DVec3::ZERO; nv];
     let mut floor = vec![MIN_FRACTION; nv];
-    let mut unmoved = 0;
-    let mut redirected = 0;
     let mut folded = vec![false; nv];
-    let mut seen = vec![false; nv];
-    for &v in &origin {
+    let (mut unmoved, mut redirected) = (0, 0);
+    for (&v, m) in movers.iter().zip(&moves) {
         let v = v as usize;
-        if std::mem::replace(&mut seen[v], true) {
-            continue; // several fans: one move
-        }
-        // Outward unit normals of the padded quads' corners at v, in the allowed plane.
-        let mut corners: Vec<DVec3> = Vec::new();
-        for &qi in quad_adjacency.of(v) {
-            let q = quads[qi as usize];
-            if !padded[qi as usize] {
-                continue;
-            }
-            for k in (0..4).filter(|&k| q[k] as usize == v) {
-                let o = orig[v];
-                let (next, prev) = (orig[q[(k + 1) % 4] as usize], orig[q[(k + 3) % 4] as usize]);
-                let c = project((next - o).cross(prev - o), v).normalize_or_zero();
-                if c != DVec3::ZERO && c.is_finite() {
-                    corners.push(c);
-                }
-            }
-        }
-        let score = |d: DVec3| {
-            corners
-                .iter()
-                .map(|c| c.dot(d))
-                .fold(f64::INFINITY, f64::min)
-        };
-        let scale = n_padded[v].length();
-        let mut out = project(n_padded[v], v);
-        let area_usable = out.length() > 1e-6 * scale;
-        if area_usable {
-            out = out.normalize();
-        }
-        let area_score = if area_usable {
-            score(out)
-        } else {
-            f64::NEG_INFINITY
-        };
-        if area_score < GOOD_CORNER_COSINE {
-            let best = max_min_direction(&corners);
-            folded[v] = !corners.is_empty() && best.is_none() && area_score <= 0.0;
-            match best {
-                Some(m) if score(m) > area_score => {
-                    out = m;
-                    redirected += usize::from(area_usable);
-                }
-                _ if !area_usable => {
-                    // No usable normal and no direction seeing every corner: away from the
-                    // centres of the incident hexes.
-                    let hexes = adjacency.of(v);
-                    let c = hexes
-                        .iter()
-                        .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
-                        .sum::<DVec3>()
-                        / hexes.len().max(1) as f64;
-                    out = project(orig[v] - c, v).normalize_or_zero();
-                }
-                _ => {}
-            }
-        }
-        let (mean_edge, shortest_edge) = edge_lengths[v];
-        if out == DVec3::ZERO || !out.is_finite() || !mean_edge.is_finite() {
-            unmoved += 1;
-        } else {
-            delta[v] = -thickness * mean_edge * out;
-            // Halving stops once the move is below 2^-10 × thickness of the shortest edge.
-            floor[v] = MIN_FRACTION * (shortest_edge / mean_edge).clamp(0.0, 1.0);
-        }
+        delta[v] = m.delta;
+        floor[v] = m.floor;
+        folded[v] = m.folded;
+        redirected += usize::from(m.redirected);
+        unmoved += usize::from(m.delta == DVec3::ZERO);
     }
 
     // The new hexes: moved quad below, outer quad on top, so the outer face is the quad's
@@ -543,39 +553,50 @@ fn hex_centre(p: &[DVec3], h: &[u32; 8]) -> DVec3 {
     h.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.125
 }
 
-/// Mean and shortest length of the distinct edges at each vertex flagged in `want` (NaN
-/// elsewhere).
-fn incident_edge_lengths(hexes: &[[u32; 8]], p: &[DVec3], want: &[bool]) -> Vec<(f64, f64)> {
-    let edges = EdgeIndex::new(hexes, p.len());
-    let mut lengths = vec![(0u32, 0u32, f64::NAN); edges.count()];
-    edges.fill(&mut lengths, |a, b| {
-        if want[a as usize] || want[b as usize] {
-            (a, b, (p[a as usize] - p[b as usize]).length())
-        } else {
-            (a, b, f64::NAN)
-        }
-    });
-    let mut sum = vec![0.0; p.len()];
-    let mut shortest = vec![f64::INFINITY; p.len()];
-    let mut count = vec![0u32; p.len()];
-    for (a, b, l) in lengths {
-        for v in [a, b] {
-            if want[v as usize] {
-                sum[v as usize] += l;
-                shortest[v as usize] = shortest[v as usize].min(l);
-                count[v as usize] += 1;
-            }
+/// The other ends of the 3 hex edges at each local node (VTK order).
+const HEX_NEIGHBOURS: [[usize; 3]; 8] = [
+    [1, 3, 4],
+    [0, 2, 5],
+    [1, 3, 6],
+    [0, 2, 7],
+    [0, 5, 7],
+    [1, 4, 6],
+    [2, 5, 7],
+    [3, 4, 6],
+];
+
+/// Mean and shortest length of the distinct hex edges at vertex `v`, whose hexes are `at`
+/// (NaN if none).
+fn incident_edge_lengths(v: usize, at: &[u32], hexes: &[[u32; 8]], p: &[DVec3]) -> (f64, f64) {
+    let mut others: Vec<u32> = Vec::with_capacity(3 * at.len());
+    for &h in at {
+        let hex = &hexes[h as usize];
+        for (i, _) in hex.iter().enumerate().filter(|(_, w)| **w as usize == v) {
+            others.extend(HEX_NEIGHBOURS[i].iter().map(|&j| hex[j]));
         }
     }
-    (0..p.len())
-        .map(|v| {
-            if count[v] > 0 {
-                (sum[v] / count[v] as f64, shortest[v])
-            } else {
-                (f64::NAN, f64::NAN)
-            }
-        })
-        .collect()
+    others.sort_unstable();
+    others.dedup();
+    others.retain(|&w| w as usize != v);
+    if others.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let lengths = others.iter().map(|&w| (p[w as usize] - p[v]).length());
+    let (sum, shortest) = lengths.fold((0.0, f64::INFINITY), |(s, m), l| (s + l, m.min(l)));
+    (sum / others.len() as f64, shortest)
+}
+
+/// The move of one boundary vertex.
+#[derive(Default)]
+struct Move {
+    /// The full inward move (zero: cannot move).
+    delta: DVec3,
+    /// The smallest fraction of it that halving may reach.
+    floor: f64,
+    /// No direction sees all its padded quad corners.
+    folded: bool,
+    /// The max-min direction replaced the area-weighted normal.
+    redirected: bool,
 }
 
 /// The cells (hexes or quads) at each vertex, by index (compressed rows).
