@@ -100,6 +100,26 @@ pub struct PadStats {
     pub exempt_new_hexes: usize,
 }
 
+impl PadStats {
+    /// Nothing padded.
+    fn nothing() -> Self {
+        PadStats {
+            padded_quads: 0,
+            new_vertices: 0,
+            side_quads: 0,
+            moved_vertices: 0,
+            redirected_vertices: 0,
+            limited_vertices: 0,
+            min_fraction: 1.0,
+            unmoved_vertices: 0,
+            unresolved_hexes: 0,
+            inverted_before: 0,
+            folded_vertices: 0,
+            exempt_new_hexes: 0,
+        }
+    }
+}
+
 /// The smallest fraction of the full inward move that [`pad`] tries (2^-10), for a vertex
 /// whose incident edges have about the same length; scaled by shortest / mean edge length.
 pub const MIN_FRACTION: f64 = 1.0 / 1024.0;
@@ -137,7 +157,8 @@ const GOOD_CORNER_COSINE: f64 = 0.3;
 /// one outer vertex per padded boundary vertex (per fan), after the old ones. Boundary quads:
 /// the old list in order, padded quads replaced by their outer quads (same tag), then the side
 /// quads. Tolerates broken meshes (ids beyond `positions` get NaN positions; missing tags count
-/// as wall).
+/// as wall). A mesh whose new vertex ids would not fit in `u32` is returned unpadded, with a
+/// warning.
 pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
     let thickness = if opts.thickness.is_finite() && opts.thickness > 0.0 {
         opts.thickness
@@ -148,6 +169,10 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
     let orig = padded_positions(mesh, nv);
     let quads = &mesh.boundary_quads;
     let nq = quads.len();
+    if nv + 4 * nq > u32::MAX as usize {
+        tracing::warn!(nv, nq, "padding skipped: vertex ids would overflow u32");
+        return (mesh.clone(), PadStats::nothing());
+    }
     let tag = |i: usize| {
         mesh.boundary_tags
             .get(i)
