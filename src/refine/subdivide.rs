@@ -248,42 +248,40 @@ fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
         });
 
     // Boundary quads: 4 per quad, child k of quad i at 4 i + k.
-    let split: Vec<Option<[u32; 9]>> = mesh
-        .boundary_quads
-        .par_iter()
-        .map(|q| {
-            let e = |i: usize, j: usize| edges.find(q[i], q[j]).map(|id| edge0 as u32 + id);
-            Some([
-                q[0],
-                e(0, 1)?,
-                q[1],
-                e(3, 0)?,
-                face0 as u32 + faces.find(*q)?,
-                e(1, 2)?,
-                q[3],
-                e(2, 3)?,
-                q[2],
-            ])
-        })
-        .collect();
+    let grid_of = |q: &[u32; 4]| -> Option<[u32; 9]> {
+        let e = |i: usize, j: usize| edges.find(q[i], q[j]).map(|id| edge0 as u32 + id);
+        Some([
+            q[0],
+            e(0, 1)?,
+            q[1],
+            e(3, 0)?,
+            face0 as u32 + faces.find(*q)?,
+            e(1, 2)?,
+            q[3],
+            e(2, 3)?,
+            q[2],
+        ])
+    };
     let mut boundary_quads = vec![[0u32; 4]; 4 * mesh.boundary_quads.len()];
-    boundary_quads
+    let missing: Vec<usize> = boundary_quads
         .par_chunks_mut(4)
-        .zip(split.par_iter())
-        .for_each(|(out, g)| {
-            if let Some(g) = g {
+        .zip(mesh.boundary_quads.par_iter())
+        .enumerate()
+        .filter_map(|(qi, (out, q))| match grid_of(q) {
+            Some(g) => {
                 for (o, c) in out.iter_mut().zip(&QUAD_CHILDREN) {
                     *o = c.map(|i| g[i]);
                 }
+                None
             }
-        });
+            None => Some(qi),
+        })
+        .collect();
     // Quads that are no hex face get their own new vertices, shared among them.
     let mut extra_edges: HashMap<(u32, u32), u32> = HashMap::new();
     let mut extra_faces: HashMap<[u32; 4], u32> = HashMap::new();
-    for (qi, q) in mesh.boundary_quads.iter().enumerate() {
-        if split[qi].is_some() {
-            continue;
-        }
+    for qi in missing {
+        let q = &mesh.boundary_quads[qi];
         let mut e = |i: usize, j: usize| {
             let (a, b) = (q[i].min(q[j]), q[i].max(q[j]));
             if let Some(id) = edges.find(a, b) {
@@ -310,11 +308,10 @@ fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
             *o = c.map(|i| g[i]);
         }
     }
-    let boundary_tags = mesh
-        .boundary_tags
-        .iter()
-        .flat_map(|t| [*t; 4])
-        .collect::<Vec<_>>();
+    let mut boundary_tags = Vec::with_capacity(4 * mesh.boundary_tags.len());
+    for t in &mesh.boundary_tags {
+        boundary_tags.extend_from_slice(&[*t; 4]);
+    }
     Some(HexMesh {
         positions,
         hexes,
