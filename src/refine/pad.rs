@@ -186,49 +186,64 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         })
         .collect();
 
-    // Boundary edges, grouped: (smaller vertex, larger vertex, quad, side k = edge q[k] q[k+1]).
-    let mut edges: Vec<(u32, u32, u32, u8)> = Vec::with_capacity(4 * nq);
-    for (qi, q) in quads.iter().enumerate() {
-        for k in 0..4 {
-            let (a, b) = (q[k], q[(k + 1) % 4]);
-            edges.push((a.min(b), a.max(b), qi as u32, k as u8));
-        }
-    }
-    edges.par_sort_unstable();
-
-    // Corner slots 4 q + k of padded quads, joined across padded-padded edges: each class is
-    // one fan of padded quads around a vertex, and gets one outer vertex.
+    // Each quad side (edge q[k] q[k+1]) and the other quads on that edge, found through the
+    // quads at q[k]. Corner slots 4 q + k of padded quads are joined across edges with exactly
+    // two quads, both padded: each class is one fan of padded quads around a vertex, and gets
+    // one outer vertex. A padded side with an unpadded (or no, or several) neighbour becomes a
+    // side face of the layer.
+    let quad_adjacency = VertexCells::new(quads, nv);
+    let links: Vec<Link> = (0..nq)
+        .into_par_iter()
+        .flat_map_iter(|qi| {
+            let q = quads[qi];
+            let adjacency = &quad_adjacency;
+            let padded = &padded;
+            (0..4).filter_map(move |k| {
+                let (a, b) = (q[k], q[(k + 1) % 4]);
+                let mut others = adjacency
+                    .of(a as usize)
+                    .iter()
+                    .map(|&qj| qj as usize)
+                    .filter(|&qj| qj != qi)
+                    .filter_map(|qj| side_of(&quads[qj], a, b).map(|kj| (qj, kj)));
+                let first = others.next();
+                let more = others.next().is_some();
+                match first {
+                    Some((qj, kj)) if !more && padded[qi] && padded[qj] => {
+                        (qi < qj).then_some(Link::Join(qi, k, qj, kj))
+                    }
+                    _ if padded[qi] => {
+                        // Tag of the unpadded neighbour with the smallest index, else own.
+                        let neighbour = adjacency
+                            .of(a as usize)
+                            .iter()
+                            .map(|&qj| qj as usize)
+                            .filter(|&qj| qj != qi && !padded[qj])
+                            .filter(|&qj| side_of(&quads[qj], a, b).is_some())
+                            .min();
+                        Some(Link::Side(qi, k, neighbour.map_or(tag(qi), tag)))
+                    }
+                    _ => None,
+                }
+            })
+        })
+        .collect();
     let mut uf = UnionFind::new(4 * nq);
     let mut sides: Vec<(usize, usize, BoundaryTag)> = Vec::new();
-    for group in edges.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
-        let is_padded = |e: &(u32, u32, u32, u8)| padded[e.2 as usize];
-        if let [e1, e2] = group
-            && is_padded(e1)
-            && is_padded(e2)
-        {
-            let (q1, k1) = (e1.2 as usize, e1.3 as usize);
-            let (q2, k2) = (e2.2 as usize, e2.3 as usize);
-            for s1 in [k1, (k1 + 1) % 4] {
-                for s2 in [k2, (k2 + 1) % 4] {
-                    if quads[q1][s1] == quads[q2][s2] {
-                        uf.union(4 * q1 + s1, 4 * q2 + s2);
+    for link in links {
+        match link {
+            Link::Join(q1, k1, q2, k2) => {
+                for s1 in [k1, (k1 + 1) % 4] {
+                    for s2 in [k2, (k2 + 1) % 4] {
+                        if quads[q1][s1] == quads[q2][s2] {
+                            uf.union(4 * q1 + s1, 4 * q2 + s2);
+                        }
                     }
                 }
             }
-            continue;
-        }
-        // The layer's side face along this edge is boundary: tag it like the unpadded
-        // neighbour (an open or non-manifold input edge keeps the quad's own tag).
-        let other = group
-            .iter()
-            .find(|e| !is_padded(e))
-            .map(|e| tag(e.2 as usize));
-        for e in group.iter().filter(|e| is_padded(e)) {
-            let (q, k) = (e.2 as usize, e.3 as usize);
-            sides.push((q, k, other.unwrap_or(tag(q))));
+            Link::Side(q, k, t) => sides.push((q, k, t)),
         }
     }
-    sides.sort_unstable_by_key(|s| (s.0, s.1));
 
     // Outer vertices, numbered by first appearance (quad order, then corner order).
     let mut class_of_root = vec![u32::MAX; 4 * nq];
@@ -271,7 +286,6 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         }
     }
     let adjacency = VertexCells::new(&mesh.hexes, nv);
-    let quad_adjacency = VertexCells::new(quads, nv);
     let project = |d: DVec3, v: usize| {
         let u = n_other[v].normalize_or_zero();
         d - d.dot(u) * u
@@ -609,6 +623,22 @@ fn incident_edge_lengths(v: usize, at: &[u32], hexes: &[[u32; 8]], p: &[DVec3]) 
     let lengths = others.iter().map(|&w| (p[w as usize] - p[v]).length());
     let (sum, shortest) = lengths.fold((0.0, f64::INFINITY), |(s, m), l| (s + l, m.min(l)));
     (sum / others.len() as f64, shortest)
+}
+
+/// The side k of quad `q` joining vertices a and b (either way round), if any.
+fn side_of(q: &[u32; 4], a: u32, b: u32) -> Option<usize> {
+    (0..4).find(|&k| {
+        let e = (q[k], q[(k + 1) % 4]);
+        e == (a, b) || e == (b, a)
+    })
+}
+
+/// What a quad side is in the layer.
+enum Link {
+    /// Quad q1's side k1 and quad q2's side k2 are one edge of two padded quads (q1 < q2).
+    Join(usize, usize, usize, usize),
+    /// Quad q's side k is padded and borders no padded quad alone: a side face with this tag.
+    Side(usize, usize, BoundaryTag),
 }
 
 /// The move of one boundary vertex.
