@@ -11,5 +11,8 @@ mod formats;
 /// Skeleton readers and validation: shared data, self-made data, bad inputs, fuzzing.
 mod readers;
 
+/// The command line: exit codes, one-line errors, output files.
+mod cli;
+
 /// Refinement: subdivision and padding on hand-made blocks and coarse pipeline meshes.
 mod refine;
