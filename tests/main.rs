@@ -16,3 +16,6 @@ mod cli;
 
 /// Refinement: subdivision and padding on hand-made blocks and coarse pipeline meshes.
 mod refine;
+
+/// The default pipeline: inversion-free, on the tube, quality floors where reached.
+mod quality;

@@ -215,13 +215,15 @@ fn corner_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
     }
     let dchi = 0.5 * (1.0 + j / root);
     let f = c * s15 / chi;
-    // ∂f/∂e_i = c [3 √s e_i / χ − s^{3/2} χ'/χ² ∂J/∂e_i]; the ε term's own dependence on s is
-    // dropped (ε is a regularization that vanishes in the quality phase).
+    // ∂f/∂e_i = c [3 √s e_i / χ − s^{3/2}/χ² (∂χ/∂J ∂J/∂e_i + ∂χ/∂ε ∂ε/∂e_i)], with
+    // ∂ε/∂e_i = 3 ε_rel c √s e_i.
+    let dchi_deps = if root > 0.0 { 0.5 * eps / root } else { 0.0 };
     let gj = [e2.cross(e3), e3.cross(e1), e1.cross(e2)];
     let ge = [e1, e2, e3];
     let mut g = [DVec3::ZERO; 4];
     for i in 0..3 {
-        g[i + 1] = c * (3.0 * sq * ge[i] / chi - s15 * dchi / (chi * chi) * gj[i]);
+        let dchi_de = gj[i] * dchi + ge[i] * (dchi_deps * 3.0 * eps_rel * c * sq);
+        g[i + 1] = c * (3.0 * sq * ge[i] / chi - s15 / (chi * chi) * dchi_de);
     }
     g[0] = -(g[1] + g[2] + g[3]);
     let fp = f.powi(power);
@@ -726,4 +728,142 @@ pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target) -> FitStats {
         .map(|v| target.signed_distance(mesh.positions[v]).abs())
         .fold(0.0, f64::max);
     stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hexmesh::boundary_faces;
+
+    /// An n×n×n block of unit cubes with its boundary tagged as wall.
+    fn block(n: usize) -> HexMesh {
+        let id = |i: usize, j: usize, k: usize| (i + (n + 1) * (j + (n + 1) * k)) as u32;
+        let mut m = HexMesh::default();
+        for k in 0..=n {
+            for j in 0..=n {
+                for i in 0..=n {
+                    m.positions.push(DVec3::new(i as f64, j as f64, k as f64));
+                }
+            }
+        }
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    m.hexes.push([
+                        id(i, j, k),
+                        id(i + 1, j, k),
+                        id(i + 1, j + 1, k),
+                        id(i, j + 1, k),
+                        id(i, j, k + 1),
+                        id(i + 1, j, k + 1),
+                        id(i + 1, j + 1, k + 1),
+                        id(i, j + 1, k + 1),
+                    ]);
+                }
+            }
+        }
+        m.boundary_quads = boundary_faces(&m);
+        m.boundary_tags = vec![BoundaryTag::Wall; m.boundary_quads.len()];
+        m
+    }
+
+    fn min_sj(m: &HexMesh) -> f64 {
+        crate::quality::scaled_jacobians(m)
+            .into_iter()
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn corner_energy_is_one_for_a_cube_corner_and_gradient_matches() {
+        let p = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z];
+        let (f, g) = corner_energy(p, 1e-12, 1);
+        assert!((f - 1.0).abs() < 1e-9);
+        assert!(
+            g.iter().all(|v| v.length() < 1e-6),
+            "a cube corner is a minimum"
+        );
+        let q = [
+            DVec3::new(0.1, -0.2, 0.05),
+            DVec3::new(1.2, 0.3, 0.0),
+            DVec3::new(-0.3, 0.8, 0.4),
+            DVec3::new(0.2, 0.1, 1.3),
+        ];
+        let (_, g) = corner_energy(q, 0.05, 2);
+        for node in 0..4 {
+            for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
+                let h = 1e-6;
+                let (mut a, mut b) = (q, q);
+                a[node] += axis * h;
+                b[node] -= axis * h;
+                let fd = (corner_energy(a, 0.05, 2).0 - corner_energy(b, 0.05, 2).0) / (2.0 * h);
+                assert!(
+                    (fd - g[node].dot(axis)).abs() < 1e-5 * fd.abs().max(1.0),
+                    "{fd} vs {}",
+                    g[node].dot(axis)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn untangles_an_inverted_interior_vertex() {
+        let mut m = block(3);
+        // Push an interior vertex through its neighbours: several hexes invert.
+        let v = 1 + 4 * (1 + 4);
+        m.positions[v] += DVec3::new(1.4, 0.9, 0.0);
+        assert!(min_sj(&m) < 0.0);
+        let stats = optimize(&mut m, None, &OptimizeOptions::DEFAULT);
+        assert!(stats.untangled, "{stats:?}");
+        assert!(min_sj(&m) > 0.5, "{}", min_sj(&m));
+    }
+
+    #[test]
+    fn quality_never_lowers_the_minimum_of_a_valid_mesh() {
+        let mut m = block(4);
+        let mut state = 3u64;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let boundary: std::collections::HashSet<u32> =
+            m.boundary_quads.iter().flatten().copied().collect();
+        for (v, p) in m.positions.iter_mut().enumerate() {
+            if !boundary.contains(&(v as u32)) {
+                *p += 0.35 * DVec3::new(rnd(), rnd(), rnd());
+            }
+        }
+        let before = min_sj(&m);
+        assert!(before > 0.0);
+        let stats = optimize(&mut m, None, &OptimizeOptions::DEFAULT);
+        let after = min_sj(&m);
+        assert!(
+            after >= before.min(OptimizeOptions::DEFAULT.keep_threshold),
+            "{before} → {after}"
+        );
+        assert!(after > before, "{before} → {after}");
+        assert!(stats.min_after == after);
+    }
+
+    #[test]
+    fn results_do_not_depend_on_the_thread_count() {
+        let make = || {
+            let mut m = block(3);
+            m.positions[21] += DVec3::new(0.6, 0.4, -0.3);
+            m
+        };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut m = make();
+                optimize(&mut m, None, &OptimizeOptions::DEFAULT);
+                m.positions
+            })
+        };
+        assert_eq!(run(1), run(3));
+    }
 }
