@@ -91,5 +91,36 @@ fn refine(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, coarse, refine);
+/// The default pipeline (coarse → untangle → subdivide → pad → fit → optimize) on the
+/// Table-1 skeletons when `../shared/data` is present, and on a generated tree of ~10⁴ edges.
+fn full(c: &mut Criterion) {
+    let mut group = c.benchmark_group("full");
+    group.sample_size(10);
+    let shared = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/skeletons");
+    let mut inputs: Vec<(String, Skeleton)> = Vec::new();
+    for name in ["dinopet.skel", "santa_edited.skel", "cactus.skel"] {
+        match tubehex::skeleton::read_skeleton(&shared.join(name), &Default::default()) {
+            Ok((s, _)) => inputs.push((name.to_string(), s)),
+            Err(e) => eprintln!("skipping {name}: {e}"),
+        }
+    }
+    let tree = generated_tree(9, 20);
+    inputs.push((format!("tree_{}", tree.edges.len()), tree));
+    for (name, s) in &inputs {
+        let hexes = mesh_skeleton(s, &MeshOptions::DEFAULT, &Silent)
+            .map(|o| o.mesh.hexes.len())
+            .unwrap_or(0);
+        group.throughput(Throughput::Elements(hexes as u64));
+        group.bench_with_input(BenchmarkId::new("default", name), s, |b, s| {
+            b.iter(|| {
+                black_box(
+                    mesh_skeleton(s, &MeshOptions::DEFAULT, &Silent).map(|o| o.mesh.hexes.len()),
+                )
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, coarse, full, refine);
 criterion_main!(benches);

@@ -56,6 +56,19 @@ struct MeshArgs {
     /// kind with the best local quality.
     #[arg(long)]
     paper_priority: bool,
+    /// Global 1 → 8 subdivision levels after the coarse mesh.
+    #[arg(long, default_value_t = MeshOptions::DEFAULT.subdivision_levels)]
+    subdivide: u32,
+    /// No padding layer.
+    #[arg(long)]
+    no_pad: bool,
+    /// No fitting and no optimization (the coarse mesh, subdivided and padded as asked).
+    #[arg(long)]
+    no_optimize: bool,
+    /// Only the coarse mesh of the paper's sections 3 and 4.2: no subdivision, padding,
+    /// fitting or optimization.
+    #[arg(long)]
+    coarse: bool,
     /// Gmsh format version for .msh output.
     #[arg(long, value_parser = ["4.1", "2.2"], default_value = "4.1")]
     msh_version: String,
@@ -123,6 +136,24 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     opts.connection.flat_threshold = args.flat_threshold;
     opts.connection.cube_angle_deg = args.cube_angle;
     opts.connection.choose_best = !args.paper_priority;
+    opts.subdivision_levels = args.subdivide;
+    opts.pad = !args.no_pad;
+    opts.optimize = !args.no_optimize;
+    if args.coarse {
+        opts = MeshOptions {
+            connection: opts.connection,
+            resampling: opts.resampling,
+            resample: opts.resample,
+            ..MeshOptions::COARSE
+        };
+    }
+    if args.subdivide > 3 {
+        anyhow::bail!(
+            "--subdivide {} would multiply the hexes by 8^{}: at most 3",
+            args.subdivide,
+            args.subdivide
+        );
+    }
     if !(args.sampling.is_finite() && args.sampling > 0.0) {
         anyhow::bail!("--sampling {} must be a positive number", args.sampling);
     }
