@@ -17,6 +17,9 @@ mod cli;
 /// Refinement: subdivision and padding on hand-made blocks and coarse pipeline meshes.
 mod refine;
 
+/// The default pipeline: inversion-free, on the tube, quality floors where reached.
+mod quality;
+
 /// The HTTP service: a real server on an ephemeral port driven by reqwest, oneshot router calls.
 mod api;
 

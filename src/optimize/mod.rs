@@ -36,6 +36,13 @@ const CORNERS: [[usize; 4]; 8] = [
     [7, 6, 4, 3],
 ];
 
+/// Coefficients of the nodes in Verdict's principal axes (the centre triad).
+const CENTRE_SIGNS: [[f64; 8]; 3] = [
+    [-1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0],
+    [-1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0],
+    [-1.0, -1.0, -1.0, -1.0, 1.0, 1.0, 1.0, 1.0],
+];
+
 /// For each local node k, the 4 corners whose triad involves it, with its slot in the triad.
 const INVOLVED: [[(usize, usize); 4]; 8] = {
     let mut table = [[(0usize, 0usize); 4]; 8];
@@ -63,7 +70,7 @@ const INVOLVED: [[(usize, usize); 4]; 8] = {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct OptimizeOptions {
-    /// Maximum untangling sweeps. Default value: 60.
+    /// Maximum untangling sweeps. Default value: 100.
     pub untangle_sweeps: usize,
     /// Maximum quality sweeps. Default value: 40.
     pub quality_sweeps: usize,
@@ -82,7 +89,7 @@ pub struct OptimizeOptions {
 impl OptimizeOptions {
     /// The defaults.
     pub const DEFAULT: OptimizeOptions = OptimizeOptions {
-        untangle_sweeps: 60,
+        untangle_sweeps: 100,
         quality_sweeps: 40,
         keep_threshold: 0.7,
         active_below: 0.95,
@@ -208,13 +215,15 @@ fn corner_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
     }
     let dchi = 0.5 * (1.0 + j / root);
     let f = c * s15 / chi;
-    // ∂f/∂e_i = c [3 √s e_i / χ − s^{3/2} χ'/χ² ∂J/∂e_i]; the ε term's own dependence on s is
-    // dropped (ε is a regularization that vanishes in the quality phase).
+    // ∂f/∂e_i = c [3 √s e_i / χ − s^{3/2}/χ² (∂χ/∂J ∂J/∂e_i + ∂χ/∂ε ∂ε/∂e_i)], with
+    // ∂ε/∂e_i = 3 ε_rel c √s e_i.
+    let dchi_deps = if root > 0.0 { 0.5 * eps / root } else { 0.0 };
     let gj = [e2.cross(e3), e3.cross(e1), e1.cross(e2)];
     let ge = [e1, e2, e3];
     let mut g = [DVec3::ZERO; 4];
     for i in 0..3 {
-        g[i + 1] = c * (3.0 * sq * ge[i] / chi - s15 * dchi / (chi * chi) * gj[i]);
+        let dchi_de = gj[i] * dchi + ge[i] * (dchi_deps * 3.0 * eps_rel * c * sq);
+        g[i + 1] = c * (3.0 * sq * ge[i] / chi - s15 / (chi * chi) * dchi_de);
     }
     g[0] = -(g[1] + g[2] + g[3]);
     let fp = f.powi(power);
@@ -249,6 +258,15 @@ fn vertex_energy(
             e += f;
             g += grad[slot];
         }
+        // Verdict's ninth triad, the principal axes: linear in all 8 nodes.
+        let p: [DVec3; 8] = std::array::from_fn(pos);
+        let axes = CENTRE_SIGNS.map(|signs| (0..8).map(|i| p[i] * signs[i]).sum::<DVec3>());
+        let (f, grad) = corner_energy([DVec3::ZERO, axes[0], axes[1], axes[2]], eps_rel, power);
+        e += f;
+        let k = k as usize;
+        g += grad[1] * CENTRE_SIGNS[0][k]
+            + grad[2] * CENTRE_SIGNS[1][k]
+            + grad[3] * CENTRE_SIGNS[2][k];
     }
     (e, g)
 }
@@ -328,7 +346,7 @@ fn try_move(
         local_min_sj(mesh, adj, v, x)
     };
     let mut step = 0.25 * len;
-    for _ in 0..8 {
+    for _ in 0..5 {
         let mut y = x + dir * step;
         if let (Some(t), Freedom::Slide) = (target, freedom) {
             y = t.closest(y).0;
@@ -387,6 +405,18 @@ pub fn optimize(
     };
     // Untangle: every vertex of a hex that is inverted (or nearly flat), ε shrinking.
     let mut eps_rel = 0.1;
+    // Wall vertices leave the surface while untangling (tubes that meet at a tight junction
+    // may need it); the fit afterwards brings them back under the acceptance test.
+    let loose: Vec<Freedom> = freedom
+        .iter()
+        .map(|&f| {
+            if f == Freedom::Slide {
+                Freedom::Free
+            } else {
+                f
+            }
+        })
+        .collect();
     while stats.untangle_sweeps < opts.untangle_sweeps && q.iter().any(|&s| s <= 1e-3) {
         let active = active_vertices(mesh, &q, 1e-3, 2);
         sweep(
@@ -394,7 +424,7 @@ pub fn optimize(
             &adj,
             &classes,
             &active,
-            &freedom,
+            &loose,
             target,
             eps_rel,
             true,
@@ -407,7 +437,9 @@ pub fn optimize(
     stats.untangled = q.iter().all(|&s| s > 0.0);
     // Quality: only from an untangled mesh, so that the acceptance test keeps it valid. A
     // vertex is tried again only if a hex around it changed in the previous sweep.
-    if stats.untangled {
+    // Quality: the acceptance test never lets a vertex's worst hex get worse below
+    // `keep_threshold`, so it runs on partly tangled meshes too.
+    {
         let mut last = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
         let mut changed = vec![true; mesh.hexes.len()];
         while stats.quality_sweeps < opts.quality_sweeps {
@@ -437,11 +469,12 @@ pub fn optimize(
         // Jacobian around each of their vertices, kept only when it rises.
         for _ in 0..opts.polish_sweeps {
             let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
-            let active = active_vertices(mesh, &q, worst + 0.1, 1);
+            let active = active_vertices(mesh, &q, worst + 0.02, 1);
             let moved = polish(mesh, &adj, &classes, &active, &freedom, target);
             stats.polish_sweeps += 1;
             q = sj(mesh);
-            if moved == 0 {
+            let now = q.iter().copied().fold(f64::INFINITY, f64::min);
+            if moved == 0 || now < worst + 1e-4 {
                 break;
             }
         }
@@ -695,4 +728,142 @@ pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target) -> FitStats {
         .map(|v| target.signed_distance(mesh.positions[v]).abs())
         .fold(0.0, f64::max);
     stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hexmesh::boundary_faces;
+
+    /// An n×n×n block of unit cubes with its boundary tagged as wall.
+    fn block(n: usize) -> HexMesh {
+        let id = |i: usize, j: usize, k: usize| (i + (n + 1) * (j + (n + 1) * k)) as u32;
+        let mut m = HexMesh::default();
+        for k in 0..=n {
+            for j in 0..=n {
+                for i in 0..=n {
+                    m.positions.push(DVec3::new(i as f64, j as f64, k as f64));
+                }
+            }
+        }
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    m.hexes.push([
+                        id(i, j, k),
+                        id(i + 1, j, k),
+                        id(i + 1, j + 1, k),
+                        id(i, j + 1, k),
+                        id(i, j, k + 1),
+                        id(i + 1, j, k + 1),
+                        id(i + 1, j + 1, k + 1),
+                        id(i, j + 1, k + 1),
+                    ]);
+                }
+            }
+        }
+        m.boundary_quads = boundary_faces(&m);
+        m.boundary_tags = vec![BoundaryTag::Wall; m.boundary_quads.len()];
+        m
+    }
+
+    fn min_sj(m: &HexMesh) -> f64 {
+        crate::quality::scaled_jacobians(m)
+            .into_iter()
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn corner_energy_is_one_for_a_cube_corner_and_gradient_matches() {
+        let p = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z];
+        let (f, g) = corner_energy(p, 1e-12, 1);
+        assert!((f - 1.0).abs() < 1e-9);
+        assert!(
+            g.iter().all(|v| v.length() < 1e-6),
+            "a cube corner is a minimum"
+        );
+        let q = [
+            DVec3::new(0.1, -0.2, 0.05),
+            DVec3::new(1.2, 0.3, 0.0),
+            DVec3::new(-0.3, 0.8, 0.4),
+            DVec3::new(0.2, 0.1, 1.3),
+        ];
+        let (_, g) = corner_energy(q, 0.05, 2);
+        for node in 0..4 {
+            for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
+                let h = 1e-6;
+                let (mut a, mut b) = (q, q);
+                a[node] += axis * h;
+                b[node] -= axis * h;
+                let fd = (corner_energy(a, 0.05, 2).0 - corner_energy(b, 0.05, 2).0) / (2.0 * h);
+                assert!(
+                    (fd - g[node].dot(axis)).abs() < 1e-5 * fd.abs().max(1.0),
+                    "{fd} vs {}",
+                    g[node].dot(axis)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn untangles_an_inverted_interior_vertex() {
+        let mut m = block(3);
+        // Push an interior vertex through its neighbours: several hexes invert.
+        let v = 1 + 4 * (1 + 4);
+        m.positions[v] += DVec3::new(1.4, 0.9, 0.0);
+        assert!(min_sj(&m) < 0.0);
+        let stats = optimize(&mut m, None, &OptimizeOptions::DEFAULT);
+        assert!(stats.untangled, "{stats:?}");
+        assert!(min_sj(&m) > 0.5, "{}", min_sj(&m));
+    }
+
+    #[test]
+    fn quality_never_lowers_the_minimum_of_a_valid_mesh() {
+        let mut m = block(4);
+        let mut state = 3u64;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let boundary: std::collections::HashSet<u32> =
+            m.boundary_quads.iter().flatten().copied().collect();
+        for (v, p) in m.positions.iter_mut().enumerate() {
+            if !boundary.contains(&(v as u32)) {
+                *p += 0.35 * DVec3::new(rnd(), rnd(), rnd());
+            }
+        }
+        let before = min_sj(&m);
+        assert!(before > 0.0);
+        let stats = optimize(&mut m, None, &OptimizeOptions::DEFAULT);
+        let after = min_sj(&m);
+        assert!(
+            after >= before.min(OptimizeOptions::DEFAULT.keep_threshold),
+            "{before} → {after}"
+        );
+        assert!(after > before, "{before} → {after}");
+        assert!(stats.min_after == after);
+    }
+
+    #[test]
+    fn results_do_not_depend_on_the_thread_count() {
+        let make = || {
+            let mut m = block(3);
+            m.positions[21] += DVec3::new(0.6, 0.4, -0.3);
+            m
+        };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut m = make();
+                optimize(&mut m, None, &OptimizeOptions::DEFAULT);
+                m.positions
+            })
+        };
+        assert_eq!(run(1), run(3));
+    }
 }

@@ -31,7 +31,6 @@
 //! branching point): then no thin layer on that corner could be positive, and the direction that
 //! maximizes the smallest angle cosine with those corner normals is used instead.
 
-use super::numbering::EdgeIndex;
 use super::subdivide::{padded_positions, referenced_vertex_count};
 use crate::hexmesh::{BoundaryTag, HexMesh};
 use crate::quality::scaled_jacobian;
@@ -101,6 +100,26 @@ pub struct PadStats {
     pub exempt_new_hexes: usize,
 }
 
+impl PadStats {
+    /// Nothing padded.
+    fn nothing() -> Self {
+        PadStats {
+            padded_quads: 0,
+            new_vertices: 0,
+            side_quads: 0,
+            moved_vertices: 0,
+            redirected_vertices: 0,
+            limited_vertices: 0,
+            min_fraction: 1.0,
+            unmoved_vertices: 0,
+            unresolved_hexes: 0,
+            inverted_before: 0,
+            folded_vertices: 0,
+            exempt_new_hexes: 0,
+        }
+    }
+}
+
 /// The smallest fraction of the full inward move that [`pad`] tries (2^-10), for a vertex
 /// whose incident edges have about the same length; scaled by shortest / mean edge length.
 pub const MIN_FRACTION: f64 = 1.0 / 1024.0;
@@ -138,7 +157,8 @@ const GOOD_CORNER_COSINE: f64 = 0.3;
 /// one outer vertex per padded boundary vertex (per fan), after the old ones. Boundary quads:
 /// the old list in order, padded quads replaced by their outer quads (same tag), then the side
 /// quads. Tolerates broken meshes (ids beyond `positions` get NaN positions; missing tags count
-/// as wall).
+/// as wall). A mesh whose new vertex ids would not fit in `u32` is returned unpadded, with a
+/// warning.
 pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
     let thickness = if opts.thickness.is_finite() && opts.thickness > 0.0 {
         opts.thickness
@@ -149,6 +169,10 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
     let orig = padded_positions(mesh, nv);
     let quads = &mesh.boundary_quads;
     let nq = quads.len();
+    if nv + 4 * nq > u32::MAX as usize {
+        tracing::warn!(nv, nq, "padding skipped: vertex ids would overflow u32");
+        return (mesh.clone(), PadStats::nothing());
+    }
     let tag = |i: usize| {
         mesh.boundary_tags
             .get(i)
@@ -162,49 +186,64 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         })
         .collect();
 
-    // Boundary edges, grouped: (smaller vertex, larger vertex, quad, side k = edge q[k] q[k+1]).
-    let mut edges: Vec<(u32, u32, u32, u8)> = Vec::with_capacity(4 * nq);
-    for (qi, q) in quads.iter().enumerate() {
-        for k in 0..4 {
-            let (a, b) = (q[k], q[(k + 1) % 4]);
-            edges.push((a.min(b), a.max(b), qi as u32, k as u8));
-        }
-    }
-    edges.par_sort_unstable();
-
-    // Corner slots 4 q + k of padded quads, joined across padded-padded edges: each class is
-    // one fan of padded quads around a vertex, and gets one outer vertex.
+    // Each quad side (edge q[k] q[k+1]) and the other quads on that edge, found through the
+    // quads at q[k]. Corner slots 4 q + k of padded quads are joined across edges with exactly
+    // two quads, both padded: each class is one fan of padded quads around a vertex, and gets
+    // one outer vertex. A padded side with an unpadded (or no, or several) neighbour becomes a
+    // side face of the layer.
+    let quad_adjacency = VertexCells::new(quads, nv);
+    let links: Vec<Link> = (0..nq)
+        .into_par_iter()
+        .flat_map_iter(|qi| {
+            let q = quads[qi];
+            let adjacency = &quad_adjacency;
+            let padded = &padded;
+            (0..4).filter_map(move |k| {
+                let (a, b) = (q[k], q[(k + 1) % 4]);
+                let mut others = adjacency
+                    .of(a as usize)
+                    .iter()
+                    .map(|&qj| qj as usize)
+                    .filter(|&qj| qj != qi)
+                    .filter_map(|qj| side_of(&quads[qj], a, b).map(|kj| (qj, kj)));
+                let first = others.next();
+                let more = others.next().is_some();
+                match first {
+                    Some((qj, kj)) if !more && padded[qi] && padded[qj] => {
+                        (qi < qj).then_some(Link::Join(qi, k, qj, kj))
+                    }
+                    _ if padded[qi] => {
+                        // Tag of the unpadded neighbour with the smallest index, else own.
+                        let neighbour = adjacency
+                            .of(a as usize)
+                            .iter()
+                            .map(|&qj| qj as usize)
+                            .filter(|&qj| qj != qi && !padded[qj])
+                            .filter(|&qj| side_of(&quads[qj], a, b).is_some())
+                            .min();
+                        Some(Link::Side(qi, k, neighbour.map_or(tag(qi), tag)))
+                    }
+                    _ => None,
+                }
+            })
+        })
+        .collect();
     let mut uf = UnionFind::new(4 * nq);
     let mut sides: Vec<(usize, usize, BoundaryTag)> = Vec::new();
-    for group in edges.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
-        let is_padded = |e: &(u32, u32, u32, u8)| padded[e.2 as usize];
-        if let [e1, e2] = group
-            && is_padded(e1)
-            && is_padded(e2)
-        {
-            let (q1, k1) = (e1.2 as usize, e1.3 as usize);
-            let (q2, k2) = (e2.2 as usize, e2.3 as usize);
-            for s1 in [k1, (k1 + 1) % 4] {
-                for s2 in [k2, (k2 + 1) % 4] {
-                    if quads[q1][s1] == quads[q2][s2] {
-                        uf.union(4 * q1 + s1, 4 * q2 + s2);
+    for link in links {
+        match link {
+            Link::Join(q1, k1, q2, k2) => {
+                for s1 in [k1, (k1 + 1) % 4] {
+                    for s2 in [k2, (k2 + 1) % 4] {
+                        if quads[q1][s1] == quads[q2][s2] {
+                            uf.union(4 * q1 + s1, 4 * q2 + s2);
+                        }
                     }
                 }
             }
-            continue;
-        }
-        // The layer's side face along this edge is boundary: tag it like the unpadded
-        // neighbour (an open or non-manifold input edge keeps the quad's own tag).
-        let other = group
-            .iter()
-            .find(|e| !is_padded(e))
-            .map(|e| tag(e.2 as usize));
-        for e in group.iter().filter(|e| is_padded(e)) {
-            let (q, k) = (e.2 as usize, e.3 as usize);
-            sides.push((q, k, other.unwrap_or(tag(q))));
+            Link::Side(q, k, t) => sides.push((q, k, t)),
         }
     }
-    sides.sort_unstable_by_key(|s| (s.0, s.1));
 
     // Outer vertices, numbered by first appearance (quad order, then corner order).
     let mut class_of_root = vec![u32::MAX; 4 * nq];
@@ -247,79 +286,96 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         }
     }
     let adjacency = VertexCells::new(&mesh.hexes, nv);
-    let quad_adjacency = VertexCells::new(quads, nv);
-    let edge_lengths = incident_edge_lengths(&mesh.hexes, &orig, &moved);
     let project = |d: DVec3, v: usize| {
         let u = n_other[v].normalize_or_zero();
         d - d.dot(u) * u
     };
-    let mut delta = vec![DVec3::ZERO; nv];
-    let mut floor = vec![MIN_FRACTION; nv];
-    let mut unmoved = 0;
-    let mut redirected = 0;
-    let mut folded = vec![false; nv];
-    let mut seen = vec![false; nv];
-    for &v in &origin {
-        let v = v as usize;
-        if std::mem::replace(&mut seen[v], true) {
-            continue; // several fans: one move
-        }
-        // Outward unit normals of the padded quads' corners at v, in the allowed plane.
-        let mut corners: Vec<DVec3> = Vec::new();
-        for &qi in quad_adjacency.of(v) {
-            let q = quads[qi as usize];
-            if !padded[qi as usize] {
-                continue;
-            }
-            for k in (0..4).filter(|&k| q[k] as usize == v) {
-                let o = orig[v];
-                let (next, prev) = (orig[q[(k + 1) % 4] as usize], orig[q[(k + 3) % 4] as usize]);
-                let c = project((next - o).cross(prev - o), v).normalize_or_zero();
-                if c != DVec3::ZERO && c.is_finite() {
-                    corners.push(c);
+    // One move per vertex (a vertex with several fans appears several times in `origin`).
+    let mut movers: Vec<u32> = origin.clone();
+    movers.par_sort_unstable();
+    movers.dedup();
+    let moves: Vec<Move> = movers
+        .par_iter()
+        .map(|&v| {
+            let v = v as usize;
+            // Outward unit normals of the padded quads' corners at v, in the allowed plane.
+            let mut corners: Vec<DVec3> = Vec::new();
+            for &qi in quad_adjacency.of(v) {
+                let q = quads[qi as usize];
+                if !padded[qi as usize] {
+                    continue;
+                }
+                for k in (0..4).filter(|&k| q[k] as usize == v) {
+                    let o = orig[v];
+                    let next = orig[q[(k + 1) % 4] as usize];
+                    let prev = orig[q[(k + 3) % 4] as usize];
+                    let c = project((next - o).cross(prev - o), v).normalize_or_zero();
+                    if c != DVec3::ZERO && c.is_finite() {
+                        corners.push(c);
+                    }
                 }
             }
-        }
-        let score = |d: DVec3| {
-            corners
-                .iter()
-                .map(|c| c.dot(d))
-                .fold(f64::INFINITY, f64::min)
-        };
-        let best = max_min_direction(&corners);
-        folded[v] = !corners.is_empty() && best.is_none();
-        let scale = n_padded[v].length();
-        let mut out = project(n_padded[v], v);
-        if out.length() > 1e-6 * scale {
-            out = out.normalize();
-            if score(out) < GOOD_CORNER_COSINE
-                && let Some(m) = best
-                && score(m) > score(out)
-            {
-                out = m;
-                redirected += 1;
-            }
-        } else {
-            // No usable normal: the direction that best sees every corner, else away from the
-            // centres of the incident hexes.
-            out = best.unwrap_or_else(|| {
-                let hexes = adjacency.of(v);
-                let c = hexes
+            let score = |d: DVec3| {
+                corners
                     .iter()
-                    .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
-                    .sum::<DVec3>()
-                    / hexes.len().max(1) as f64;
-                project(orig[v] - c, v).normalize_or_zero()
-            });
-        }
-        let (mean_edge, shortest_edge) = edge_lengths[v];
-        if out == DVec3::ZERO || !out.is_finite() || !mean_edge.is_finite() {
-            unmoved += 1;
-        } else {
-            delta[v] = -thickness * mean_edge * out;
-            // Halving stops once the move is below 2^-10 × thickness of the shortest edge.
-            floor[v] = MIN_FRACTION * (shortest_edge / mean_edge).clamp(0.0, 1.0);
-        }
+                    .map(|c| c.dot(d))
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let mut m = Move::default();
+            let scale = n_padded[v].length();
+            let mut out = project(n_padded[v], v);
+            let area_usable = out.length() > 1e-6 * scale;
+            if area_usable {
+                out = out.normalize();
+            }
+            let area_score = if area_usable {
+                score(out)
+            } else {
+                f64::NEG_INFINITY
+            };
+            if area_score < GOOD_CORNER_COSINE {
+                let best = max_min_direction(&corners);
+                m.folded = !corners.is_empty() && best.is_none() && area_score <= 0.0;
+                match best {
+                    Some(d) if score(d) > area_score => {
+                        out = d;
+                        m.redirected = area_usable;
+                    }
+                    _ if !area_usable => {
+                        // No usable normal and no direction seeing every corner: away from
+                        // the centres of the incident hexes.
+                        let hexes = adjacency.of(v);
+                        let c = hexes
+                            .iter()
+                            .map(|&h| hex_centre(&orig, &mesh.hexes[h as usize]))
+                            .sum::<DVec3>()
+                            / hexes.len().max(1) as f64;
+                        out = project(orig[v] - c, v).normalize_or_zero();
+                    }
+                    _ => {}
+                }
+            }
+            let (mean_edge, shortest_edge) =
+                incident_edge_lengths(v, adjacency.of(v), &mesh.hexes, &orig);
+            if out != DVec3::ZERO && out.is_finite() && mean_edge.is_finite() && mean_edge > 0.0 {
+                m.delta = -thickness * mean_edge * out;
+                // Halving stops once the move is below 2^-10 × thickness of the shortest edge.
+                m.floor = MIN_FRACTION * (shortest_edge / mean_edge).clamp(0.0, 1.0);
+            }
+            m
+        })
+        .collect();
+    let mut delta = vec![DVec3::ZERO; nv];
+    let mut floor = vec![MIN_FRACTION; nv];
+    let mut folded = vec![false; nv];
+    let (mut unmoved, mut redirected) = (0, 0);
+    for (&v, m) in movers.iter().zip(&moves) {
+        let v = v as usize;
+        delta[v] = m.delta;
+        floor[v] = m.floor;
+        folded[v] = m.folded;
+        redirected += usize::from(m.redirected);
+        unmoved += usize::from(m.delta == DVec3::ZERO);
     }
 
     // The new hexes: moved quad below, outer quad on top, so the outer face is the quad's
@@ -521,7 +577,7 @@ fn max_min_direction(c: &[DVec3]) -> Option<DVec3> {
             .map(|(k, ck)| (k, ck.dot(x)))
             .min_by(|a, b| a.1.total_cmp(&b.1))?;
         let gap = x.length_squared() - m;
-        if gap <= 1e-12 {
+        if gap <= 1e-9 * x.length_squared() {
             break;
         }
         let d = c[k] - x;
@@ -536,38 +592,66 @@ fn hex_centre(p: &[DVec3], h: &[u32; 8]) -> DVec3 {
     h.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.125
 }
 
-/// Mean and shortest length of the distinct edges at each vertex flagged in `want` (NaN
-/// elsewhere).
-fn incident_edge_lengths(hexes: &[[u32; 8]], p: &[DVec3], want: &[bool]) -> Vec<(f64, f64)> {
-    let edges = EdgeIndex::new(hexes, p.len());
-    let lengths = edges.map(|a, b| {
-        if want[a as usize] || want[b as usize] {
-            (a, b, (p[a as usize] - p[b as usize]).length())
-        } else {
-            (a, b, f64::NAN)
-        }
-    });
-    let mut sum = vec![0.0; p.len()];
-    let mut shortest = vec![f64::INFINITY; p.len()];
-    let mut count = vec![0u32; p.len()];
-    for (a, b, l) in lengths {
-        for v in [a, b] {
-            if want[v as usize] {
-                sum[v as usize] += l;
-                shortest[v as usize] = shortest[v as usize].min(l);
-                count[v as usize] += 1;
-            }
+/// The other ends of the 3 hex edges at each local node (VTK order).
+const HEX_NEIGHBOURS: [[usize; 3]; 8] = [
+    [1, 3, 4],
+    [0, 2, 5],
+    [1, 3, 6],
+    [0, 2, 7],
+    [0, 5, 7],
+    [1, 4, 6],
+    [2, 5, 7],
+    [3, 4, 6],
+];
+
+/// Mean and shortest length of the distinct hex edges at vertex `v`, whose hexes are `at`
+/// (NaN if none).
+fn incident_edge_lengths(v: usize, at: &[u32], hexes: &[[u32; 8]], p: &[DVec3]) -> (f64, f64) {
+    let mut others: Vec<u32> = Vec::with_capacity(3 * at.len());
+    for &h in at {
+        let hex = &hexes[h as usize];
+        for (i, _) in hex.iter().enumerate().filter(|(_, w)| **w as usize == v) {
+            others.extend(HEX_NEIGHBOURS[i].iter().map(|&j| hex[j]));
         }
     }
-    (0..p.len())
-        .map(|v| {
-            if count[v] > 0 {
-                (sum[v] / count[v] as f64, shortest[v])
-            } else {
-                (f64::NAN, f64::NAN)
-            }
-        })
-        .collect()
+    others.sort_unstable();
+    others.dedup();
+    others.retain(|&w| w as usize != v);
+    if others.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let lengths = others.iter().map(|&w| (p[w as usize] - p[v]).length());
+    let (sum, shortest) = lengths.fold((0.0, f64::INFINITY), |(s, m), l| (s + l, m.min(l)));
+    (sum / others.len() as f64, shortest)
+}
+
+/// The side k of quad `q` joining vertices a and b (either way round), if any.
+fn side_of(q: &[u32; 4], a: u32, b: u32) -> Option<usize> {
+    (0..4).find(|&k| {
+        let e = (q[k], q[(k + 1) % 4]);
+        e == (a, b) || e == (b, a)
+    })
+}
+
+/// What a quad side is in the layer.
+enum Link {
+    /// Quad q1's side k1 and quad q2's side k2 are one edge of two padded quads (q1 < q2).
+    Join(usize, usize, usize, usize),
+    /// Quad q's side k is padded and borders no padded quad alone: a side face with this tag.
+    Side(usize, usize, BoundaryTag),
+}
+
+/// The move of one boundary vertex.
+#[derive(Default)]
+struct Move {
+    /// The full inward move (zero: cannot move).
+    delta: DVec3,
+    /// The smallest fraction of it that halving may reach.
+    floor: f64,
+    /// No direction sees all its padded quad corners.
+    folded: bool,
+    /// The max-min direction replaced the area-weighted normal.
+    redirected: bool,
 }
 
 /// The cells (hexes or quads) at each vertex, by index (compressed rows).

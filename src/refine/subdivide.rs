@@ -41,12 +41,23 @@ enum Node {
     Centre,
 }
 
-/// The subdivision template of one hex.
+/// The subdivision template of one hex: child `k` (the one at parent corner `k`) has its 8
+/// nodes, in VTK order, at these indices into the hex's local ids laid out as
+/// `8 corners | 12 edges | 6 faces | centre`.
 struct HexTemplate {
-    /// The 27 grid nodes, index `x + 3 y + 9 z`.
-    nodes: [Node; 27],
-    /// Child `k` (the one at parent corner `k`): its 8 nodes as grid indices, VTK order.
-    children: [[usize; 8]; 8],
+    child_slots: [[usize; 8]; 8],
+}
+
+impl Node {
+    /// Index in the `8 corners | 12 edges | 6 faces | centre` layout.
+    fn slot(self) -> usize {
+        match self {
+            Node::Corner(c) => c,
+            Node::Edge(e) => 8 + e,
+            Node::Face(f) => 20 + f,
+            Node::Centre => 26,
+        }
+    }
 }
 
 fn grid(p: [usize; 3]) -> usize {
@@ -57,41 +68,50 @@ fn corner_index(c: [usize; 3]) -> usize {
     CORNER.iter().position(|x| *x == c).unwrap_or(0)
 }
 
-impl HexTemplate {
-    fn new() -> Self {
-        let mut nodes = [Node::Centre; 27];
-        for z in 0..3 {
-            for y in 0..3 {
-                for x in 0..3 {
-                    let g = [x, y, z];
-                    let mids: Vec<usize> = (0..3).filter(|&a| g[a] == 1).collect();
-                    // The parent corners whose span is this node: each mid coordinate 0 or 1,
-                    // the others g / 2.
-                    let corners: Vec<usize> = (0..1usize << mids.len())
-                        .map(|bits| {
-                            let mut c = g.map(|v| v / 2);
-                            for (i, &a) in mids.iter().enumerate() {
-                                c[a] = (bits >> i) & 1;
-                            }
-                            corner_index(c)
-                        })
-                        .collect();
-                    let same = |set: &[usize]| {
-                        set.len() == corners.len() && set.iter().all(|c| corners.contains(c))
-                    };
-                    nodes[grid(g)] = match mids.len() {
-                        0 => Node::Corner(corners[0]),
-                        1 => Node::Edge(HEX_EDGES.iter().position(|e| same(e)).unwrap_or(0)),
-                        2 => Node::Face(HEX_FACES.iter().position(|f| same(f)).unwrap_or(0)),
-                        _ => Node::Centre,
-                    };
-                }
+/// The 3 × 3 × 3 grid of a subdivided hex: what each node (index `x + 3 y + 9 z`) is in the
+/// parent, and the 8 children's nodes as grid indices (child `k` at parent corner `k`).
+fn grid_template() -> ([Node; 27], [[usize; 8]; 8]) {
+    let mut nodes = [Node::Centre; 27];
+    for z in 0..3 {
+        for y in 0..3 {
+            for x in 0..3 {
+                let g = [x, y, z];
+                let mids: Vec<usize> = (0..3).filter(|&a| g[a] == 1).collect();
+                // The parent corners whose span is this node: each mid coordinate 0 or 1,
+                // the others g / 2.
+                let corners: Vec<usize> = (0..1usize << mids.len())
+                    .map(|bits| {
+                        let mut c = g.map(|v| v / 2);
+                        for (i, &a) in mids.iter().enumerate() {
+                            c[a] = (bits >> i) & 1;
+                        }
+                        corner_index(c)
+                    })
+                    .collect();
+                let same = |set: &[usize]| {
+                    set.len() == corners.len() && set.iter().all(|c| corners.contains(c))
+                };
+                nodes[grid(g)] = match mids.len() {
+                    0 => Node::Corner(corners[0]),
+                    1 => Node::Edge(HEX_EDGES.iter().position(|e| same(e)).unwrap_or(0)),
+                    2 => Node::Face(HEX_FACES.iter().position(|f| same(f)).unwrap_or(0)),
+                    _ => Node::Centre,
+                };
             }
         }
-        let children = std::array::from_fn(|k| {
-            std::array::from_fn(|j| grid(std::array::from_fn(|a| CORNER[k][a] + CORNER[j][a])))
-        });
-        HexTemplate { nodes, children }
+    }
+    let children = std::array::from_fn(|k| {
+        std::array::from_fn(|j| grid(std::array::from_fn(|a| CORNER[k][a] + CORNER[j][a])))
+    });
+    (nodes, children)
+}
+
+impl HexTemplate {
+    fn new() -> Self {
+        let (nodes, children) = grid_template();
+        HexTemplate {
+            child_slots: children.map(|c| c.map(|g| nodes[g].slot())),
+        }
     }
 }
 
@@ -154,12 +174,16 @@ pub(crate) fn padded_positions(mesh: &HexMesh, count: usize) -> Vec<DVec3> {
 /// One level of subdivision, or None if the vertex ids would overflow.
 fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
     let nv = referenced_vertex_count(mesh);
-    let old = padded_positions(mesh, nv);
+    let nh = mesh.hexes.len();
+    // Slots 12 h + e must fit in u32.
+    if 12 * nh > u32::MAX as usize {
+        return None;
+    }
     let (edges, faces) = rayon::join(
         || EdgeIndex::new(&mesh.hexes, nv),
         || FaceIndex::new(&mesh.hexes, nv),
     );
-    let (ne, nf, nh) = (edges.count(), faces.count(), mesh.hexes.len());
+    let (ne, nf) = (edges.count(), faces.count());
     let edge0 = nv;
     let face0 = edge0 + ne;
     let hex0 = face0 + nf;
@@ -169,28 +193,37 @@ fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
         return None;
     }
 
-    // New positions: old | edge midpoints | face centres | hex centres.
-    let p = &old;
-    let (edge_points, (face_points, hex_points)) = rayon::join(
-        || edges.map(|a, b| (p[a as usize] + p[b as usize]) * 0.5),
-        || {
-            rayon::join(
-                || faces.map(|q| q.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.25),
-                || {
-                    mesh.hexes
-                        .par_iter()
-                        .map(|h| h.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.125)
-                        .collect::<Vec<_>>()
-                },
-            )
-        },
-    );
-    let mut positions = old;
-    positions.reserve(ne + nf + nh);
-    positions.extend_from_slice(&edge_points);
-    positions.extend_from_slice(&face_points);
-    positions.extend_from_slice(&hex_points);
-    drop((edge_points, face_points, hex_points));
+    // Positions: old | edge midpoints | face centres | hex centres, filled in place.
+    let mut positions = Vec::with_capacity(total + mesh.boundary_quads.len());
+    positions.extend_from_slice(&mesh.positions);
+    positions.resize(nv, DVec3::NAN);
+    positions.resize(total, DVec3::ZERO);
+    {
+        let (p, new) = positions.split_at_mut(nv);
+        let p = &*p;
+        let (edge_points, rest) = new.split_at_mut(ne);
+        let (face_points, hex_points) = rest.split_at_mut(nf);
+        rayon::join(
+            || edges.fill(edge_points, |a, b| (p[a as usize] + p[b as usize]) * 0.5),
+            || {
+                rayon::join(
+                    || {
+                        faces.fill(face_points, |q| {
+                            q.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.25
+                        })
+                    },
+                    || {
+                        hex_points
+                            .par_iter_mut()
+                            .zip(mesh.hexes.par_iter())
+                            .for_each(|(c, h)| {
+                                *c = h.iter().map(|&v| p[v as usize]).sum::<DVec3>() * 0.125
+                            })
+                    },
+                )
+            },
+        );
+    }
 
     // Children: 8 per hex, child k of hex h at 8 h + k.
     let template = HexTemplate::new();
@@ -200,77 +233,85 @@ fn subdivide_once(mesh: &HexMesh) -> Option<HexMesh> {
         .zip(mesh.hexes.par_iter())
         .enumerate()
         .for_each(|(hi, (out, h))| {
-            let ids: [u32; 27] = std::array::from_fn(|g| match template.nodes[g] {
-                Node::Corner(c) => h[c],
-                // Always found: every edge and face of every hex was numbered.
-                Node::Edge(e) => edges
-                    .find(h[HEX_EDGES[e][0]], h[HEX_EDGES[e][1]])
-                    .map_or(u32::MAX, |id| edge0 as u32 + id),
-                Node::Face(f) => faces
-                    .find(HEX_FACES[f].map(|i| h[i]))
-                    .map_or(u32::MAX, |id| face0 as u32 + id),
-                Node::Centre => (hex0 + hi) as u32,
-            });
-            for (child, nodes) in out.iter_mut().zip(&template.children) {
-                *child = nodes.map(|g| ids[g]);
+            let mut ids = [0u32; 27];
+            ids[..8].copy_from_slice(h);
+            for (id, e) in ids[8..20].iter_mut().zip(edges.of_hex(hi)) {
+                *id = edge0 as u32 + e;
+            }
+            for (id, f) in ids[20..26].iter_mut().zip(faces.of_hex(hi)) {
+                *id = face0 as u32 + f;
+            }
+            ids[26] = (hex0 + hi) as u32;
+            for (child, slots) in out.iter_mut().zip(&template.child_slots) {
+                *child = slots.map(|g| ids[g]);
             }
         });
 
     // Boundary quads: 4 per quad, child k of quad i at 4 i + k.
-    let split: Vec<Option<[u32; 9]>> = mesh
-        .boundary_quads
-        .par_iter()
-        .map(|q| {
-            let e = |i: usize, j: usize| edges.find(q[i], q[j]).map(|id| edge0 as u32 + id);
-            Some([
-                q[0],
-                e(0, 1)?,
-                q[1],
-                e(3, 0)?,
-                face0 as u32 + faces.find(*q)?,
-                e(1, 2)?,
-                q[3],
-                e(2, 3)?,
-                q[2],
-            ])
+    let grid_of = |q: &[u32; 4]| -> Option<[u32; 9]> {
+        let e = |i: usize, j: usize| edges.find(q[i], q[j]).map(|id| edge0 as u32 + id);
+        Some([
+            q[0],
+            e(0, 1)?,
+            q[1],
+            e(3, 0)?,
+            face0 as u32 + faces.find(*q)?,
+            e(1, 2)?,
+            q[3],
+            e(2, 3)?,
+            q[2],
+        ])
+    };
+    let mut boundary_quads = vec![[0u32; 4]; 4 * mesh.boundary_quads.len()];
+    let missing: Vec<usize> = boundary_quads
+        .par_chunks_mut(4)
+        .zip(mesh.boundary_quads.par_iter())
+        .enumerate()
+        .filter_map(|(qi, (out, q))| match grid_of(q) {
+            Some(g) => {
+                for (o, c) in out.iter_mut().zip(&QUAD_CHILDREN) {
+                    *o = c.map(|i| g[i]);
+                }
+                None
+            }
+            None => Some(qi),
         })
         .collect();
     // Quads that are no hex face get their own new vertices, shared among them.
     let mut extra_edges: HashMap<(u32, u32), u32> = HashMap::new();
     let mut extra_faces: HashMap<[u32; 4], u32> = HashMap::new();
-    let mut boundary_quads = Vec::with_capacity(4 * mesh.boundary_quads.len());
-    for (q, s) in mesh.boundary_quads.iter().zip(split) {
-        let g = match s {
-            Some(g) => g,
-            None => {
-                let mut e = |i: usize, j: usize| {
-                    let (a, b) = (q[i].min(q[j]), q[i].max(q[j]));
-                    if let Some(id) = edges.find(a, b) {
-                        return edge0 as u32 + id;
-                    }
-                    *extra_edges.entry((a, b)).or_insert_with(|| {
-                        positions.push((positions[a as usize] + positions[b as usize]) * 0.5);
-                        positions.len() as u32 - 1
-                    })
-                };
-                let (e01, e30, e12, e23) = (e(0, 1), e(3, 0), e(1, 2), e(2, 3));
-                let mut key = *q;
-                key.sort_unstable();
-                let f = *extra_faces.entry(key).or_insert_with(|| {
-                    let c = q.iter().map(|&v| positions[v as usize]).sum::<DVec3>() * 0.25;
-                    positions.push(c);
-                    positions.len() as u32 - 1
-                });
-                [q[0], e01, q[1], e30, f, e12, q[3], e23, q[2]]
+    for qi in missing {
+        let q = &mesh.boundary_quads[qi];
+        let mut e = |i: usize, j: usize| {
+            let (a, b) = (q[i].min(q[j]), q[i].max(q[j]));
+            if let Some(id) = edges.find(a, b) {
+                return edge0 as u32 + id;
             }
+            *extra_edges.entry((a, b)).or_insert_with(|| {
+                positions.push((positions[a as usize] + positions[b as usize]) * 0.5);
+                positions.len() as u32 - 1
+            })
         };
-        boundary_quads.extend(QUAD_CHILDREN.iter().map(|c| c.map(|i| g[i])));
+        let (e01, e30, e12, e23) = (e(0, 1), e(3, 0), e(1, 2), e(2, 3));
+        let mut key = *q;
+        key.sort_unstable();
+        let f = *extra_faces.entry(key).or_insert_with(|| {
+            let c = q.iter().map(|&v| positions[v as usize]).sum::<DVec3>() * 0.25;
+            positions.push(c);
+            positions.len() as u32 - 1
+        });
+        let g = [q[0], e01, q[1], e30, f, e12, q[3], e23, q[2]];
+        for (o, c) in boundary_quads[4 * qi..4 * qi + 4]
+            .iter_mut()
+            .zip(&QUAD_CHILDREN)
+        {
+            *o = c.map(|i| g[i]);
+        }
     }
-    let boundary_tags = mesh
-        .boundary_tags
-        .iter()
-        .flat_map(|t| [*t; 4])
-        .collect::<Vec<_>>();
+    let mut boundary_tags = Vec::with_capacity(4 * mesh.boundary_tags.len());
+    for t in &mesh.boundary_tags {
+        boundary_tags.extend_from_slice(&[*t; 4]);
+    }
     Some(HexMesh {
         positions,
         hexes,
@@ -306,9 +347,9 @@ mod tests {
 
     #[test]
     fn template_is_the_octants_of_the_unit_cube() {
-        let t = HexTemplate::new();
+        let (nodes, children) = grid_template();
         // Grid nodes are classified by how many coordinates are mid (1).
-        let kinds = t.nodes.iter().fold([0; 4], |mut n, k| {
+        let kinds = nodes.iter().fold([0; 4], |mut n, k| {
             n[match k {
                 Node::Corner(_) => 0,
                 Node::Edge(_) => 1,
@@ -320,14 +361,14 @@ mod tests {
         assert_eq!(kinds, [8, 12, 6, 1]);
         // Each edge and face appears once.
         for e in 0..12 {
-            assert_eq!(t.nodes.iter().filter(|n| **n == Node::Edge(e)).count(), 1);
+            assert_eq!(nodes.iter().filter(|n| **n == Node::Edge(e)).count(), 1);
         }
         for f in 0..6 {
-            assert_eq!(t.nodes.iter().filter(|n| **n == Node::Face(f)).count(), 1);
+            assert_eq!(nodes.iter().filter(|n| **n == Node::Face(f)).count(), 1);
         }
         // Children are unit-half cubes with SJ 1, child k holding parent corner k at node k.
-        for (k, c) in t.children.iter().enumerate() {
-            assert_eq!(t.nodes[c[k]], Node::Corner(k));
+        for (k, c) in children.iter().enumerate() {
+            assert_eq!(nodes[c[k]], Node::Corner(k));
             let p = c.map(|g| DVec3::new((g % 3) as f64, (g / 3 % 3) as f64, (g / 9) as f64));
             assert!((scaled_jacobian(&p) - 1.0).abs() < 1e-12);
         }
