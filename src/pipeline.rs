@@ -7,7 +7,7 @@ use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
 use crate::fit::TubeTarget;
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
-use crate::optimize::{FitStats, OptimizeOptions, OptimizeStats, fit_boundary, optimize};
+use crate::optimize::{FitStats, OptimizeOptions, OptimizeStats, fit_boundary, optimize_until};
 use crate::quality::{QualitySummary, scaled_jacobians, summarize};
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{Incidence, ResampleOptions, Skeleton, branches, resample};
@@ -291,7 +291,12 @@ pub fn mesh_skeleton(
         // hexes, and moving few vertices is cheap.
         clock.start("untangle")?;
         fit_boundary(&mut mesh, target);
-        optimize(&mut mesh, Some(target), &opts.optimization);
+        let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
+            observer.canceled()
+        });
+        if stats.stopped {
+            return Err(PipelineError::Canceled { stage: "untangle" });
+        }
         stage_quality.push(stage_quality_of("untangle", &mesh));
     }
     if opts.subdivision_levels > 0 {
@@ -311,7 +316,13 @@ pub fn mesh_skeleton(
         fit = Some(fit_boundary(&mut mesh, target));
         stage_quality.push(stage_quality_of("fit", &mesh));
         clock.start("optimize")?;
-        optimization = Some(optimize(&mut mesh, Some(target), &opts.optimization));
+        let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
+            observer.canceled()
+        });
+        if stats.stopped {
+            return Err(PipelineError::Canceled { stage: "optimize" });
+        }
+        optimization = Some(stats);
         stage_quality.push(stage_quality_of("optimize", &mesh));
     }
     clock.start("quality")?;

@@ -75,7 +75,9 @@ pub fn scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
 /// Edges of the fixed histogram bins: 40 bins of width 0.05 over [−1, 1], so that dashboards
 /// can stack the histograms of different jobs.
 pub fn histogram_edges() -> Vec<f64> {
-    (0..=40).map(|i| -1.0 + 0.05 * i as f64).collect()
+    // i / 20 − 1 computed as one division, so the edges are the decimals −1, −0.95, … exactly
+    // as written (−1 + 0.05·i would give −0.6499999…).
+    (0..=40).map(|i| (i as f64 - 20.0) / 20.0).collect()
 }
 
 /// A histogram with fixed bin edges; `counts[i]` counts values in `[edges[i], edges[i+1])`,

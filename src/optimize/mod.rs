@@ -123,6 +123,8 @@ pub struct OptimizeStats {
     pub min_after: f64,
     /// Number of colours of the parallel sweeps.
     pub colours: usize,
+    /// Whether the caller asked to stop before the end.
+    pub stopped: bool,
 }
 
 /// How a vertex may move.
@@ -387,6 +389,17 @@ pub fn optimize(
     target: Option<&dyn Target>,
     opts: &OptimizeOptions,
 ) -> OptimizeStats {
+    optimize_until(mesh, target, opts, &|| false)
+}
+
+/// [`optimize`], asking `stop` before every sweep: when it answers true the mesh is left as
+/// it is (accepted moves only) and [`OptimizeStats::stopped`] is set.
+pub fn optimize_until(
+    mesh: &mut HexMesh,
+    target: Option<&dyn Target>,
+    opts: &OptimizeOptions,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> OptimizeStats {
     let adj = Adjacency::new(mesh);
     let freedom = freedoms(mesh, target, opts);
     let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
@@ -418,6 +431,10 @@ pub fn optimize(
         })
         .collect();
     while stats.untangle_sweeps < opts.untangle_sweeps && q.iter().any(|&s| s <= 1e-3) {
+        if stop() {
+            stats.stopped = true;
+            break;
+        }
         let active = active_vertices(mesh, &q, 1e-3, 2);
         sweep(
             mesh,
@@ -442,7 +459,11 @@ pub fn optimize(
     {
         let mut last = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
         let mut changed = vec![true; mesh.hexes.len()];
-        while stats.quality_sweeps < opts.quality_sweeps {
+        while stats.quality_sweeps < opts.quality_sweeps && !stats.stopped {
+            if stop() {
+                stats.stopped = true;
+                break;
+            }
             let active = active_changed(mesh, &adj, &q, &changed, opts.active_below);
             let moved = sweep(
                 mesh,
@@ -468,6 +489,10 @@ pub fn optimize(
         // Max-min polish of the worst hexes: a pattern search on the smallest scaled
         // Jacobian around each of their vertices, kept only when it rises.
         for _ in 0..opts.polish_sweeps {
+            if stats.stopped || stop() {
+                stats.stopped = true;
+                break;
+            }
             let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
             let active = active_vertices(mesh, &q, worst + 0.02, 1);
             let moved = polish(mesh, &adj, &classes, &active, &freedom, target);
@@ -483,6 +508,10 @@ pub fn optimize(
         let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
         let mut changed = vec![true; mesh.hexes.len()];
         for _ in 0..opts.quality_sweeps / 2 {
+            if stats.stopped || stop() {
+                stats.stopped = true;
+                break;
+            }
             let active = active_changed(mesh, &adj, &q, &changed, opts.active_below);
             let keep = floor.max(opts.keep_threshold.min(floor + 0.05));
             let moved = sweep(
