@@ -49,7 +49,7 @@ pub fn generated_tree(depth: u32, edges_per_branch: usize) -> Skeleton {
 fn coarse(c: &mut Criterion) {
     let mut group = c.benchmark_group("coarse");
     group.sample_size(10);
-    let mut opts = MeshOptions::DEFAULT;
+    let mut opts = MeshOptions::COARSE;
     opts.resample = false; // the tree is generated at the target density
     for (depth, per_branch) in [(12u32, 25usize), (15, 31)] {
         let tree = generated_tree(depth, per_branch);
@@ -73,7 +73,7 @@ fn coarse(c: &mut Criterion) {
 fn refine(c: &mut Criterion) {
     let mut group = c.benchmark_group("refine");
     group.sample_size(10);
-    let mut opts = MeshOptions::DEFAULT;
+    let mut opts = MeshOptions::COARSE;
     opts.resample = false;
     // 1023 branches of 25 edges: about 100k coarse hexes.
     let Ok(out) = mesh_skeleton(&generated_tree(10, 25), &opts, &Silent) else {
