@@ -7,6 +7,19 @@ use crate::hexmesh::HexMesh;
 use glam::DVec3;
 use rayon::prelude::*;
 
+/// Verdict's corner triads (VTK node order): corner c with its edges towards a, b, d, as
+/// `[c, a, b, d]`. [`scaled_jacobian`] evaluates the same 8 triads from precomputed edges.
+pub const CORNER_TRIADS: [[usize; 4]; 8] = [
+    [0, 1, 3, 4],
+    [1, 2, 0, 5],
+    [2, 3, 1, 6],
+    [3, 0, 2, 7],
+    [4, 7, 5, 0],
+    [5, 4, 6, 1],
+    [6, 5, 7, 2],
+    [7, 6, 4, 3],
+];
+
 /// Edges of one hex shorter than this fraction of its longest edge count as degenerate.
 const DEGENERATE_EDGE_REL: f64 = 1e-12;
 
@@ -186,16 +199,6 @@ mod tests {
     /// The triad table of notes.md, evaluated naively, agrees with the fast version.
     #[test]
     fn matches_the_naive_verdict_definition() {
-        const CORNERS: [[usize; 4]; 8] = [
-            [0, 1, 3, 4],
-            [1, 2, 0, 5],
-            [2, 3, 1, 6],
-            [3, 0, 2, 7],
-            [4, 7, 5, 0],
-            [5, 4, 6, 1],
-            [6, 5, 7, 2],
-            [7, 6, 4, 3],
-        ];
         let mut state = 7u64;
         let mut rnd = || {
             state ^= state << 13;
@@ -212,7 +215,7 @@ mod tests {
                 a.dot(b.cross(d)) / (a.length() * b.length() * d.length())
             };
             let mut naive = f64::INFINITY;
-            for t in &CORNERS {
+            for t in &CORNER_TRIADS {
                 naive = naive.min(naive_triad(
                     c[t[1]] - c[t[0]],
                     c[t[2]] - c[t[0]],

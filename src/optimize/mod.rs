@@ -24,17 +24,7 @@ use crate::quality::scaled_jacobian;
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// Verdict's corner triads (VTK order): corner c with edges towards a, b, d.
-const CORNERS: [[usize; 4]; 8] = [
-    [0, 1, 3, 4],
-    [1, 2, 0, 5],
-    [2, 3, 1, 6],
-    [3, 0, 2, 7],
-    [4, 7, 5, 0],
-    [5, 4, 6, 1],
-    [6, 5, 7, 2],
-    [7, 6, 4, 3],
-];
+use crate::quality::CORNER_TRIADS as CORNERS;
 
 /// Coefficients of the nodes in Verdict's principal axes (the centre triad).
 const CENTRE_SIGNS: [[f64; 8]; 3] = [
