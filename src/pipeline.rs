@@ -395,13 +395,7 @@ fn choose_connection(
         }
         _ => {}
     }
-    let neighbours: Vec<u32> = incident[v]
-        .iter()
-        .map(|&e| {
-            let [a, b] = skeleton.edges[e as usize];
-            if a as usize == v { b } else { a }
-        })
-        .collect();
+    let neighbours: Vec<u32> = incident[v].iter().map(|&e| other(e)).collect();
     let dirs: Vec<DVec3> = neighbours
         .iter()
         .map(|&w| (skeleton.positions[w as usize] - x).normalize_or_zero())

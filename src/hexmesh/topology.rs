@@ -20,8 +20,9 @@ fn face_key(q: [u32; 4]) -> [u32; 4] {
     k
 }
 
-/// Faces used by exactly one hex, outward oriented, found from the hexes alone.
-pub fn boundary_faces(mesh: &HexMesh) -> Vec<[u32; 4]> {
+/// Every distinct hex face (keyed by its sorted vertices): how many hexes use it, and its
+/// vertices as the first of them orients it (outward).
+fn face_counts(mesh: &HexMesh) -> HashMap<[u32; 4], (u32, [u32; 4])> {
     let mut count: HashMap<[u32; 4], (u32, [u32; 4])> =
         HashMap::with_capacity(mesh.hexes.len() * 4);
     for h in &mesh.hexes {
@@ -34,6 +35,11 @@ pub fn boundary_faces(mesh: &HexMesh) -> Vec<[u32; 4]> {
         }
     }
     count
+}
+
+/// Faces used by exactly one hex, outward oriented, found from the hexes alone.
+pub fn boundary_faces(mesh: &HexMesh) -> Vec<[u32; 4]> {
+    face_counts(mesh)
         .into_values()
         .filter(|(n, _)| *n == 1)
         .map(|(_, q)| q)
@@ -83,8 +89,6 @@ impl TopologyReport {
 /// Checks the topological invariants of a mesh (see [`TopologyReport`]).
 pub fn check_topology(mesh: &HexMesh) -> TopologyReport {
     let mut report = TopologyReport::default();
-    let mut count: HashMap<[u32; 4], (u32, [u32; 4])> =
-        HashMap::with_capacity(mesh.hexes.len() * 4);
     let mut used = vec![false; mesh.positions.len()];
     for h in &mesh.hexes {
         let mut s = *h;
@@ -97,14 +101,8 @@ pub fn check_topology(mesh: &HexMesh) -> TopologyReport {
                 *u = true;
             }
         }
-        for f in &HEX_FACES {
-            let q = f.map(|i| h[i]);
-            count
-                .entry(face_key(q))
-                .and_modify(|e| e.0 += 1)
-                .or_insert((1, q));
-        }
     }
+    let count = face_counts(mesh);
     report.unused_vertices = used.iter().filter(|u| !**u).count();
     let mut boundary = Vec::new();
     for (n, q) in count.values() {
