@@ -31,6 +31,7 @@ pub mod quality;
 pub mod refine;
 pub mod service;
 pub mod skeleton;
+pub mod surface;
 
 pub use hexmesh::HexMesh;
 pub use skeleton::Skeleton;

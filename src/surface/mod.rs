@@ -1,0 +1,31 @@
+//! The surface stage: a triangle surface (the boundary of the shape), its readers and
+//! validation.
+//!
+//! Input: bytes or a file (OFF, OBJ, STL, PLY). Output: a validated [`TriangleSurface`], used
+//! to extract a skeleton (`extract`) and as a fit target (`fit::SurfaceTarget`).
+
+use glam::DVec3;
+
+/// A triangle surface: vertex positions and triangles indexing them (counter-clockwise seen
+/// from outside after validation).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TriangleSurface {
+    /// Vertex positions.
+    pub positions: Vec<DVec3>,
+    /// Triangles, as three vertex indices each.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl TriangleSurface {
+    /// The length of the diagonal of the axis-aligned bounding box (0 when empty).
+    pub fn bbox_diagonal(&self) -> f64 {
+        let Some(&first) = self.positions.first() else {
+            return 0.0;
+        };
+        let (lo, hi) = self
+            .positions
+            .iter()
+            .fold((first, first), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+        (hi - lo).length()
+    }
+}
