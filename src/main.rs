@@ -42,25 +42,29 @@ struct MeshArgs {
     /// Radius for vertices whose file gives none.
     #[arg(long)]
     radius: Option<f64>,
-    /// Target edge length of the resampled skeleton, in units of the local radius.
-    #[arg(long, default_value_t = MeshOptions::DEFAULT.resampling.sampling)]
-    sampling: f64,
+    /// All pipeline options as JSON (the API's `options` object); the flags below override it.
+    #[arg(long, value_name = "FILE")]
+    options: Option<PathBuf>,
+    /// Target edge length of the resampled skeleton, in units of the local radius [default: 1].
+    #[arg(long)]
+    sampling: Option<f64>,
     /// Keep the skeleton's own vertices (no resampling).
     #[arg(long)]
     no_resample: bool,
-    /// Flatness threshold of the orange-slice case (distance to the plane on the unit sphere).
-    #[arg(long, default_value_t = MeshOptions::DEFAULT.connection.flat_threshold)]
-    flat_threshold: f64,
-    /// Angle threshold of the cube case, in degrees.
-    #[arg(long, default_value_t = MeshOptions::DEFAULT.connection.cube_angle_deg)]
-    cube_angle: f64,
+    /// Flatness threshold of the orange-slice case (distance to the plane on the unit sphere)
+    /// [default: 0.15].
+    #[arg(long)]
+    flat_threshold: Option<f64>,
+    /// Angle threshold of the cube case, in degrees [default: 30].
+    #[arg(long)]
+    cube_angle: Option<f64>,
     /// Use the paper's priority (cube, orange slice, sphere partition) instead of keeping the
     /// kind with the best local quality.
     #[arg(long)]
     paper_priority: bool,
-    /// Global 1 → 8 subdivision levels after the coarse mesh.
-    #[arg(long, default_value_t = MeshOptions::DEFAULT.subdivision_levels)]
-    subdivide: u32,
+    /// Global 1 → 8 subdivision levels after the coarse mesh [default: 1].
+    #[arg(long)]
+    subdivide: Option<u32>,
     /// No padding layer.
     #[arg(long)]
     no_pad: bool,
@@ -136,15 +140,31 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     for w in &warnings {
         eprintln!("warning: {}: {w}", args.input.display());
     }
-    let mut opts = MeshOptions::DEFAULT;
-    opts.resample = !args.no_resample;
-    opts.resampling.sampling = args.sampling;
-    opts.connection.flat_threshold = args.flat_threshold;
-    opts.connection.cube_angle_deg = args.cube_angle;
-    opts.connection.choose_best = !args.paper_priority;
-    opts.subdivision_levels = args.subdivide;
-    opts.pad = !args.no_pad;
-    opts.optimize = !args.no_optimize;
+    let mut opts = match &args.options {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("{}: cannot read the options", path.display()))?;
+            serde_json::from_str::<MeshOptions>(&text)
+                .with_context(|| format!("{}: invalid options", path.display()))?
+        }
+        None => MeshOptions::DEFAULT,
+    };
+    opts.resample &= !args.no_resample;
+    if let Some(s) = args.sampling {
+        opts.resampling.sampling = s;
+    }
+    if let Some(t) = args.flat_threshold {
+        opts.connection.flat_threshold = t;
+    }
+    if let Some(a) = args.cube_angle {
+        opts.connection.cube_angle_deg = a;
+    }
+    opts.connection.choose_best &= !args.paper_priority;
+    if let Some(levels) = args.subdivide {
+        opts.subdivision_levels = levels;
+    }
+    opts.pad &= !args.no_pad;
+    opts.optimize &= !args.no_optimize;
     if args.coarse {
         opts = MeshOptions {
             connection: opts.connection,
@@ -153,15 +173,16 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
             ..MeshOptions::COARSE
         };
     }
-    if args.subdivide > 3 {
+    if opts.subdivision_levels > 3 {
         anyhow::bail!(
-            "--subdivide {} would multiply the hexes by 8^{}: at most 3",
-            args.subdivide,
-            args.subdivide
+            "subdivision level {} would multiply the hexes by 8^{}: at most 3",
+            opts.subdivision_levels,
+            opts.subdivision_levels
         );
     }
-    if !(args.sampling.is_finite() && args.sampling > 0.0) {
-        anyhow::bail!("--sampling {} must be a positive number", args.sampling);
+    let sampling = opts.resampling.sampling;
+    if !(sampling.is_finite() && sampling > 0.0) {
+        anyhow::bail!("sampling {sampling} must be a positive number");
     }
     let bar = std::io::stderr().is_terminal().then(|| {
         let bar = indicatif::ProgressBar::new(1);

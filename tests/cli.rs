@@ -155,3 +155,52 @@ fn unknown_output_format_and_missing_file_fail_cleanly() {
     assert!(!s.status.success());
     assert!(String::from_utf8_lossy(&s.stderr).contains("nope.json"));
 }
+
+#[test]
+fn options_file_sets_the_pipeline_and_flags_override_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, report, options) = (
+        dir.path().join("y.vtu"),
+        dir.path().join("r.json"),
+        dir.path().join("o.json"),
+    );
+    std::fs::write(
+        &options,
+        r#"{"subdivision_levels": 0, "pad": false, "optimize": false}"#,
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        tubehex()
+            .arg("mesh")
+            .arg(data("y.json"))
+            .arg("-o")
+            .arg(&out)
+            .arg("--report")
+            .arg(&report)
+            .arg("--options")
+            .arg(&options)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let hexes = || -> (u64, u64) {
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        (
+            r["hex_count"].as_u64().unwrap(),
+            r["skeleton_edges"].as_u64().unwrap(),
+        )
+    };
+    assert!(run(&[]).status.success());
+    let (h, e) = hexes();
+    assert_eq!(h, 4 * e, "the options file asked for the coarse mesh only");
+    assert!(run(&["--subdivide", "1"]).status.success());
+    let (h, e) = hexes();
+    assert_eq!(h, 32 * e, "--subdivide overrides the file");
+
+    std::fs::write(&options, r#"{"subdivision_levels": 0, "padd": true}"#).unwrap();
+    let bad = run(&[]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("o.json") && err.contains("padd"), "{err}");
+}

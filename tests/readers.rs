@@ -218,13 +218,28 @@ fn shared_graph_files_load() {
         };
         let (s, w) = read_skeleton(path, &with_radius(0.1)).unwrap_or_else(|e| panic!("{e}"));
         assert_invariants(&s);
+        // tree1.cgr has two equal edges leaving a vertex in one direction: their far ends are
+        // one point, merged (the only repair any shared graph needs).
+        let overlaps = w
+            .iter()
+            .filter(|w| matches!(w, Warning::OverlappingEdge { .. }))
+            .count();
+        let dropped = w
+            .iter()
+            .filter(|w| matches!(w, Warning::IsolatedVertex { .. }))
+            .count();
+        assert_eq!(
+            (overlaps, dropped),
+            (usize::from(file == "tree1.cgr"), overlaps),
+            "{file}: {w:?}"
+        );
         assert_eq!(
             (s.positions.len(), s.edges.len()),
-            (count("v "), count("e "))
+            (count("v ") - dropped, count("e ") - overlaps)
         );
         let no_default = read_skeleton(path, &NO_DEFAULT);
         if file.ends_with(".cgr") {
-            assert!(w.is_empty(), "{file}: {w:?}");
+            assert_eq!(w.len(), 2 * overlaps, "{file}: {w:?}");
             let (s2, _) = no_default.unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(s2, s);
             assert!(s.radii.iter().all(|&r| r != 0.1 || text.contains(" 0.1")));

@@ -104,6 +104,14 @@ pub enum Warning {
         /// Where the vertex is.
         at: Source,
     },
+    /// An edge leaves a vertex in the direction of a shorter edge of that vertex (their tubes
+    /// would coincide); it was rerouted to start from the shorter edge's far end.
+    OverlappingEdge {
+        /// Where the rerouted edge is.
+        at: Source,
+        /// Where the vertex it now starts from is.
+        through: Source,
+    },
     /// Only some vertices of the file give a radius; the others got the default radius.
     PartialRadius {
         /// Number of vertices that give a radius.
@@ -128,6 +136,12 @@ impl fmt::Display for Warning {
                 f,
                 "{}: isolated vertex (no edge), dropped",
                 at.describe("vertices")
+            ),
+            Warning::OverlappingEdge { at, through } => write!(
+                f,
+                "{}: overlaps a shorter edge of the same vertex, rerouted through the vertex at {}",
+                at.describe("edges"),
+                through.describe("vertices")
             ),
             Warning::PartialRadius {
                 with_radius,
@@ -242,6 +256,8 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
         }
     }
 
+    reroute_overlapping(&scaled, tolerance, &vertices, &mut kept, &mut warnings);
+
     // Drop isolated vertices and renumber.
     let mut used = vec![false; n];
     for &([a, b], _) in &kept {
@@ -270,6 +286,76 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
         }
     }
     Ok((skeleton, warnings))
+}
+
+/// Two edges of a vertex closer than this angle (radians) count as overlapping.
+const OVERLAP_ANGLE: f64 = 1e-2;
+
+/// Reroutes every edge (v, b) that leaves v along a shorter edge (v, a): it becomes (a, b), or
+/// is dropped when (a, b) already exists. Each reroute shortens the total edge length, so this
+/// ends.
+fn reroute_overlapping(
+    scaled: &[DVec3],
+    tolerance: f64,
+    vertices: &[RawVertex],
+    kept: &mut Vec<([usize; 2], Source)>,
+    warnings: &mut Vec<Warning>,
+) {
+    let cos_limit = OVERLAP_ANGLE.cos();
+    loop {
+        // Indexed by vertex, so that the first overlap found does not depend on hashing.
+        let mut incident: Vec<Vec<usize>> = vec![Vec::new(); scaled.len()];
+        for (i, &([a, b], _)) in kept.iter().enumerate() {
+            incident[a].push(i);
+            incident[b].push(i);
+        }
+        let other = |e: &([usize; 2], Source), v: usize| if e.0[0] == v { e.0[1] } else { e.0[0] };
+        let mut change = None;
+        'search: for (v, edges) in incident.iter().enumerate() {
+            for (x, &i) in edges.iter().enumerate() {
+                for &j in &edges[x + 1..] {
+                    let (a, b) = (other(&kept[i], v), other(&kept[j], v));
+                    let (da, db) = (scaled[a] - scaled[v], scaled[b] - scaled[v]);
+                    let (la, lb) = (da.length(), db.length());
+                    if da.dot(db) >= cos_limit * la * lb {
+                        // Reroute the longer one through the end of the shorter.
+                        change = Some(if la <= lb { (j, a, b) } else { (i, b, a) });
+                        break 'search;
+                    }
+                }
+            }
+        }
+        let Some((edge, via, far)) = change else {
+            return;
+        };
+        let source = kept[edge].1;
+        warnings.push(Warning::OverlappingEdge {
+            at: source,
+            through: source_of(vertices, via),
+        });
+        if scaled[via].distance(scaled[far]) <= tolerance {
+            // The two ends coincide: `far` is the same point as `via`, so it becomes `via`.
+            kept.remove(edge);
+            for (ends, _) in kept.iter_mut() {
+                for end in ends.iter_mut() {
+                    if *end == far {
+                        *end = via;
+                    }
+                }
+            }
+            let mut seen = std::collections::HashSet::new();
+            kept.retain(|&([p, q], _)| p != q && seen.insert((p.min(q), p.max(q))));
+            continue;
+        }
+        let exists = kept
+            .iter()
+            .any(|&([p, q], _)| (p == via && q == far) || (p == far && q == via));
+        if exists {
+            kept.remove(edge);
+        } else {
+            kept[edge].0 = [via, far];
+        }
+    }
 }
 
 fn source_of(vertices: &[RawVertex], i: usize) -> Source {
@@ -336,6 +422,56 @@ mod tests {
                 }
             ]
         );
+    }
+
+    #[test]
+    fn overlapping_edges_are_rerouted_through_the_nearer_vertex() {
+        // 0 → 1 and 0 → 2 leave vertex 0 in the same direction; 0 → 3 is elsewhere.
+        let raw = RawSkeleton {
+            vertices: vec![
+                v(1, [0.0, 0.0, 0.0]),
+                v(2, [1.0, 0.0, 0.0]),
+                v(3, [3.0, 0.0, 0.0]),
+                v(4, [0.0, 1.0, 0.0]),
+            ],
+            edges: vec![e(5, 0, 2), e(6, 0, 1), e(7, 0, 3)],
+        };
+        let (sk, warnings) = validate(raw).unwrap();
+        assert_eq!(sk.edges, vec![[1, 2], [0, 1], [0, 3]]);
+        assert_eq!(
+            warnings,
+            vec![Warning::OverlappingEdge {
+                at: Source::Index(5),
+                through: Source::Index(2)
+            }]
+        );
+        // A branch that already goes on from the nearer vertex: the long edge is dropped.
+        let raw = RawSkeleton {
+            vertices: vec![
+                v(1, [0.0, 0.0, 0.0]),
+                v(2, [1.0, 0.0, 0.0]),
+                v(3, [3.0, 0.0, 0.0]),
+            ],
+            edges: vec![e(4, 0, 1), e(5, 1, 2), e(6, 0, 2)],
+        };
+        let (sk, warnings) = validate(raw).unwrap();
+        assert_eq!(sk.edges, vec![[0, 1], [1, 2]]);
+        assert_eq!(warnings.len(), 1);
+        // Two equal edges in the same direction: their far ends are one point, merged.
+        let raw = RawSkeleton {
+            vertices: vec![
+                v(1, [0.0, 0.0, 0.0]),
+                v(2, [1.0, 0.0, 0.0]),
+                v(3, [1.0, 0.0, 0.0]),
+                v(4, [2.0, 1.0, 0.0]),
+                v(5, [-1.0, 0.0, 0.0]),
+            ],
+            edges: vec![e(6, 0, 1), e(7, 0, 2), e(8, 2, 3), e(9, 0, 4)],
+        };
+        let (sk, warnings) = validate(raw).unwrap();
+        assert_eq!(sk.positions.len(), 4, "{sk:?}");
+        assert_eq!(sk.edges, vec![[0, 1], [1, 2], [0, 3]]);
+        assert!(matches!(warnings[0], Warning::OverlappingEdge { .. }));
     }
 
     #[test]
