@@ -11,6 +11,9 @@ mod formats;
 /// Skeleton readers and validation: shared data, self-made data, bad inputs, fuzzing.
 mod readers;
 
+/// Surface readers and validation: every format self-made, bad inputs, shared surfaces, fuzzing.
+mod surfaces;
+
 /// The command line: exit codes, one-line errors, output files.
 mod cli;
 

@@ -4,6 +4,18 @@
 //! Input: bytes or a file (OFF, OBJ, STL, PLY). Output: a validated [`TriangleSurface`], used
 //! to extract a skeleton (`extract`) and as a fit target (`fit::SurfaceTarget`).
 
+pub mod read;
+mod validate;
+
+pub use read::{
+    SurfaceError, SurfaceFormat, SurfaceReadOptions, UnknownSurfaceFormat, parse_raw,
+    parse_surface, read_surface, read_surface_as,
+};
+pub use validate::{
+    AREA_TOLERANCE, Degeneracy, Place, RawFace, RawSurface, SurfaceTopology, SurfaceWarning,
+    component_labels, components, topology, validate,
+};
+
 use glam::DVec3;
 
 /// A triangle surface: vertex positions and triangles indexing them (counter-clockwise seen
@@ -27,5 +39,22 @@ impl TriangleSurface {
             .iter()
             .fold((first, first), |(lo, hi), &p| (lo.min(p), hi.max(p)));
         (hi - lo).length()
+    }
+
+    /// The signed volume enclosed (positive when the triangles face outward; meaningful for
+    /// closed surfaces).
+    pub fn signed_volume(&self) -> f64 {
+        let Some(&o) = self.positions.first() else {
+            return 0.0;
+        };
+        // About a vertex rather than the origin, for accuracy far from it.
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|v| self.positions[v as usize] - o);
+                a.dot(b.cross(c))
+            })
+            .sum::<f64>()
+            / 6.0
     }
 }
