@@ -4,10 +4,12 @@
 //! their counts and topology, and fuzzing (random bytes, mutated valid files: never a panic, and
 //! `Ok` always means a surface that satisfies the invariants).
 
+use glam::DVec3;
 use proptest::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use tubehex::fit::{SurfaceTarget, Target};
 use tubehex::surface::read::{ply, stl};
 use tubehex::surface::{
     Place, SurfaceError, SurfaceFormat, SurfaceReadOptions, SurfaceWarning, TriangleSurface,
@@ -464,6 +466,186 @@ fn shared_surfaces_survive_every_format() {
     b.sort_unstable();
     assert_eq!(a, b);
     assert_invariants(&back, true);
+}
+
+// ---------------------------------------------------------------------------------------------
+// the fit target
+
+/// A small seeded generator of points in a box (xorshift64*).
+struct Points(u64);
+
+impl Points {
+    fn unit(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn in_box(&mut self, lo: DVec3, hi: DVec3) -> DVec3 {
+        lo + (hi - lo) * DVec3::new(self.unit(), self.unit(), self.unit())
+    }
+}
+
+/// The closest point of triangle abc to p, by its Voronoi regions (written for the test).
+fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+/// The winding number of the surface around p (1 inside, 0 outside), from solid angles.
+fn winding_number(s: &TriangleSurface, p: DVec3) -> f64 {
+    let mut total = 0.0;
+    for t in &s.triangles {
+        let [a, b, c] = t.map(|v| s.positions[v as usize] - p);
+        let (la, lb, lc) = (a.length(), b.length(), c.length());
+        let det = a.dot(b.cross(c));
+        let div = la * lb * lc + a.dot(b) * lc + a.dot(c) * lb + b.dot(c) * la;
+        total += 2.0 * det.atan2(div);
+    }
+    total / (4.0 * std::f64::consts::PI)
+}
+
+/// Closest point, sign and normal against brute force over all triangles.
+fn check_target_against_brute_force(s: &TriangleSurface, samples: usize, seed: u64) {
+    let target = SurfaceTarget::new(s).unwrap();
+    let (lo, hi) = s.positions.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    );
+    let margin = (hi - lo) * 0.2;
+    let mut points = Points(seed);
+    let scale = s.bbox_diagonal();
+    for _ in 0..samples {
+        let p = points.in_box(lo - margin, hi + margin);
+        let brute = s
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|v| s.positions[v as usize]);
+                p.distance(closest_on_triangle(p, a, b, c))
+            })
+            .fold(f64::INFINITY, f64::min);
+        let q = target.project(p);
+        assert!(
+            (q.signed_distance.abs() - brute).abs() <= 1e-12 * scale,
+            "{p:?}: {} vs {brute}",
+            q.signed_distance
+        );
+        assert!((p.distance(q.point) - brute).abs() <= 1e-12 * scale);
+        assert!((target.distance(p) - brute).abs() <= 1e-12 * scale);
+        assert!((q.normal.length() - 1.0).abs() < 1e-9);
+        let inside = winding_number(s, p) > 0.5;
+        assert_eq!(q.signed_distance < 0.0, inside, "{p:?}: {q:?}");
+        assert_eq!(target.signed_distance(p), q.signed_distance);
+    }
+}
+
+#[test]
+fn target_on_a_sphere_matches_the_analytic_answer() {
+    let (c, r) = (DVec3::new(1.0, -2.0, 0.5), 2.0);
+    let s = TriangleSurface::icosphere(c, r, 4);
+    assert!(s.signed_volume() > 0.0);
+    let target = SurfaceTarget::new(&s).unwrap();
+    let mut points = Points(7);
+    for _ in 0..2000 {
+        let p = points.in_box(c - DVec3::splat(2.0 * r), c + DVec3::splat(2.0 * r));
+        let radial = (p - c).normalize();
+        let (q, n) = target.closest(p);
+        // The mesh is inscribed, with edges about 0.066 r: q lies within the sagitta (~6e-4 r)
+        // of the sphere, and is as far from p as the sphere is, up to the sagitta.
+        let sphere = ((p - c).length() - r).abs();
+        assert!(
+            (q - c).length() <= r + 1e-12 && (q - c).length() > 0.998 * r,
+            "{q:?}"
+        );
+        assert!((p.distance(q) - sphere).abs() < 2e-3 * r, "{p:?} → {q:?}");
+        assert!((n - radial).length() < 0.08, "{n:?} vs {radial:?}");
+        let sd = target.signed_distance(p);
+        assert!((sd - ((p - c).length() - r)).abs() < 2e-3 * r, "{sd}");
+    }
+    assert!(target.signed_distance(c) < -0.99 * r);
+}
+
+#[test]
+fn target_agrees_with_brute_force() {
+    check_target_against_brute_force(&TriangleSurface::icosphere(DVec3::ZERO, 1.0, 2), 500, 1);
+    // The cube: closest points on its edges and corners, where face normals alone fail.
+    let (pos, faces) = cube();
+    let (s, _) = ok(&write_off(&pos, &faces), SurfaceFormat::Off);
+    check_target_against_brute_force(&s, 2000, 2);
+    if let Some(dir) = shared_surfaces() {
+        for file in ["cactus.obj", "fertility.off"] {
+            let path = dir.join(file);
+            if path.exists() {
+                let (s, _) = read_surface(&path, &OPTS).unwrap();
+                check_target_against_brute_force(&s, 100, 3);
+            }
+        }
+    }
+}
+
+#[test]
+fn distance_of_a_mesh_to_itself_and_to_a_scaled_copy() {
+    use tubehex::fit::{boundary_distance, boundary_trimesh};
+    use tubehex::hexmesh::HexMesh;
+    // One hex, slightly sheared.
+    let mut mesh = HexMesh {
+        positions: vec![
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(1.0, 1.0, 0.0),
+            DVec3::new(0.0, 1.0, 0.0),
+            DVec3::new(0.1, 0.0, 1.0),
+            DVec3::new(1.1, 0.0, 1.0),
+            DVec3::new(1.1, 1.0, 1.0),
+            DVec3::new(0.1, 1.0, 1.0),
+        ],
+        hexes: vec![[0, 1, 2, 3, 4, 5, 6, 7]],
+        ..Default::default()
+    };
+    let own = boundary_trimesh(&mesh);
+    assert_eq!(own.triangles.len(), 12);
+    let d = boundary_distance(&mesh, &own);
+    assert!(d.hausdorff < 1e-12, "{d:?}");
+    // The same hex scaled by 2 about vertex 0: the far corner is its own distance away.
+    let big = TriangleSurface {
+        positions: own.positions.iter().map(|p| *p * 2.0).collect(),
+        triangles: own.triangles.clone(),
+    };
+    let d = boundary_distance(&mesh, &big);
+    assert!(d.hausdorff > 0.9 && d.mean > 0.0, "{d:?}");
+    // Moving the mesh onto the big copy brings it back to zero.
+    for p in &mut mesh.positions {
+        *p *= 2.0;
+    }
+    assert!(boundary_distance(&mesh, &big).hausdorff < 1e-12);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -2,11 +2,15 @@
 //! ([`Target`]: closest point and normal), and the projection of the mesh boundary onto it.
 //!
 //! Without a surface, the target is the tube implied by the skeleton ([`TubeTarget`]): the
-//! smooth union of the round cones of its edges. A triangle surface can implement [`Target`]
-//! the same way.
+//! smooth union of the round cones of its edges. With one, the target is the triangle surface
+//! ([`SurfaceTarget`]); [`boundary_distance`] measures how far a mesh boundary is from it.
 
+mod distance;
+mod surface;
 mod tube;
 
+pub use distance::{SurfaceDistance, boundary_distance, boundary_trimesh};
+pub use surface::{SurfaceProjection, SurfaceTarget};
 pub use tube::TubeTarget;
 
 use glam::DVec3;

@@ -57,4 +57,73 @@ impl TriangleSurface {
             .sum::<f64>()
             / 6.0
     }
+
+    /// A geodesic sphere: the icosahedron with each triangle split `subdivisions` times into
+    /// four, vertices pushed onto the sphere; 20 × 4^subdivisions outward triangles. A shape
+    /// with a known answer, for tests and benchmarks.
+    pub fn icosphere(center: DVec3, radius: f64, subdivisions: u32) -> TriangleSurface {
+        let g = (1.0 + 5f64.sqrt()) / 2.0;
+        let mut unit: Vec<DVec3> = [
+            [-1.0, g, 0.0],
+            [1.0, g, 0.0],
+            [-1.0, -g, 0.0],
+            [1.0, -g, 0.0],
+            [0.0, -1.0, g],
+            [0.0, 1.0, g],
+            [0.0, -1.0, -g],
+            [0.0, 1.0, -g],
+            [g, 0.0, -1.0],
+            [g, 0.0, 1.0],
+            [-g, 0.0, -1.0],
+            [-g, 0.0, 1.0],
+        ]
+        .iter()
+        .map(|p| DVec3::from_array(*p).normalize())
+        .collect();
+        let mut triangles: Vec<[u32; 3]> = vec![
+            [0, 11, 5],
+            [0, 5, 1],
+            [0, 1, 7],
+            [0, 7, 10],
+            [0, 10, 11],
+            [1, 5, 9],
+            [5, 11, 4],
+            [11, 10, 2],
+            [10, 7, 6],
+            [7, 1, 8],
+            [3, 9, 4],
+            [3, 4, 2],
+            [3, 2, 6],
+            [3, 6, 8],
+            [3, 8, 9],
+            [4, 9, 5],
+            [2, 4, 11],
+            [6, 2, 10],
+            [8, 6, 7],
+            [9, 8, 1],
+        ];
+        for _ in 0..subdivisions {
+            let mut midpoint = std::collections::HashMap::new();
+            let mut mid = |a: u32, b: u32, unit: &mut Vec<DVec3>| -> u32 {
+                *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                    unit.push((unit[a as usize] + unit[b as usize]).normalize());
+                    unit.len() as u32 - 1
+                })
+            };
+            let mut next = Vec::with_capacity(triangles.len() * 4);
+            for [a, b, c] in triangles {
+                let (ab, bc, ca) = (
+                    mid(a, b, &mut unit),
+                    mid(b, c, &mut unit),
+                    mid(c, a, &mut unit),
+                );
+                next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+            }
+            triangles = next;
+        }
+        TriangleSurface {
+            positions: unit.iter().map(|&u| center + u * radius).collect(),
+            triangles,
+        }
+    }
 }
