@@ -10,7 +10,7 @@
 //! [`crate::surface::validate()`] makes it.
 
 use super::Target;
-use crate::surface::{SurfaceError, TriangleSurface};
+use crate::surface::{Place, SurfaceError, TriangleSurface};
 use glam::DVec3;
 use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
 use parry3d_f64::shape::{TriMesh, TrianglePointLocation};
@@ -50,11 +50,21 @@ impl std::fmt::Debug for SurfaceTarget {
 }
 
 impl SurfaceTarget {
-    /// Builds the target (BVH and pseudo-normals) of a validated surface. Fails only when it has
-    /// no triangle.
+    /// Builds the target (BVH and pseudo-normals) of a validated surface. Fails when it has no
+    /// triangle or a triangle indexes a missing vertex.
     pub fn new(surface: &TriangleSurface) -> Result<SurfaceTarget, SurfaceError> {
         if surface.triangles.is_empty() {
             return Err(SurfaceError::NoFaces { dropped: 0 });
+        }
+        let n = surface.positions.len();
+        for (t, tri) in surface.triangles.iter().enumerate() {
+            if let Some(&v) = tri.iter().find(|&&v| v as usize >= n) {
+                return Err(SurfaceError::IndexOutOfRange {
+                    at: Place::Index(t),
+                    index: v as i64,
+                    vertex_count: n,
+                });
+            }
         }
         let p = |v: u32| surface.positions[v as usize];
         let face_normals: Vec<DVec3> = surface
@@ -104,6 +114,27 @@ impl SurfaceTarget {
     /// The closest point to `p`, its normal, triangle and signed distance.
     pub fn project(&self, p: DVec3) -> SurfaceProjection {
         let (proj, (t, location)) = self.mesh.project_local_point_and_get_location(p, false);
+        self.finish(p, proj.point, t, location)
+    }
+
+    /// Like [`SurfaceTarget::project`], but only looking within `max_distance` of `p` (`None`
+    /// when the surface is farther): a caller that knows a bound, like the previous distance of
+    /// a vertex that moved little, prunes the search sooner.
+    pub fn project_within(&self, p: DVec3, max_distance: f64) -> Option<SurfaceProjection> {
+        let (proj, (t, location)) = self
+            .mesh
+            .project_local_point_and_get_location_with_max_dist(p, false, max_distance)?;
+        Some(self.finish(p, proj.point, t, location))
+    }
+
+    /// The normal of the feature the closest point `q` (on triangle `t`) lands on, and the sign.
+    fn finish(
+        &self,
+        p: DVec3,
+        q: DVec3,
+        t: u32,
+        location: TrianglePointLocation,
+    ) -> SurfaceProjection {
         let ti = (t as usize).min(self.triangles.len() - 1);
         let normal = match location {
             TrianglePointLocation::OnVertex(i) => {
@@ -122,7 +153,7 @@ impl SurfaceTarget {
             }
             _ => self.face_normals[ti],
         };
-        let d = p - proj.point;
+        let d = p - q;
         let distance = d.length();
         let signed_distance = if d.dot(normal) < 0.0 {
             -distance
@@ -130,7 +161,7 @@ impl SurfaceTarget {
             distance
         };
         SurfaceProjection {
-            point: proj.point,
+            point: q,
             normal,
             triangle: t,
             signed_distance,
@@ -186,5 +217,20 @@ mod tests {
         let m = (s.positions[0] + s.positions[11]) / 2.0;
         assert!(t.project(m * 1.2).signed_distance > 0.0);
         assert!(t.project(m * 0.8).signed_distance < 0.0);
+        // A bounded search finds the same point, or nothing when the bound is too small.
+        let p = m * 1.2;
+        let d = t.project(p).signed_distance;
+        assert_eq!(t.project_within(p, 1.01 * d), Some(t.project(p)));
+        assert_eq!(t.project_within(p, 0.99 * d), None);
+        // Bad input: no panic.
+        let _ = t.project(DVec3::NAN);
+        let bad = TriangleSurface {
+            positions: vec![DVec3::ZERO; 2],
+            triangles: vec![[0, 1, 2]],
+        };
+        assert!(matches!(
+            SurfaceTarget::new(&bad),
+            Err(SurfaceError::IndexOutOfRange { index: 2, .. })
+        ));
     }
 }
