@@ -21,6 +21,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod connection;
+pub mod extract;
 pub mod fit;
 pub mod frames;
 pub mod hexmesh;

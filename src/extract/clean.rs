@@ -1,0 +1,277 @@
+//! Cleaning of the raw curve: radii from the original surface, pruning of short spurious
+//! branches, merging of junctions closer than their radius, extension of the extremities to
+//! the surface and light smoothing.
+//!
+//! Input: the [`Graph`] left by the collapse. Output: a [`Skeleton`] meeting its invariants.
+
+use super::curve::Graph;
+use super::query::SurfaceQuery;
+use super::{CleanCounts, ExtractOptions};
+use crate::skeleton::Skeleton;
+use glam::DVec3;
+
+struct Work {
+    pos: Vec<DVec3>,
+    radius: Vec<f64>,
+    adj: Vec<Vec<u32>>,
+    alive: Vec<bool>,
+}
+
+impl Work {
+    fn deg(&self, v: u32) -> usize {
+        self.adj[v as usize].len()
+    }
+    fn unlink(&mut self, a: u32, b: u32) {
+        self.adj[a as usize].retain(|&w| w != b);
+        self.adj[b as usize].retain(|&w| w != a);
+    }
+    fn link(&mut self, a: u32, b: u32) {
+        if a != b && !self.adj[a as usize].contains(&b) {
+            self.adj[a as usize].push(b);
+            self.adj[b as usize].push(a);
+        }
+    }
+    fn remove(&mut self, v: u32) {
+        for w in std::mem::take(&mut self.adj[v as usize]) {
+            self.adj[w as usize].retain(|&x| x != v);
+        }
+        self.alive[v as usize] = false;
+    }
+    /// Merges `k` into `j`, which moves to `at`.
+    fn merge(&mut self, k: u32, j: u32, at: DVec3) {
+        for w in std::mem::take(&mut self.adj[k as usize]) {
+            self.adj[w as usize].retain(|&x| x != k);
+            self.link(j, w);
+        }
+        self.alive[k as usize] = false;
+        self.pos[j as usize] = at;
+        self.radius[j as usize] = self.radius[j as usize].max(self.radius[k as usize]);
+    }
+    /// Walks from `start` through `first` along degree-2 vertices; returns the path (start
+    /// included) and its length. Stops at a vertex of another degree or back at `start`.
+    fn walk(&self, start: u32, first: u32) -> (Vec<u32>, f64) {
+        let mut path = vec![start];
+        let (mut prev, mut cur) = (start, first);
+        let mut len = 0.0;
+        loop {
+            len += self.pos[prev as usize].distance(self.pos[cur as usize]);
+            path.push(cur);
+            if cur == start || self.deg(cur) != 2 || path.len() > self.pos.len() {
+                return (path, len);
+            }
+            let next = self.adj[cur as usize]
+                .iter()
+                .copied()
+                .find(|&w| w != prev)
+                .unwrap_or(prev);
+            (prev, cur) = (cur, next);
+        }
+    }
+    fn alive_vertices(&self) -> impl Iterator<Item = u32> + '_ {
+        (0..self.pos.len() as u32).filter(|&v| self.alive[v as usize])
+    }
+}
+
+pub(crate) fn clean(
+    graph: Graph,
+    query: &SurfaceQuery,
+    diag: f64,
+    opts: &ExtractOptions,
+    counts: &mut CleanCounts,
+) -> Skeleton {
+    let n = graph.pos.len();
+    let mut adj = vec![Vec::new(); n];
+    for &[a, b] in &graph.edges {
+        adj[a as usize].push(b);
+        adj[b as usize].push(a);
+    }
+    let r_min = 1e-4 * diag;
+    let radius = graph
+        .pos
+        .iter()
+        .map(|&p| query.distance(p).max(r_min))
+        .collect();
+    let mut g = Work {
+        pos: graph.pos,
+        radius,
+        adj,
+        alive: vec![true; n],
+    };
+    merge_tiny_edges(&mut g, opts.merge_ratio * 0.1, counts);
+    counts.pruned_branches += prune(&mut g, opts.prune_ratio);
+    counts.merged_junctions += merge_junctions(&mut g, opts.merge_ratio);
+    counts.pruned_branches += prune(&mut g, opts.prune_ratio);
+    smooth(&mut g, opts.smoothing_iterations);
+    for v in 0..n {
+        if g.alive[v] {
+            g.radius[v] = query.distance(g.pos[v]).max(r_min);
+        }
+    }
+    if opts.extend_extremities {
+        counts.extended_extremities += extend(&mut g, query);
+    }
+    merge_tiny_edges(&mut g, 1e-3, counts);
+    let mut map = vec![u32::MAX; g.pos.len()];
+    let mut sk = Skeleton::default();
+    for v in g.alive_vertices().collect::<Vec<_>>() {
+        if g.deg(v) > 0 {
+            map[v as usize] = sk.positions.len() as u32;
+            sk.positions.push(g.pos[v as usize]);
+            sk.radii.push(g.radius[v as usize]);
+        }
+    }
+    for v in 0..g.pos.len() {
+        for &w in &g.adj[v] {
+            if (v as u32) < w && map[v] != u32::MAX {
+                sk.edges.push([map[v], map[w as usize]]);
+            }
+        }
+    }
+    sk
+}
+
+/// Contracts edges shorter than `ratio` × the smaller end radius.
+fn merge_tiny_edges(g: &mut Work, ratio: f64, counts: &mut CleanCounts) {
+    for v in 0..g.pos.len() as u32 {
+        loop {
+            if !g.alive[v as usize] {
+                break;
+            }
+            let close = g.adj[v as usize].iter().copied().find(|&w| {
+                let limit = ratio * g.radius[v as usize].min(g.radius[w as usize]);
+                g.pos[v as usize].distance(g.pos[w as usize]) <= limit
+            });
+            let Some(w) = close else { break };
+            let at = g.pos[v as usize].lerp(g.pos[w as usize], 0.5);
+            g.unlink(v, w);
+            g.merge(w, v, at);
+            counts.merged_nodes += 1;
+        }
+    }
+}
+
+/// Removes terminal branches shorter than `ratio` × the radius at their junction, at most one
+/// per junction and round (the shortest), so a junction never loses all its real limbs.
+fn prune(g: &mut Work, ratio: f64) -> usize {
+    let mut removed = 0;
+    loop {
+        let mut best: Vec<Option<(f64, Vec<u32>)>> = vec![None; g.pos.len()];
+        for l in g.alive_vertices().collect::<Vec<_>>() {
+            if g.deg(l) != 1 {
+                continue;
+            }
+            let (path, len) = g.walk(l, g.adj[l as usize][0]);
+            let j = *path.last().unwrap_or(&l);
+            if g.deg(j) < 3 || len >= ratio * g.radius[j as usize] {
+                continue;
+            }
+            let slot = &mut best[j as usize];
+            if slot.as_ref().is_none_or(|(b, _)| len < *b) {
+                *slot = Some((len, path));
+            }
+        }
+        let mut any = false;
+        for (_, path) in best.into_iter().flatten() {
+            for &v in &path[..path.len() - 1] {
+                g.remove(v);
+            }
+            removed += 1;
+            any = true;
+        }
+        if !any {
+            return removed;
+        }
+    }
+}
+
+/// Merges junctions joined by a branch shorter than `ratio` × the larger radius, and drops
+/// loops shorter than that (spurious small cycles). Returns the number of merges.
+fn merge_junctions(g: &mut Work, ratio: f64) -> usize {
+    let mut merged = 0;
+    'outer: loop {
+        for j in g.alive_vertices().collect::<Vec<_>>() {
+            if g.deg(j) < 3 {
+                continue;
+            }
+            for first in g.adj[j as usize].clone() {
+                let (path, len) = g.walk(j, first);
+                let k = *path.last().unwrap_or(&j);
+                if g.deg(k) < 3 && k != j {
+                    continue;
+                }
+                let limit = ratio * g.radius[j as usize].max(g.radius[k as usize]);
+                if len >= limit {
+                    continue;
+                }
+                for &v in &path[1..path.len() - 1] {
+                    g.remove(v);
+                }
+                if k != j {
+                    g.unlink(j, k);
+                    let at = g.pos[j as usize].lerp(g.pos[k as usize], 0.5);
+                    g.merge(k, j, at);
+                }
+                merged += 1;
+                continue 'outer;
+            }
+        }
+        return merged;
+    }
+}
+
+/// Laplacian smoothing of degree-2 vertices, half a step per iteration.
+fn smooth(g: &mut Work, iterations: u32) {
+    for _ in 0..iterations {
+        let next: Vec<DVec3> = (0..g.pos.len())
+            .map(|v| {
+                if !g.alive[v] || g.adj[v].len() != 2 {
+                    return g.pos[v];
+                }
+                let mid = (g.pos[g.adj[v][0] as usize] + g.pos[g.adj[v][1] as usize]) * 0.5;
+                g.pos[v].lerp(mid, 0.5)
+            })
+            .collect();
+        g.pos = next;
+    }
+}
+
+/// Extends each extremity along its end direction up to the surface. Returns how many.
+fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
+    let leaves: Vec<u32> = g.alive_vertices().filter(|&v| g.deg(v) == 1).collect();
+    let mut added = 0;
+    for l in leaves {
+        let r = g.radius[l as usize];
+        // Direction over about one radius of curve, so that node noise does not steer it.
+        let (mut prev, mut cur) = (l, g.adj[l as usize][0]);
+        let mut back;
+        loop {
+            back = g.pos[cur as usize];
+            if g.pos[l as usize].distance(back) >= r || g.deg(cur) != 2 {
+                break;
+            }
+            let Some(next) = g.adj[cur as usize].iter().copied().find(|&w| w != prev) else {
+                break;
+            };
+            (prev, cur) = (cur, next);
+        }
+        let p = g.pos[l as usize];
+        let Some(dir) = (p - back).try_normalize() else {
+            continue;
+        };
+        let Some(t) = query.ray_hit(p, dir) else {
+            continue;
+        };
+        if t < 0.25 * r {
+            continue;
+        }
+        let v = g.pos.len() as u32;
+        // The new extremity lies on the surface: its radius is copied, not measured.
+        g.pos.push(p + dir * t * 0.98);
+        g.radius.push(r);
+        g.adj.push(Vec::new());
+        g.alive.push(true);
+        g.link(l, v);
+        added += 1;
+    }
+    added
+}

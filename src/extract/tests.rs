@@ -1,0 +1,154 @@
+use super::shapes::{l_centreline, segment, torus, tube};
+use super::*;
+use crate::pipeline::{MeshOptions, Silent, mesh_skeleton};
+use glam::DVec3;
+
+/// The documented `Skeleton` invariants.
+pub(crate) fn assert_invariants(s: &Skeleton) {
+    assert_eq!(s.positions.len(), s.radii.len());
+    assert!(s.positions.iter().all(|p| p.is_finite()));
+    assert!(s.radii.iter().all(|r| r.is_finite() && *r > 0.0));
+    let mut seen = std::collections::HashSet::new();
+    for &[a, b] in &s.edges {
+        assert!(a != b, "self-loop at {a}");
+        assert!((a as usize) < s.vertex_count() && (b as usize) < s.vertex_count());
+        assert!(seen.insert((a.min(b), a.max(b))), "duplicate edge {a}-{b}");
+        assert!(s.positions[a as usize] != s.positions[b as usize]);
+    }
+    assert!(s.degrees().iter().all(|&d| d > 0), "isolated vertex");
+}
+
+fn dist_to_polyline(p: DVec3, line: &[DVec3]) -> f64 {
+    line.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let t = ((p - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
+            p.distance(a + (b - a) * t)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn assert_coarse_mesh(s: &Skeleton) {
+    let out = mesh_skeleton(s, &MeshOptions::COARSE, &Silent).expect("meshing");
+    assert_eq!(out.report.quality.inverted_count, 0, "{:?}", out.report.quality);
+}
+
+#[test]
+fn capsule_gives_one_chain_on_the_axis() {
+    let r = 0.5;
+    let axis = segment(DVec3::ZERO, DVec3::new(0.0, 0.0, 4.0), 40);
+    let s = tube(&axis, r, 24);
+    let (sk, stats) = extract_skeleton(&s, &ExtractOptions::DEFAULT).unwrap();
+    assert_invariants(&sk);
+    assert_eq!(sk.component_count(), 1);
+    assert_eq!(stats.cycles, 0);
+    assert_eq!(stats.junctions, 0, "{stats:?}");
+    assert_eq!(stats.extremities, 2);
+    for (p, &rad) in sk.positions.iter().zip(&sk.radii) {
+        assert!(p.truncate().length() < 0.15 * r, "off axis: {p}");
+        if (0.5..=3.5).contains(&p.z) {
+            assert!((rad - r).abs() < 0.15 * r, "radius {rad} at {p}");
+        }
+    }
+    // The extremities reach (nearly) the caps.
+    let (lo, hi) = sk
+        .positions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.z), h.max(p.z)));
+    assert!(lo < -0.3 && hi > 4.3, "z range {lo}..{hi}");
+    assert_coarse_mesh(&sk);
+}
+
+#[test]
+fn torus_gives_one_cycle_on_the_core_circle() {
+    let (big, small) = (1.0, 0.25);
+    let s = torus(big, small, 96, 24);
+    let (sk, stats) = extract_skeleton(&s, &ExtractOptions::DEFAULT).unwrap();
+    assert_invariants(&sk);
+    assert_eq!(stats.cycles, 1, "{stats:?}");
+    assert_eq!(stats.extremities, 0, "{stats:?}");
+    for p in &sk.positions {
+        let core = DVec3::new(p.x, p.y, 0.0).normalize() * big;
+        assert!(p.distance(core) < 0.25 * small, "off the core: {p}");
+    }
+    for &rad in &sk.radii {
+        assert!((rad - small).abs() < 0.2 * small, "radius {rad}");
+    }
+    assert_coarse_mesh(&sk);
+}
+
+#[test]
+fn bent_tube_gives_one_chain_along_the_bend() {
+    let r = 0.3;
+    let line = l_centreline(2.0, 0.8, 0.05);
+    let s = tube(&line, r, 20);
+    let (sk, stats) = extract_skeleton(&s, &ExtractOptions::DEFAULT).unwrap();
+    assert_invariants(&sk);
+    assert_eq!((stats.cycles, stats.junctions, stats.extremities), (0, 0, 2), "{stats:?}");
+    for p in &sk.positions {
+        // Extended tips go beyond the centreline's ends, along it, so measure to its
+        // extension by one radius.
+        let mut ext = line.clone();
+        ext.insert(0, line[0] - DVec3::X * 2.0 * r);
+        ext.push(*line.last().unwrap() + DVec3::Y * 2.0 * r);
+        assert!(dist_to_polyline(*p, &ext) < 0.2 * r, "off the centreline: {p}");
+    }
+    assert_coarse_mesh(&sk);
+}
+
+#[test]
+fn two_tori_give_two_components_with_a_cycle_each() {
+    let mut s = torus(1.0, 0.25, 64, 16);
+    let other = torus(1.0, 0.25, 64, 16);
+    let n = s.positions.len() as u32;
+    s.positions
+        .extend(other.positions.iter().map(|p| *p + DVec3::new(3.0, 0.0, 0.0)));
+    s.triangles
+        .extend(other.triangles.iter().map(|t| t.map(|v| v + n)));
+    let (sk, stats) = extract_skeleton(&s, &ExtractOptions::DEFAULT).unwrap();
+    assert_invariants(&sk);
+    assert_eq!(sk.component_count(), 2);
+    assert_eq!(stats.cycles, 2);
+}
+
+#[test]
+fn options_reject_unknown_fields_and_default_the_rest() {
+    let o: ExtractOptions = serde_json::from_str(r#"{"target_vertices": 500}"#).unwrap();
+    assert_eq!(o, ExtractOptions::DEFAULT.with_target_vertices(500));
+    assert!(serde_json::from_str::<ExtractOptions>(r#"{"laplacian_wieght": 1}"#).is_err());
+    let back: ExtractOptions =
+        serde_json::from_str(&serde_json::to_string(&ExtractOptions::DEFAULT).unwrap()).unwrap();
+    assert_eq!(back, ExtractOptions::DEFAULT);
+}
+
+#[test]
+fn bad_surfaces_are_errors_not_panics() {
+    let opts = ExtractOptions::DEFAULT;
+    assert!(matches!(
+        extract_skeleton(&TriangleSurface::default(), &opts),
+        Err(ExtractError::Empty)
+    ));
+    let mut open = torus(1.0, 0.3, 16, 8);
+    open.triangles.pop();
+    assert!(matches!(
+        extract_skeleton(&open, &opts),
+        Err(ExtractError::NotClosed { .. })
+    ));
+    let mut nan = torus(1.0, 0.3, 16, 8);
+    nan.positions[3].x = f64::NAN;
+    assert!(matches!(
+        extract_skeleton(&nan, &opts),
+        Err(ExtractError::NonFinite { vertex: 3 })
+    ));
+    let mut bad = torus(1.0, 0.3, 16, 8);
+    bad.triangles[0][1] = 10_000;
+    assert!(matches!(
+        extract_skeleton(&bad, &opts),
+        Err(ExtractError::BadTriangle { triangle: 0 })
+    ));
+    let mut flat = torus(1.0, 0.3, 16, 8);
+    for p in &mut flat.positions {
+        *p = DVec3::ONE;
+    }
+    assert!(extract_skeleton(&flat, &opts).is_err());
+}
