@@ -22,7 +22,9 @@ pub(crate) struct ContractOutcome {
     pub fixed: usize,
 }
 
-/// Cotangents are clamped so that needle triangles cannot dominate the system.
+/// Cotangents are clamped to [0, COT_MAX]: negative weights (obtuse angles, frequent once the
+/// mesh degenerates) let the solve overshoot and blow the surface up, and needle triangles
+/// must not dominate the system.
 const COT_MAX: f64 = 1e3;
 
 pub(crate) fn mesh_area(mesh: &Mesh) -> f64 {
@@ -38,13 +40,17 @@ pub(crate) fn mesh_area(mesh: &Mesh) -> f64 {
 /// attraction); `fixed[v]` marks skeletal vertices. `min_edge` is the collapse length.
 pub(crate) fn contract(
     mesh: &mut Mesh,
-    medial: &mut [Option<DVec3>],
-    fixed: &mut [bool],
+    mut medial: Vec<Option<DVec3>>,
     min_edge: f64,
     opts: &ExtractOptions,
 ) -> Result<ContractOutcome, ExtractError> {
+    let mut va = VertexAttributes {
+        medial: std::mem::take(&mut medial),
+        fixed: vec![false; mesh.pos.len()],
+        area0: one_ring_areas(mesh),
+    };
     let area0 = mesh_area(mesh);
-    if !(area0 > 0.0) {
+    if area0.is_nan() || area0 <= 0.0 {
         return Err(ExtractError::Degenerate("the surface has zero area"));
     }
     let mut prev = area0;
@@ -54,16 +60,18 @@ pub(crate) fn contract(
         area_ratio: 1.0,
         fixed: 0,
     };
-    remesh(mesh, medial, fixed, min_edge, opts.flip_angle_deg.to_radians());
+    let fixed = &mut va.fixed.clone();
+    remesh(mesh, &mut va, min_edge, opts.flip_angle_deg.to_radians());
     for _ in 0..opts.max_iterations {
         outcome.iterations += 1;
-        solve_step(mesh, medial, fixed, opts)?;
-        remesh(mesh, medial, fixed, min_edge, opts.flip_angle_deg.to_radians());
+        solve_step(mesh, &va, opts)?;
+        remesh(mesh, &mut va, min_edge, opts.flip_angle_deg.to_radians());
+        fixed.clone_from(&va.fixed);
         let area = mesh_area(mesh);
         outcome.area_ratio = area / area0;
         let all_fixed = (0..mesh.pos.len()).all(|v| !mesh.vert_alive[v] || fixed[v]);
         if outcome.area_ratio < opts.area_ratio_stop
-            || (prev - area) / area0 < opts.area_variation_stop
+            || (prev - area).abs() / area0 < opts.area_variation_stop
             || all_fixed
         {
             outcome.converged = true;
@@ -83,17 +91,40 @@ fn cot(a: DVec3, b: DVec3, c: DVec3) -> f64 {
     let s = u.cross(v).length();
     let d = u.dot(v);
     if s <= 1e-300 {
-        return if d >= 0.0 { COT_MAX } else { -COT_MAX };
+        return if d > 0.0 { COT_MAX } else { 0.0 };
     }
-    (d / s).clamp(-COT_MAX, COT_MAX)
+    (d / s).clamp(0.0, COT_MAX)
+}
+
+/// Per-vertex data carried through the remeshing.
+struct VertexAttributes {
+    /// Attraction point (None: no attraction).
+    medial: Vec<Option<DVec3>>,
+    /// Skeletal vertices, held in place.
+    fixed: Vec<bool>,
+    /// One-ring area at the start (summed over merged vertices).
+    area0: Vec<f64>,
+}
+
+/// A third of the area of the faces around each vertex.
+fn one_ring_areas(mesh: &Mesh) -> Vec<f64> {
+    let mut a = vec![0.0; mesh.pos.len()];
+    for (t, _) in mesh.faces.iter().zip(&mesh.face_alive).filter(|(_, a)| **a) {
+        let area = mesh.face_normal(*t).length() / 6.0;
+        for &v in t {
+            a[v as usize] += area;
+        }
+    }
+    a
 }
 
 fn solve_step(
     mesh: &mut Mesh,
-    medial: &[Option<DVec3>],
-    fixed: &[bool],
+    va: &VertexAttributes,
     opts: &ExtractOptions,
 ) -> Result<(), ExtractError> {
+    let (medial, fixed) = (&va.medial, &va.fixed);
+    let areas = one_ring_areas(mesh);
     let mut index = vec![u32::MAX; mesh.pos.len()];
     let mut verts = Vec::new();
     for v in 0..mesh.pos.len() {
@@ -131,7 +162,9 @@ fn solve_step(
             }
         });
     }
-    // Normal equations: wL²·L² + diag(wH² + wM²), upper triangle only.
+    // Normal equations wL²·LᵀL + diag(wH² + wM²) (biharmonic), or the first-order implicit
+    // form wL²·(−L) + diag(wH² + wM²): an M-matrix, so each solve obeys a maximum principle
+    // and cannot throw vertices out. Upper triangle only.
     let wl2 = opts.laplacian_weight * opts.laplacian_weight;
     let mut acc = vec![0.0; n];
     let mut seen = vec![false; n];
@@ -140,6 +173,16 @@ fn solve_step(
     let mut rhs = faer::Mat::<f64>::zeros(n, 3);
     for i in 0..n {
         for &(k, lik) in &rows[i] {
+            if !opts.biharmonic {
+                if (k as usize) >= i {
+                    if !seen[k as usize] {
+                        seen[k as usize] = true;
+                        touched.push(k);
+                    }
+                    acc[k as usize] -= wl2 * lik;
+                }
+                continue;
+            }
             for &(j, lkj) in &rows[k as usize] {
                 if (j as usize) < i {
                     continue;
@@ -155,8 +198,11 @@ fn solve_step(
         let (wh, wm) = if fixed[v] {
             (opts.fixed_weight, 0.0)
         } else {
+            // Tagliasacchi et al.'s rule wH = wH0·sqrt(A0/A): contracted regions stiffen,
+            // which keeps the biharmonic-like solve from overshooting.
+            let stiff = (va.area0[v] / areas[v].max(1e-300)).sqrt().max(1.0);
             (
-                opts.velocity_weight,
+                (opts.velocity_weight * stiff).min(opts.fixed_weight),
                 if medial[v].is_some() {
                     opts.medial_weight
                 } else {
@@ -198,13 +244,12 @@ fn solve_step(
 
 /// Collapses edges shorter than `min_edge` (fixing the ends of those that cannot collapse)
 /// and flips edges whose two opposite angles both exceed `flip_angle`.
-pub(crate) fn remesh(
-    mesh: &mut Mesh,
-    medial: &mut [Option<DVec3>],
-    fixed: &mut [bool],
-    min_edge: f64,
-    flip_angle: f64,
-) {
+fn remesh(mesh: &mut Mesh, va: &mut VertexAttributes, min_edge: f64, flip_angle: f64) {
+    let VertexAttributes {
+        medial,
+        fixed,
+        area0,
+    } = va;
     let mut scratch = (Vec::new(), Vec::new());
     for _ in 0..8 {
         let mut short = Vec::new();
@@ -235,7 +280,11 @@ pub(crate) fn remesh(
                 continue;
             }
             // Keep a fixed vertex where it is; otherwise meet half-way.
-            let (from, to) = if fixed[au] && !fixed[bu] { (b, a) } else { (a, b) };
+            let (from, to) = if fixed[au] && !fixed[bu] {
+                (b, a)
+            } else {
+                (a, b)
+            };
             let target = if fixed[from as usize] || fixed[to as usize] {
                 mesh.pos[to as usize]
             } else {
@@ -245,6 +294,7 @@ pub(crate) fn remesh(
                 medial[to as usize] = medial[from as usize];
             }
             fixed[to as usize] |= fixed[from as usize];
+            area0[to as usize] += area0[from as usize];
             mesh.collapse(from, to, target);
             collapsed += 1;
         }

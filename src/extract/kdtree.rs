@@ -72,7 +72,11 @@ mod tests {
         let pts: Vec<DVec3> = (0..500)
             .map(|i| {
                 let f = i as f64;
-                DVec3::new((f * 0.618).fract(), (f * 0.414).fract(), (f * 0.732).fract())
+                DVec3::new(
+                    (f * 0.618).fract(),
+                    (f * 0.414).fract(),
+                    (f * 0.732).fract(),
+                )
             })
             .collect();
         let tree = KdTree::new(&pts);
@@ -80,7 +84,11 @@ mod tests {
             let q = DVec3::new(k as f64 * 0.021, 0.5, 1.0 - k as f64 * 0.017);
             let brute = (0..pts.len())
                 .filter(|&i| i != 7)
-                .min_by(|&a, &b| pts[a].distance_squared(q).total_cmp(&pts[b].distance_squared(q)))
+                .min_by(|&a, &b| {
+                    pts[a]
+                        .distance_squared(q)
+                        .total_cmp(&pts[b].distance_squared(q))
+                })
                 .unwrap();
             assert_eq!(tree.nearest(q, 7).unwrap().0 as usize, brute);
         }

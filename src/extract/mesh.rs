@@ -144,7 +144,11 @@ impl Mesh {
             return false;
         }
         let (c, d) = (self.opposite(f1, a, b), self.opposite(f2, a, b));
-        if c == d || self.vf[c as usize].iter().any(|&f| self.faces[f as usize].contains(&d)) {
+        if c == d
+            || self.vf[c as usize]
+                .iter()
+                .any(|&f| self.faces[f as usize].contains(&d))
+        {
             return false;
         }
         self.faces[f1 as usize] = [a, d, c];
@@ -194,16 +198,11 @@ impl Mesh {
             }
             let before = self.face_normal(t);
             let moved = t.map(|v| if v == a { b } else { v });
-            let [p, q, r] = moved.map(|v| {
-                if v == b {
-                    target
-                } else {
-                    self.pos[v as usize]
-                }
-            });
+            let [p, q, r] = moved.map(|v| if v == b { target } else { self.pos[v as usize] });
             let after = (q - p).cross(r - p);
             let scale = (q - p).length_squared().max((r - p).length_squared());
-            after.length() > 1e-3 * scale && before.dot(after) > 0.3 * before.length() * after.length()
+            after.length() > 1e-3 * scale
+                && before.dot(after) > 0.3 * before.length() * after.length()
         })
     }
 }

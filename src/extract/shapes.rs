@@ -114,14 +114,26 @@ pub(crate) fn segment(a: DVec3, b: DVec3, steps: u32) -> Vec<DVec3> {
 
 /// An L: a straight leg along +x, a quarter-circle bend of radius `bend`, a leg along +y.
 pub(crate) fn l_centreline(leg: f64, bend: f64, step: f64) -> Vec<DVec3> {
-    let mut pts = segment(DVec3::ZERO, DVec3::new(leg, 0.0, 0.0), (leg / step).ceil() as u32);
+    let mut pts = segment(
+        DVec3::ZERO,
+        DVec3::new(leg, 0.0, 0.0),
+        (leg / step).ceil() as u32,
+    );
     let arc = ((FRAC_PI_2 * bend) / step).ceil() as u32;
     for k in 1..=arc {
         let a = FRAC_PI_2 * k as f64 / arc as f64;
-        pts.push(DVec3::new(leg + bend * a.sin(), bend * (1.0 - a.cos()), 0.0));
+        pts.push(DVec3::new(
+            leg + bend * a.sin(),
+            bend * (1.0 - a.cos()),
+            0.0,
+        ));
     }
     let start = DVec3::new(leg + bend, bend, 0.0);
     let legs = (leg / step).ceil() as u32;
-    pts.extend(segment(start, start + DVec3::new(0.0, leg, 0.0), legs).into_iter().skip(1));
+    pts.extend(
+        segment(start, start + DVec3::new(0.0, leg, 0.0), legs)
+            .into_iter()
+            .skip(1),
+    );
     pts
 }

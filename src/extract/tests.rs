@@ -30,7 +30,11 @@ fn dist_to_polyline(p: DVec3, line: &[DVec3]) -> f64 {
 
 fn assert_coarse_mesh(s: &Skeleton) {
     let out = mesh_skeleton(s, &MeshOptions::COARSE, &Silent).expect("meshing");
-    assert_eq!(out.report.quality.inverted_count, 0, "{:?}", out.report.quality);
+    assert_eq!(
+        out.report.quality.inverted_count, 0,
+        "{:?}",
+        out.report.quality
+    );
 }
 
 #[test]
@@ -54,7 +58,9 @@ fn capsule_gives_one_chain_on_the_axis() {
     let (lo, hi) = sk
         .positions
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.z), h.max(p.z)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            (l.min(p.z), h.max(p.z))
+        });
     assert!(lo < -0.3 && hi > 4.3, "z range {lo}..{hi}");
     assert_coarse_mesh(&sk);
 }
@@ -84,14 +90,21 @@ fn bent_tube_gives_one_chain_along_the_bend() {
     let s = tube(&line, r, 20);
     let (sk, stats) = extract_skeleton(&s, &ExtractOptions::DEFAULT).unwrap();
     assert_invariants(&sk);
-    assert_eq!((stats.cycles, stats.junctions, stats.extremities), (0, 0, 2), "{stats:?}");
+    assert_eq!(
+        (stats.cycles, stats.junctions, stats.extremities),
+        (0, 0, 2),
+        "{stats:?}"
+    );
     for p in &sk.positions {
         // Extended tips go beyond the centreline's ends, along it, so measure to its
         // extension by one radius.
         let mut ext = line.clone();
         ext.insert(0, line[0] - DVec3::X * 2.0 * r);
         ext.push(*line.last().unwrap() + DVec3::Y * 2.0 * r);
-        assert!(dist_to_polyline(*p, &ext) < 0.2 * r, "off the centreline: {p}");
+        assert!(
+            dist_to_polyline(*p, &ext) < 0.2 * r,
+            "off the centreline: {p}"
+        );
     }
     assert_coarse_mesh(&sk);
 }
@@ -101,8 +114,12 @@ fn two_tori_give_two_components_with_a_cycle_each() {
     let mut s = torus(1.0, 0.25, 64, 16);
     let other = torus(1.0, 0.25, 64, 16);
     let n = s.positions.len() as u32;
-    s.positions
-        .extend(other.positions.iter().map(|p| *p + DVec3::new(3.0, 0.0, 0.0)));
+    s.positions.extend(
+        other
+            .positions
+            .iter()
+            .map(|p| *p + DVec3::new(3.0, 0.0, 0.0)),
+    );
     s.triangles
         .extend(other.triangles.iter().map(|t| t.map(|v| v + n)));
     let (sk, stats) = extract_skeleton(&s, &ExtractOptions::DEFAULT).unwrap();
@@ -151,4 +168,170 @@ fn bad_surfaces_are_errors_not_panics() {
         *p = DVec3::ONE;
     }
     assert!(extract_skeleton(&flat, &opts).is_err());
+}
+
+/// A minimal OFF / OBJ reader for the shared surfaces (the real readers live in `surface`).
+fn read_shared(name: &str) -> Option<TriangleSurface> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/surfaces");
+    let path = format!("{dir}/{name}");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        eprintln!("skipping: {path} is absent");
+        return None;
+    };
+    let mut s = TriangleSurface::default();
+    let fan = |s: &mut TriangleSurface, ids: &[u32]| {
+        for k in 1..ids.len().saturating_sub(1) {
+            s.triangles.push([ids[0], ids[k], ids[k + 1]]);
+        }
+    };
+    if name.ends_with(".obj") {
+        for line in text.lines() {
+            let mut it = line.split_whitespace();
+            match it.next() {
+                Some("v") => {
+                    let c: Vec<f64> = it.take(3).map(|x| x.parse().unwrap()).collect();
+                    s.positions.push(DVec3::new(c[0], c[1], c[2]));
+                }
+                Some("f") => {
+                    let ids: Vec<u32> = it
+                        .map(|t| t.split('/').next().unwrap().parse::<u32>().unwrap() - 1)
+                        .collect();
+                    fan(&mut s, &ids);
+                }
+                _ => {}
+            }
+        }
+    } else {
+        let mut tokens = text
+            .lines()
+            .map(|l| l.split('#').next().unwrap())
+            .flat_map(str::split_whitespace)
+            .skip(1);
+        let mut next = || tokens.next().unwrap();
+        let (nv, nf) = (
+            next().parse::<usize>().unwrap(),
+            next().parse::<usize>().unwrap(),
+        );
+        next();
+        for _ in 0..nv {
+            let c: Vec<f64> = (0..3).map(|_| next().parse().unwrap()).collect();
+            s.positions.push(DVec3::new(c[0], c[1], c[2]));
+        }
+        for _ in 0..nf {
+            let k: usize = next().parse().unwrap();
+            let ids: Vec<u32> = (0..k).map(|_| next().parse().unwrap()).collect();
+            fan(&mut s, &ids);
+        }
+    }
+    Some(s)
+}
+
+/// Extracts from a shared surface and checks the invariants and connectivity.
+fn extract_shared(name: &str) -> Option<(TriangleSurface, Skeleton, ExtractStats)> {
+    let surface = read_shared(name)?;
+    let (sk, stats) = extract_skeleton(&surface, &ExtractOptions::DEFAULT).unwrap();
+    eprintln!("{name}: {}", serde_json::to_string(&stats).unwrap());
+    assert_invariants(&sk);
+    assert_eq!(sk.component_count(), 1, "{name}");
+    Some((surface, sk, stats))
+}
+
+#[test]
+fn fertility_has_four_cycles() {
+    if let Some((_, _, stats)) = extract_shared("fertility.off") {
+        assert_eq!(stats.cycles, 4);
+    }
+}
+
+#[test]
+fn horse_is_a_tree_with_its_limbs() {
+    // Four legs, head, tail, and possibly two ears: 6 to 9 extremities.
+    if let Some((_, _, stats)) = extract_shared("horse.off") {
+        assert_eq!(stats.cycles, 0);
+        assert!(
+            (6..=9).contains(&stats.extremities),
+            "{}",
+            stats.extremities
+        );
+    }
+}
+
+#[test]
+fn santa_is_a_tree() {
+    // Two arms, two legs, the head (hat, beard): at least 5.
+    if let Some((_, _, stats)) = extract_shared("santa.off") {
+        assert_eq!(stats.cycles, 0);
+        assert!(
+            (5..=12).contains(&stats.extremities),
+            "{}",
+            stats.extremities
+        );
+    }
+}
+
+#[test]
+fn vessel_is_a_tree() {
+    if let Some((_, _, stats)) = extract_shared("vessel.off") {
+        assert_eq!(stats.cycles, 0);
+        assert!(stats.extremities >= 3, "{}", stats.extremities);
+    }
+}
+
+#[test]
+fn cactus_is_a_tree() {
+    // The trunk's two ends and its arms.
+    if let Some((_, _, stats)) = extract_shared("cactus.obj") {
+        assert_eq!(stats.cycles, 0);
+        assert!(
+            (3..=10).contains(&stats.extremities),
+            "{}",
+            stats.extremities
+        );
+    }
+}
+
+#[test]
+#[ignore = "fails today: vertices outside (fertility 17, santa 2, vessel 14, cactus 3) and \
+            inverted coarse hexes (fertility 7, horse 3, santa 4)"]
+fn shared_skeletons_lie_inside_and_mesh_without_inversions() {
+    let mut failures = Vec::new();
+    for name in [
+        "fertility.off",
+        "horse.off",
+        "santa.off",
+        "vessel.off",
+        "cactus.obj",
+    ] {
+        let Some((surface, sk, _)) = extract_shared(name) else {
+            continue;
+        };
+        let q = query::SurfaceQuery::new(&surface.positions, &surface.triangles);
+        let outside = sk
+            .positions
+            .iter()
+            .filter(|p| q.winding_number(**p) < 0.5)
+            .count();
+        let out = mesh_skeleton(&sk, &MeshOptions::COARSE, &Silent).expect("meshing");
+        let quality = &out.report.quality;
+        eprintln!(
+            "{name}: {outside} outside; coarse mesh {} hexes, min {:.3}, mean {:.3}, {} inverted",
+            quality.hex_count, quality.min, quality.mean, quality.inverted_count
+        );
+        if outside > 0 || quality.inverted_count > 0 {
+            failures.push(name);
+        }
+    }
+    assert!(failures.is_empty(), "{failures:?}");
+}
+
+#[test]
+fn winding_number_tells_inside_from_outside() {
+    let s = torus(1.0, 0.25, 32, 12);
+    let q = query::SurfaceQuery::new(&s.positions, &s.triangles);
+    let inside = q.winding_number(DVec3::new(1.0, 0.0, 0.0));
+    let outside = q.winding_number(DVec3::ZERO);
+    assert!(
+        (inside - 1.0).abs() < 1e-6 && outside.abs() < 1e-6,
+        "{inside} {outside}"
+    );
 }
