@@ -4,13 +4,15 @@
 //! Callers follow progress and request cancellation through an [`Observer`].
 
 use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
-use crate::fit::TubeTarget;
+use crate::extract::{ExtractError, ExtractOptions, ExtractStats, extract_skeleton};
+use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget, boundary_distance};
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::optimize::{FitStats, OptimizeOptions, OptimizeStats, fit_boundary, optimize_until};
 use crate::quality::{QualitySummary, scaled_jacobians, summarize};
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{Incidence, ResampleOptions, Skeleton, branches, resample};
+use crate::surface::{SurfaceError, TriangleSurface};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -39,6 +41,8 @@ pub struct MeshOptions {
     pub tube_blend: f64,
     /// Optimizer parameters.
     pub optimization: OptimizeOptions,
+    /// Skeleton-extraction parameters (surface jobs without a skeleton).
+    pub extraction: ExtractOptions,
 }
 
 impl MeshOptions {
@@ -53,6 +57,7 @@ impl MeshOptions {
         optimize: true,
         tube_blend: 0.15,
         optimization: OptimizeOptions::DEFAULT,
+        extraction: ExtractOptions::DEFAULT,
     };
 }
 
@@ -99,6 +104,12 @@ pub enum PipelineError {
     /// The skeleton has nothing to mesh.
     #[error("the skeleton has no edges")]
     EmptySkeleton,
+    /// No skeleton could be extracted from the surface.
+    #[error("skeleton extraction: {0}")]
+    Extraction(#[from] ExtractError),
+    /// The surface cannot serve as a fit target.
+    #[error("surface: {0}")]
+    Surface(#[from] SurfaceError),
 }
 
 /// How a branching point was connected.
@@ -180,6 +191,12 @@ pub struct MeshReport {
     pub fit: Option<FitStats>,
     /// What the optimizer did, when it ran.
     pub optimization: Option<OptimizeStats>,
+    /// Surface jobs: what the skeleton extraction did, when it ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extraction: Option<ExtractStats>,
+    /// Surface jobs: distances between the mesh boundary and the input surface.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface_distance: Option<SurfaceDistance>,
 }
 
 /// The result of a run.
@@ -187,6 +204,8 @@ pub struct MeshReport {
 pub struct MeshOutput {
     /// The resampled skeleton the mesh was built on.
     pub skeleton: Skeleton,
+    /// Surface jobs: the skeleton extracted from the surface (before resampling).
+    pub extracted: Option<Skeleton>,
     /// The hex mesh.
     pub mesh: HexMesh,
     /// Per-hex scaled Jacobian.
@@ -195,7 +214,8 @@ pub struct MeshOutput {
     pub report: MeshReport,
 }
 
-const STAGES: [&str; 7] = [
+const STAGES: [&str; 8] = [
+    "extract",
     "resample",
     "connections",
     "frames",
@@ -234,21 +254,67 @@ impl Clock<'_> {
     }
 }
 
-/// Meshes a validated skeleton.
+/// Meshes a validated skeleton; the wall is fitted to the tube of the skeleton.
 pub fn mesh_skeleton(
     input: &Skeleton,
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
-    if input.edges.is_empty() {
-        return Err(PipelineError::EmptySkeleton);
-    }
+    let clock = Clock {
+        observer,
+        timings: Vec::new(),
+        started: None,
+        index: 1,
+    };
+    mesh_with_target(input, None, opts, clock)
+}
+
+/// Meshes the shape bounded by a validated surface: its skeleton is extracted (mean curvature
+/// flow) unless one is given, and the wall is fitted to the surface. The report adds the
+/// extraction's statistics and the distances between the mesh boundary and the surface.
+pub fn mesh_surface(
+    surface: &TriangleSurface,
+    skeleton: Option<&Skeleton>,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+) -> Result<MeshOutput, PipelineError> {
     let mut clock = Clock {
         observer,
         timings: Vec::new(),
         started: None,
         index: 0,
     };
+    let target = SurfaceTarget::new(surface)?;
+    let (extracted, stats) = match skeleton {
+        Some(_) => (None, None),
+        None => {
+            clock.start("extract")?;
+            let (sk, stats) = extract_skeleton(surface, &opts.extraction)?;
+            (Some(sk), Some(stats))
+        }
+    };
+    let input = match (skeleton, &extracted) {
+        (Some(sk), _) | (None, Some(sk)) => sk,
+        (None, None) => return Err(PipelineError::EmptySkeleton),
+    };
+    let mut out = mesh_with_target(input, Some(&target), opts, clock)?;
+    out.report.extraction = stats;
+    out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
+    out.extracted = extracted;
+    Ok(out)
+}
+
+/// The stages after the skeleton is known; `surface` replaces the skeleton's tube as target.
+fn mesh_with_target(
+    input: &Skeleton,
+    surface: Option<&SurfaceTarget>,
+    opts: &MeshOptions,
+    mut clock: Clock<'_>,
+) -> Result<MeshOutput, PipelineError> {
+    let observer = clock.observer;
+    if input.edges.is_empty() {
+        return Err(PipelineError::EmptySkeleton);
+    }
     clock.start("resample")?;
     let skeleton = if opts.resample {
         resample(input, &opts.resampling)
@@ -283,10 +349,15 @@ pub fn mesh_skeleton(
     let (mut mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
     let mut stage_quality = vec![stage_quality_of("chunks", &mesh)];
     let (mut fit, mut optimization, mut padding) = (None, None, None);
-    let target = opts
-        .optimize
-        .then(|| TubeTarget::new(&skeleton, opts.tube_blend));
-    if let Some(target) = &target {
+    let tube =
+        (opts.optimize && surface.is_none()).then(|| TubeTarget::new(&skeleton, opts.tube_blend));
+    let target: Option<&dyn Target> = match (opts.optimize, surface, &tube) {
+        (false, _, _) => None,
+        (true, Some(s), _) => Some(s),
+        (true, None, Some(t)) => Some(t),
+        (true, None, None) => None,
+    };
+    if let Some(target) = target {
         // Untangle and improve the coarse mesh first: subdivision and padding need valid
         // hexes, and moving few vertices is cheap.
         clock.start("untangle")?;
@@ -311,7 +382,7 @@ pub fn mesh_skeleton(
         padding = Some(stats);
         stage_quality.push(stage_quality_of("pad", &mesh));
     }
-    if let Some(target) = &target {
+    if let Some(target) = target {
         clock.start("fit")?;
         fit = Some(fit_boundary(&mut mesh, target));
         stage_quality.push(stage_quality_of("fit", &mesh));
@@ -349,8 +420,11 @@ pub fn mesh_skeleton(
         padding,
         fit,
         optimization,
+        extraction: None,
+        surface_distance: None,
     };
     Ok(MeshOutput {
+        extracted: None,
         skeleton,
         mesh,
         scaled_jacobian,
