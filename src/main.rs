@@ -7,8 +7,9 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tubehex::io::{MeshFormat, write_mesh_file};
-use tubehex::pipeline::{MeshOptions, Observer, mesh_skeleton};
-use tubehex::skeleton::{ReadOptions, read_skeleton};
+use tubehex::pipeline::{MeshOptions, MeshOutput, Observer, mesh_skeleton, mesh_surface};
+use tubehex::skeleton::{ReadOptions, Skeleton, read_skeleton};
+use tubehex::surface::{SurfaceFormat, TriangleSurface, read_surface};
 
 #[derive(Parser)]
 #[command(
@@ -23,7 +24,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Mesh a skeleton file (.json, .skel, .cg, .cgr, .graph).
+    /// Mesh a skeleton file (.json, .skel, .cg, .cgr, .graph) or a closed surface (.off, .obj,
+    /// .stl, .ply), whose skeleton is then extracted.
     Mesh(MeshArgs),
     /// Run the HTTP service (jobs API); works with no arguments.
     Serve(tubehex::service::ServeArgs),
@@ -31,8 +33,14 @@ enum Command {
 
 #[derive(clap::Args)]
 struct MeshArgs {
-    /// The skeleton file.
+    /// The skeleton file, or a surface file (its skeleton is extracted).
     input: PathBuf,
+    /// With a skeleton input: fit the mesh to this surface instead of the skeleton's tube.
+    #[arg(long, value_name = "FILE")]
+    surface: Option<PathBuf>,
+    /// Save the skeleton the mesh was built from (extracted, for a surface) as JSON here.
+    #[arg(long, value_name = "FILE")]
+    save_skeleton: Option<PathBuf>,
     /// Output mesh; the format follows the extension (.vtu, .vtk, .msh, .mesh, .inp).
     #[arg(short, long, default_value = "out.vtu")]
     output: PathBuf,
@@ -122,6 +130,14 @@ fn main() -> ExitCode {
     }
 }
 
+fn read_surface_file(path: &std::path::Path) -> anyhow::Result<TriangleSurface> {
+    let (surface, warnings) = read_surface(path, &Default::default())?;
+    for w in &warnings {
+        eprintln!("warning: {}: {w}", path.display());
+    }
+    Ok(surface)
+}
+
 fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     let format = match MeshFormat::from_extension(&args.output) {
         Some(MeshFormat::Msh41) if args.msh_version == "2.2" => MeshFormat::Msh22,
@@ -131,15 +147,34 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
             args.output.display()
         ),
     };
-    let (skeleton, warnings) = read_skeleton(
-        &args.input,
-        &ReadOptions {
-            default_radius: args.radius,
-        },
-    )?;
-    for w in &warnings {
-        eprintln!("warning: {}: {w}", args.input.display());
-    }
+    let surface_input = SurfaceFormat::from_extension(&args.input).is_some();
+    let skeleton = if surface_input {
+        None
+    } else {
+        let (skeleton, warnings) = read_skeleton(
+            &args.input,
+            &ReadOptions {
+                default_radius: args.radius,
+            },
+        )?;
+        for w in &warnings {
+            eprintln!("warning: {}: {w}", args.input.display());
+        }
+        Some(skeleton)
+    };
+    let surface_path = match (&args.surface, surface_input) {
+        (Some(_), true) => anyhow::bail!(
+            "{}: --surface goes with a skeleton input, not a surface",
+            args.input.display()
+        ),
+        (Some(path), false) => Some(path.clone()),
+        (None, true) => Some(args.input.clone()),
+        (None, false) => None,
+    };
+    let surface = match &surface_path {
+        Some(path) => Some(read_surface_file(path)?),
+        None => None,
+    };
     let mut opts = match &args.options {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -192,7 +227,18 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
         bar
     });
     let progress = Progress { bar };
-    let out = mesh_skeleton(&skeleton, &opts, &progress)?;
+    let out: MeshOutput = match (&surface, &skeleton) {
+        (Some(surface), skeleton) => mesh_surface(surface, skeleton.as_ref(), &opts, &progress)?,
+        (None, Some(skeleton)) => mesh_skeleton(skeleton, &opts, &progress)?,
+        (None, None) => anyhow::bail!("{}: nothing to mesh", args.input.display()),
+    };
+    if let Some(path) = &args.save_skeleton {
+        let used: Option<&Skeleton> = out.extracted.as_ref().or(skeleton.as_ref());
+        if let Some(sk) = used {
+            std::fs::write(path, sk.to_json())
+                .with_context(|| format!("{}: cannot write the skeleton", path.display()))?;
+        }
+    }
     let t = std::time::Instant::now();
     write_mesh_file(&args.output, &out.mesh, &out.scaled_jacobian, format)?;
     let mut report = out.report;

@@ -297,7 +297,13 @@ pub fn mesh_surface(
         (Some(sk), _) | (None, Some(sk)) => sk,
         (None, None) => return Err(PipelineError::EmptySkeleton),
     };
-    let mut out = mesh_with_target(input, Some(&target), opts, clock)?;
+    // The mesh fills the surface: its ends follow the surface's rounded tips too, under a
+    // padding layer of their own (a curved cap without one leaves its rim hexes two faces on
+    // the boundary).
+    let mut opts = *opts;
+    opts.optimization.fit_caps = true;
+    opts.padding.pad_caps = true;
+    let mut out = mesh_with_target(input, Some(&target), &opts, clock)?;
     out.report.extraction = stats;
     out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
     out.extracted = extracted;
@@ -361,7 +367,7 @@ fn mesh_with_target(
         // Untangle and improve the coarse mesh first: subdivision and padding need valid
         // hexes, and moving few vertices is cheap.
         clock.start("untangle")?;
-        fit_boundary(&mut mesh, target);
+        fit_boundary(&mut mesh, target, &opts.optimization);
         let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
             observer.canceled()
         });
@@ -384,7 +390,7 @@ fn mesh_with_target(
     }
     if let Some(target) = target {
         clock.start("fit")?;
-        fit = Some(fit_boundary(&mut mesh, target));
+        fit = Some(fit_boundary(&mut mesh, target, &opts.optimization));
         stage_quality.push(stage_quality_of("fit", &mesh));
         clock.start("optimize")?;
         let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {

@@ -204,3 +204,91 @@ fn options_file_sets_the_pipeline_and_flags_override_it() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("o.json") && err.contains("padd"), "{err}");
 }
+
+#[test]
+fn surface_input_extracts_a_skeleton_and_fits_the_mesh_to_the_surface() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, report, saved) = (
+        dir.path().join("c.vtu"),
+        dir.path().join("r.json"),
+        dir.path().join("sk.json"),
+    );
+    let run = tubehex()
+        .arg("mesh")
+        .arg(data("capsule.off"))
+        .arg("-o")
+        .arg(&out)
+        .arg("--report")
+        .arg(&report)
+        .arg("--save-skeleton")
+        .arg(&saved)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r["quality"]["inverted_count"], 0);
+    assert_eq!(r["timings_ms"][0]["stage"], "extract");
+    assert!(r["extraction"].is_object());
+    // The capsule (radius 1, 6 long): the mesh boundary within 1.5 % of the bounding-box
+    // diagonal of the surface, both ways (measured 1.28 %).
+    let d = &r["surface_distance"];
+    assert!(d["hausdorff_relative"].as_f64().unwrap() <= 0.015, "{d}");
+    assert!(d["mean_relative"].as_f64().unwrap() <= 0.005, "{d}");
+    // The saved skeleton reads back as a skeleton: one chain along the axis.
+    let (sk, _) =
+        tubehex::skeleton::read_skeleton(&saved, &tubehex::skeleton::ReadOptions::default())
+            .unwrap();
+    assert_eq!(sk.cycle_count(), 0);
+    assert_eq!(sk.edges.len() + 1, sk.positions.len());
+    assert!(sk.positions.iter().all(|p| p.x.hypot(p.y) < 0.2), "{sk:?}");
+}
+
+#[test]
+fn skeleton_with_a_surface_is_fitted_to_the_surface() {
+    let dir = tempfile::tempdir().unwrap();
+    let (skeleton, out, report) = (
+        dir.path().join("axis.json"),
+        dir.path().join("c.vtu"),
+        dir.path().join("r.json"),
+    );
+    // The capsule's axis, ending where its hemispheres begin.
+    let n = 13;
+    let vertices: Vec<[f64; 3]> = (0..n).map(|i| [0.0, 0.0, 6.0 * i as f64 / 12.0]).collect();
+    let edges: Vec<[usize; 2]> = (0..n - 1).map(|i| [i, i + 1]).collect();
+    let doc = serde_json::json!({"vertices": vertices, "radii": vec![1.0; n], "edges": edges});
+    std::fs::write(&skeleton, doc.to_string()).unwrap();
+    let run = |surface: &std::path::Path| {
+        tubehex()
+            .arg("mesh")
+            .arg(&skeleton)
+            .arg("--surface")
+            .arg(surface)
+            .arg("-o")
+            .arg(&out)
+            .arg("--report")
+            .arg(&report)
+            .output()
+            .unwrap()
+    };
+    let ok = run(&data("capsule.off"));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r["quality"]["inverted_count"], 0);
+    assert!(r.get("extraction").is_none(), "the given skeleton is used");
+    assert!(r["surface_distance"]["hausdorff"].as_f64().unwrap() > 0.0);
+    // A broken surface: one line naming the file and the line.
+    let bad = dir.path().join("bad.off");
+    std::fs::write(&bad, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n").unwrap();
+    let err = run(&bad);
+    assert!(!err.status.success());
+    let msg = String::from_utf8_lossy(&err.stderr);
+    assert!(msg.contains("bad.off") && msg.contains("line 6"), "{msg}");
+}

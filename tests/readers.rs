@@ -1360,6 +1360,24 @@ fn write_as(s: &Skeleton, format: SkeletonFormat, variant: u8) -> String {
 }
 
 /// A random connected skeleton: a random tree plus a few extra (non-duplicate) edges.
+fn has_overlapping_edges(s: &Skeleton) -> bool {
+    let dirs = |v: u32| -> Vec<glam::DVec3> {
+        s.edges
+            .iter()
+            .filter_map(|&[a, b]| match (a == v, b == v) {
+                (true, _) => Some(b),
+                (_, true) => Some(a),
+                _ => None,
+            })
+            .map(|w| (s.positions[w as usize] - s.positions[v as usize]).normalize())
+            .collect()
+    };
+    (0..s.positions.len() as u32).any(|v| {
+        let d = dirs(v);
+        (0..d.len()).any(|i| (i + 1..d.len()).any(|j| d[i].dot(d[j]) >= 1e-2f64.cos()))
+    })
+}
+
 fn arb_skeleton() -> impl Strategy<Value = Skeleton> {
     (2usize..40)
         .prop_flat_map(|n| {
@@ -1393,6 +1411,8 @@ fn arb_skeleton() -> impl Strategy<Value = Skeleton> {
                     }
                 })
         })
+        // validation reroutes edges leaving a vertex in one direction (0.01 rad apart)
+        .prop_filter("overlapping edges", |s| !has_overlapping_edges(s))
         // joined vertices must be apart (the bounding box is at most ~3500 across)
         .prop_filter("joined vertices too close", |s| {
             s.edges

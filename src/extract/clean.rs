@@ -261,12 +261,14 @@ fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
         let Some(t) = query.ray_hit(p, dir) else {
             continue;
         };
-        if t < 0.25 * r {
+        // A tube ends in a rounded tip about one radius beyond its last centre: the new
+        // extremity goes there, and the mesh's cap then follows the tip (fit_caps).
+        if t - r < 0.25 * r {
             continue;
         }
         let v = g.pos.len() as u32;
-        // The new extremity lies on the surface: its radius is copied, not measured.
-        g.pos.push(p + dir * t * 0.98);
+        // Its radius is copied: the measured one shrinks towards the tip.
+        g.pos.push(p + dir * (t - r));
         g.radius.push(r);
         g.adj.push(Vec::new());
         g.alive.push(true);

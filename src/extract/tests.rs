@@ -54,14 +54,18 @@ fn capsule_gives_one_chain_on_the_axis() {
             assert!((rad - r).abs() < 0.15 * r, "radius {rad} at {p}");
         }
     }
-    // The extremities reach (nearly) the caps.
+    // The extremities reach the centres of the hemispherical caps (z = 0 and 4): the mesh's
+    // cap then follows the tip, one radius further.
     let (lo, hi) = sk
         .positions
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
             (l.min(p.z), h.max(p.z))
         });
-    assert!(lo < -0.3 && hi > 4.3, "z range {lo}..{hi}");
+    assert!(
+        lo.abs() < 0.3 * r && (hi - 4.0).abs() < 0.3 * r,
+        "z range {lo}..{hi}"
+    );
     assert_coarse_mesh(&sk);
 }
 

@@ -72,6 +72,9 @@ pub struct OptimizeOptions {
     pub active_below: f64,
     /// Let wall vertices slide on the target (when one is given). Default value: true.
     pub slide_boundary: bool,
+    /// Let cap vertices slide on the target too, instead of keeping the caps flat (surface
+    /// jobs: the mesh fills the surface's rounded ends). Default value: false.
+    pub fit_caps: bool,
     /// Maximum max-min polish sweeps on the worst hexes. Default value: 20.
     pub polish_sweeps: usize,
 }
@@ -84,6 +87,7 @@ impl OptimizeOptions {
         keep_threshold: 0.7,
         active_below: 0.95,
         slide_boundary: true,
+        fit_caps: false,
         polish_sweeps: 20,
     };
 }
@@ -363,6 +367,10 @@ fn freedoms(mesh: &HexMesh, target: Option<&dyn Target>, opts: &OptimizeOptions)
         for &v in q {
             let f = &mut freedom[v as usize];
             *f = match (tag, *f) {
+                // Surface jobs: the whole boundary follows the surface.
+                (_, _) if opts.fit_caps && target.is_some() && opts.slide_boundary => {
+                    Freedom::Slide
+                }
                 // Caps stay where they are (flat inlets and outlets), and so do their rims.
                 (BoundaryTag::Cap(_), _) | (_, Freedom::Fixed) => Freedom::Fixed,
                 (BoundaryTag::Wall, _) if target.is_some() && opts.slide_boundary => Freedom::Slide,
@@ -706,9 +714,9 @@ pub struct FitStats {
 /// Moves wall vertices onto the target, each by the largest of 1, ½, ¼, … ¹⁄₁₆ of the way
 /// that keeps the hexes around it at a scaled Jacobian ≥ min(their old minimum, 0.2) — so
 /// the projection never inverts a hex (padding layers are thin; optimization.md pitfall 2).
-pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target) -> FitStats {
+pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOptions) -> FitStats {
     let adj = Adjacency::new(mesh);
-    let freedom = freedoms(mesh, Some(target), &OptimizeOptions::DEFAULT);
+    let freedom = freedoms(mesh, Some(target), opts);
     let movable: Vec<bool> = freedom.iter().map(|f| *f == Freedom::Slide).collect();
     let classes = colour(mesh, &adj, &movable);
     let mut stats = FitStats {

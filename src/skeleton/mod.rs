@@ -35,6 +35,17 @@ pub struct Skeleton {
 }
 
 impl Skeleton {
+    /// The skeleton in the JSON input format (`vertices`, `radii`, `edges`), which the JSON
+    /// reader reads back exactly.
+    pub fn to_json(&self) -> String {
+        let doc = serde_json::json!({
+            "vertices": self.positions.iter().map(|p| p.to_array()).collect::<Vec<_>>(),
+            "radii": self.radii,
+            "edges": self.edges,
+        });
+        doc.to_string()
+    }
+
     /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()

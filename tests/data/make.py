@@ -195,6 +195,48 @@ def main():
     grow(root, [0, 0, 1], [1, 0, 0], 0)
     b.write("tree")
 
+    write_capsule()
+
+
+def write_capsule(name="capsule", radius=1.0, length=6.0, around=32, rings=24, cap_rings=8):
+    """A closed triangle surface: a cylinder along +z from 0 to `length`, hemispherical ends,
+    in OFF. Pairs with straight_tube-like skeletons on the z axis."""
+    vertices, rows = [], []
+    def ring(z, r):
+        row = []
+        for k in range(around):
+            a = 2 * math.pi * k / around
+            row.append(len(vertices))
+            vertices.append([r * math.cos(a), r * math.sin(a), z])
+        rows.append(row)
+    for k in range(1, cap_rings):
+        th = math.pi / 2 * k / cap_rings
+        ring(-radius * math.cos(th), radius * math.sin(th))
+    for k in range(rings + 1):
+        ring(length * k / rings, radius)
+    for k in range(cap_rings - 1, 0, -1):
+        th = math.pi / 2 * k / cap_rings
+        ring(length + radius * math.cos(th), radius * math.sin(th))
+    bottom, top = len(vertices), len(vertices) + 1
+    vertices += [[0, 0, -radius], [0, 0, length + radius]]
+    faces = []
+    for a, b in zip(rows, rows[1:]):
+        for k in range(around):
+            k1 = (k + 1) % around
+            faces.append([a[k], a[k1], b[k1]])
+            faces.append([a[k], b[k1], b[k]])
+    for k in range(around):
+        k1 = (k + 1) % around
+        faces.append([bottom, rows[0][k1], rows[0][k]])
+        faces.append([top, rows[-1][k], rows[-1][k1]])
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), name + ".off")
+    with open(path, "w") as f:
+        f.write("OFF\n# %s: made by make.py\n%d %d 0\n" % (name, len(vertices), len(faces)))
+        for v in vertices:
+            f.write("%.9g %.9g %.9g\n" % tuple(v))
+        for t in faces:
+            f.write("3 %d %d %d\n" % tuple(t))
+
 
 if __name__ == "__main__":
     main()
