@@ -14,6 +14,9 @@ mod readers;
 /// Surface readers and validation: every format self-made, bad inputs, shared surfaces, fuzzing.
 mod surfaces;
 
+/// Surface jobs on the shared surfaces: extraction, fit, distances.
+mod surface_jobs;
+
 /// The command line: exit codes, one-line errors, output files.
 mod cli;
 

@@ -107,6 +107,21 @@ pub(crate) fn clean(
             g.radius[v] = query.distance(g.pos[v]).max(r_min);
         }
     }
+    // A node that ended up on (or just outside) the surface measures a radius near zero, and
+    // the resampling, which spaces joints by the radius, would then cut its branch into
+    // hundreds of tiny sections: no radius falls below half of a neighbour's.
+    for _ in 0..3 {
+        for v in 0..n {
+            if !g.alive[v] {
+                continue;
+            }
+            let neighbour_max = g.adj[v]
+                .iter()
+                .map(|&w| g.radius[w as usize])
+                .fold(0.0, f64::max);
+            g.radius[v] = g.radius[v].max(0.5 * neighbour_max);
+        }
+    }
     if opts.extend_extremities {
         counts.extended_extremities += extend(&mut g, query);
     }

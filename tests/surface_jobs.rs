@@ -1,0 +1,90 @@
+//! Surface jobs end to end on the shared surfaces (`../shared/data/surfaces`, skipped when
+//! absent): skeleton extraction, meshing fitted to the surface, distances. What holds today is
+//! asserted; the paper's Table 1 and the 1.5 % Hausdorff bound are asserted by an ignored test
+//! that states the gap (see the README status).
+
+use crate::util::{assert_valid_topology, shared_data};
+use tubehex::pipeline::{MeshOptions, MeshOutput, Silent, mesh_surface};
+use tubehex::skeleton::{ReadOptions, read_skeleton};
+use tubehex::surface::read_surface;
+
+/// (file, genus, paper's min SJ, paper's mean SJ, paper's hex count)
+const TABLE_1: [(&str, usize, f64, f64, usize); 4] = [
+    ("horse.off", 0, 0.449, 0.912, 5568),
+    ("fertility.off", 4, 0.543, 0.933, 6848),
+    ("santa.off", 0, 0.514, 0.965, 21312),
+    ("vessel.off", 0, 0.615, 0.930, 24592),
+];
+
+fn mesh(name: &str) -> Option<MeshOutput> {
+    let dir = shared_data("surfaces")?;
+    let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
+    Some(mesh_surface(&surface, None, &MeshOptions::DEFAULT, &Silent).unwrap())
+}
+
+#[test]
+fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
+    for (name, genus) in [
+        ("cactus.obj", 0),
+        ("horse.off", 0),
+        ("fertility.off", 4),
+        ("santa.off", 0),
+        ("vessel.off", 0),
+    ] {
+        let Some(out) = mesh(name) else { return };
+        let r = &out.report;
+        eprintln!(
+            "{name}: {} hexes, min {:.3} mean {:.3}, {:?}",
+            r.hex_count, r.quality.min, r.quality.mean, r.surface_distance
+        );
+        assert_eq!(r.quality.inverted_count, 0, "{name}");
+        // One closed boundary whose genus is the surface's: the extracted skeleton has its
+        // cycles (fertility: 4).
+        assert_valid_topology(&out.mesh, genus, 1);
+        assert_eq!(out.extracted.as_ref().map(|s| s.cycle_count()), Some(genus));
+        let d = r.surface_distance.as_ref().unwrap();
+        // On average the boundary lies on the surface (measured 0.2–0.7 % of the diagonal).
+        assert!(d.mean_relative < 0.01, "{name}: {d:?}");
+        assert!(
+            d.hausdorff >= d.mean && d.hausdorff_relative > 0.0,
+            "{name}: {d:?}"
+        );
+    }
+}
+
+#[test]
+#[ignore = "not met yet: Hausdorff 2.6–7.5 % of the diagonal and min/mean SJ below the paper \
+            (README, Status)"]
+fn shared_surfaces_beat_table_1() {
+    for (name, _, min, mean, paper_hexes) in TABLE_1 {
+        let Some(out) = mesh(name) else { return };
+        let r = &out.report;
+        let d = r.surface_distance.as_ref().unwrap();
+        assert!(d.hausdorff_relative <= 0.015, "{name}: {d:?}");
+        assert!(r.hex_count <= 2 * paper_hexes, "{name}: {}", r.hex_count);
+        assert!(
+            r.quality.min >= min && r.quality.mean >= mean,
+            "{name}: {:?}",
+            r.quality
+        );
+    }
+}
+
+#[test]
+fn tree_filtered_skeleton_is_fitted_to_its_surface() {
+    let (Some(graphs), Some(surfaces)) = (shared_data("graphs"), shared_data("surfaces")) else {
+        return;
+    };
+    let (skeleton, _) =
+        read_skeleton(&graphs.join("tree_filtered.cgr"), &ReadOptions::default()).unwrap();
+    let (surface, _) =
+        read_surface(&surfaces.join("tree_filtered.off"), &Default::default()).unwrap();
+    let out = mesh_surface(&surface, Some(&skeleton), &MeshOptions::DEFAULT, &Silent).unwrap();
+    let r = &out.report;
+    eprintln!("tree_filtered: {:?} {:?}", r.quality, r.surface_distance);
+    assert!(out.extracted.is_none() && r.extraction.is_none());
+    assert_eq!(r.quality.inverted_count, 0);
+    assert_valid_topology(&out.mesh, 0, 1);
+    let d = r.surface_distance.as_ref().unwrap();
+    assert!(d.mean_relative < 0.01, "{d:?}");
+}
