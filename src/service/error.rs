@@ -7,6 +7,7 @@
 
 use super::store::StoreError;
 use crate::skeleton::SkeletonError;
+use crate::surface::SurfaceError;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
@@ -48,6 +49,12 @@ pub enum ApiError {
     InvalidSkeleton {
         /// The reader's error.
         source: SkeletonError,
+    },
+    /// The surface does not read or validate (422), with its line when known.
+    #[error("surface: {source}")]
+    InvalidSurface {
+        /// The reader's error.
+        source: SurfaceError,
     },
     /// The request is well-formed but not acceptable (422).
     #[error("{0}")]
@@ -107,6 +114,9 @@ impl ApiError {
             ApiError::InvalidSkeleton { .. } => {
                 (StatusCode::UNPROCESSABLE_ENTITY, "invalid-skeleton")
             }
+            ApiError::InvalidSurface { .. } => {
+                (StatusCode::UNPROCESSABLE_ENTITY, "invalid-surface")
+            }
             ApiError::Unprocessable(_) => (StatusCode::UNPROCESSABLE_ENTITY, "invalid-request"),
             ApiError::TooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "too-large"),
             ApiError::UnsupportedMediaType(_) => {
@@ -154,6 +164,7 @@ impl IntoResponse for ApiError {
                 )
             }
             ApiError::InvalidSkeleton { source } => (self.to_string(), source.line()),
+            ApiError::InvalidSurface { source } => (self.to_string(), source.line()),
             other => (other.to_string(), None),
         };
         let mut resp = problem(status, code, detail, line);

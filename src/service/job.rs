@@ -113,18 +113,25 @@ impl JobFailure {
     }
 }
 
-/// The input of a job as stored: the skeleton file (and an optional surface file).
+/// The input of a job as stored: the skeleton file, the surface file, or both.
+///
+/// | sent | the mesher |
+/// |---|---|
+/// | skeleton | meshes the skeleton, fits the wall to its tube |
+/// | surface | extracts the skeleton from the surface, fits the wall to the surface |
+/// | skeleton + surface | meshes the skeleton, fits the wall to the surface |
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct JobInput {
-    /// Skeleton format: `json`, `skel`, `cg` or `graph`.
-    pub format: String,
-    /// The file name the client gave, if any.
+    /// Skeleton format: `json`, `skel`, `cg` or `graph`; null when no skeleton was sent (the
+    /// skeleton is extracted from the surface).
+    pub format: Option<String>,
+    /// The skeleton file name the client gave, if any.
     pub filename: Option<String>,
-    /// Size of the skeleton file in bytes.
+    /// Size of the skeleton file in bytes (0 without a skeleton).
     pub bytes: u64,
-    /// Skeleton vertices after reading.
+    /// Skeleton vertices after reading (0 without a skeleton).
     pub vertices: usize,
-    /// Skeleton edges after reading.
+    /// Skeleton edges after reading (0 without a skeleton).
     pub edges: usize,
     /// Radius given to vertices whose file gives none.
     pub default_radius: Option<f64>,
@@ -132,15 +139,28 @@ pub struct JobInput {
     pub surface: Option<SurfaceInput>,
 }
 
+impl JobInput {
+    /// Whether the job's skeleton is extracted from its surface.
+    pub fn extracts(&self) -> bool {
+        self.format.is_none()
+    }
+}
+
 /// A surface file sent with a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SurfaceInput {
-    /// `obj`, `off` or `stl`.
+    /// `off`, `obj`, `stl` or `ply`.
     pub format: String,
+    /// The file name the client gave, if any.
+    #[serde(default)]
+    pub filename: Option<String>,
     /// Size in bytes.
     pub bytes: u64,
-    /// Number of triangles (polygons count as fans).
+    /// Triangles after validation (polygons triangulated, degenerate triangles dropped).
     pub triangles: u64,
+    /// Vertices after validation.
+    #[serde(default)]
+    pub vertices: u64,
 }
 
 /// One mesh file of a finished job.
@@ -215,6 +235,86 @@ pub struct Quality {
     /// padding, fit, optimization), in order.
     #[serde(default)]
     pub stages: Vec<StageQuality>,
+    /// Jobs with a surface: distances between the mesh boundary and the surface.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface_distance: Option<SurfaceDistance>,
+    /// Jobs whose skeleton was extracted from the surface: what the extraction found.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extraction: Option<Extraction>,
+}
+
+/// Distances between the mesh boundary and the input surface, sampled on both (a two-sided
+/// Hausdorff distance and a mean distance), absolute and relative to the surface's
+/// bounding-box diagonal. Null values stand for infinities (an empty side).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct SurfaceDistance {
+    /// The larger of the two one-sided maxima.
+    pub hausdorff: Option<f64>,
+    /// The average of the two one-sided sample means.
+    pub mean: Option<f64>,
+    /// `hausdorff / bbox_diagonal`.
+    pub hausdorff_relative: Option<f64>,
+    /// `mean / bbox_diagonal`.
+    pub mean_relative: Option<f64>,
+    /// The diagonal of the surface's bounding box.
+    pub bbox_diagonal: Option<f64>,
+    /// The largest distance from a mesh-boundary sample to the surface.
+    pub mesh_to_surface: Option<f64>,
+    /// The largest distance from a surface sample to the mesh boundary.
+    pub surface_to_mesh: Option<f64>,
+}
+
+impl SurfaceDistance {
+    fn of(d: &crate::fit::SurfaceDistance) -> SurfaceDistance {
+        SurfaceDistance {
+            hausdorff: finite(d.hausdorff),
+            mean: finite(d.mean),
+            hausdorff_relative: finite(d.hausdorff_relative),
+            mean_relative: finite(d.mean_relative),
+            bbox_diagonal: finite(d.bbox_diagonal),
+            mesh_to_surface: finite(d.mesh_to_surface),
+            surface_to_mesh: finite(d.surface_to_mesh),
+        }
+    }
+}
+
+/// What the skeleton extraction (mean curvature flow) did and found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Extraction {
+    /// Surface vertices the contraction started from (after decimation).
+    pub decimated_vertices: usize,
+    /// Contraction iterations.
+    pub iterations: u32,
+    /// Whether a stopping criterion was met before the iteration limit.
+    pub converged: bool,
+    /// Final area over initial area.
+    pub area_ratio: Option<f64>,
+    /// Vertices of the extracted skeleton (before resampling).
+    pub skeleton_vertices: usize,
+    /// Edges of the extracted skeleton.
+    pub skeleton_edges: usize,
+    /// Independent cycles.
+    pub cycles: usize,
+    /// Vertices of degree 1.
+    pub extremities: usize,
+    /// Vertices of degree ≥ 3.
+    pub junctions: usize,
+}
+
+impl Extraction {
+    fn of(s: &crate::extract::ExtractStats) -> Extraction {
+        Extraction {
+            decimated_vertices: s.decimated_vertices,
+            iterations: s.iterations,
+            converged: s.converged,
+            area_ratio: finite(s.area_ratio),
+            skeleton_vertices: s.skeleton_vertices,
+            skeleton_edges: s.skeleton_edges,
+            cycles: s.cycles,
+            extremities: s.extremities,
+            junctions: s.junctions,
+        }
+    }
 }
 
 /// The mesh quality after one pipeline stage.
@@ -246,7 +346,9 @@ pub struct SkeletonCounts {
 /// Wall-clock time of one stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct StageTiming {
-    /// Stage name (`resample`, `connections`, `frames`, `chunks`, `quality`, `write`).
+    /// Stage name (`extract` for surface jobs without a skeleton, `resample`, `connections`,
+    /// `frames`, `chunks`, `untangle`, `subdivide`, `pad`, `fit`, `optimize`, `quality`,
+    /// `write`).
     pub stage: String,
     /// Milliseconds.
     pub ms: f64,
@@ -312,6 +414,8 @@ impl JobResult {
                         inverted_count: q.inverted_count,
                     })
                     .collect(),
+                surface_distance: report.surface_distance.as_ref().map(SurfaceDistance::of),
+                extraction: report.extraction.as_ref().map(Extraction::of),
             },
             skeleton: SkeletonCounts {
                 vertices: report.skeleton_vertices,
@@ -381,6 +485,31 @@ pub struct JobRecord {
 pub const INPUT_FILE: &str = "input";
 /// Store file name of the surface input.
 pub const SURFACE_FILE: &str = "surface";
+/// Store file name of the skeleton a succeeded job was meshed from (JSON skeleton format).
+pub const SKELETON_FILE: &str = "skeleton.json";
+
+/// A skeleton in the JSON skeleton format (the body of `GET /v1/jobs/{id}/skeleton`, which
+/// reads back as a job's `skeleton`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct SkeletonDocument {
+    /// Vertex positions `[x, y, z]`.
+    pub vertices: Vec<[f64; 3]>,
+    /// One radius per vertex.
+    pub radii: Vec<f64>,
+    /// Edges `[i, j]`, 0-based vertex indices.
+    pub edges: Vec<[u32; 2]>,
+}
+
+impl SkeletonDocument {
+    /// The document of a skeleton.
+    pub fn of(s: &crate::Skeleton) -> SkeletonDocument {
+        SkeletonDocument {
+            vertices: s.positions.iter().map(|p| p.to_array()).collect(),
+            radii: s.radii.clone(),
+            edges: s.edges.clone(),
+        }
+    }
+}
 
 /// Store file name of a mesh format.
 pub fn mesh_file_name(format: MeshFormat) -> String {
@@ -433,6 +562,9 @@ pub struct JobLinks {
     /// Its mesh in every format (when succeeded).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mesh: Option<std::collections::BTreeMap<String, String>>,
+    /// The skeleton it was meshed from (when succeeded).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub skeleton: Option<String>,
 }
 
 /// Short quality summary inside a job document.
@@ -522,6 +654,7 @@ impl JobDocument {
             links: JobLinks {
                 cancel: format!("{base}/cancel"),
                 quality: succeeded.then(|| format!("{base}/quality")),
+                skeleton: succeeded.then(|| format!("{base}/skeleton")),
                 mesh: succeeded.then(|| {
                     MeshFormat::ALL
                         .iter()
@@ -543,6 +676,29 @@ mod tests {
         assert_eq!(rfc3339(0), "1970-01-01T00:00:00.000Z");
         assert_eq!(rfc3339(951_782_400_123), "2000-02-29T00:00:00.123Z");
         assert_eq!(rfc3339(1_735_689_599_999), "2024-12-31T23:59:59.999Z");
+    }
+
+    #[test]
+    fn inputs_stored_before_surface_jobs_read_back() {
+        let old = r#"{"format": "json", "filename": null, "bytes": 10, "vertices": 2,
+            "edges": 1, "default_radius": null,
+            "surface": {"format": "obj", "bytes": 40, "triangles": 1}}"#;
+        let input: JobInput = serde_json::from_str(old).unwrap();
+        assert_eq!(input.format.as_deref(), Some("json"));
+        assert!(!input.extracts());
+        let s = input.surface.unwrap();
+        assert_eq!((s.triangles, s.vertices, s.filename), (1, 0, None));
+        let q = r#"{"hex_count": 1, "vertex_count": 8, "boundary_quad_count": 6,
+            "scaled_jacobian": {"min": 1.0, "mean": 1.0, "p01": 1.0,
+                "histogram": {"edges": [], "counts": []}},
+            "inverted_count": 0, "branching_points": []}"#;
+        let q: Quality = serde_json::from_str(q).unwrap();
+        assert!(q.surface_distance.is_none() && q.extraction.is_none());
+        assert!(
+            !serde_json::to_string(&q)
+                .unwrap()
+                .contains("surface_distance")
+        );
     }
 
     #[test]

@@ -7,7 +7,8 @@
 //! ```text
 //! request ─▶ middleware (request id, trace, gzip, problem+json, timeout, catch-panic, body limit)
 //!         ─▶ routes/ (jobs, meshes, health) ─▶ AppState { store, queue, config, keys, metrics }
-//! queue ─▶ Workers (OS threads) ─▶ Runner ─▶ rayon pool: pipeline::mesh_skeleton ─▶ io writers
+//! queue ─▶ Workers (OS threads) ─▶ Runner ─▶ rayon pool: pipeline::mesh_skeleton / mesh_surface
+//!       ─▶ io writers
 //!       ─▶ store (record + files) ─▶ callback (signed POST, retried)
 //! ```
 //!
@@ -21,7 +22,7 @@
 //! | [`error`] | [`error::ApiError`] → RFC 9457 problem documents, in one place |
 //! | [`auth`], [`callback`], [`metrics`], [`openapi`], [`surface`] | what their names say |
 //!
-//! Dependencies run `service → pipeline, skeleton, io, quality`, never back.
+//! Dependencies run `service → pipeline, skeleton, surface, io, quality`, never back.
 
 pub mod auth;
 pub mod callback;

@@ -4,8 +4,9 @@
 
 use super::error::Problem;
 use super::job::{
-    BranchingPoint, Histogram, JobDocument, JobFailure, JobInput, JobLinks, JobStatus, Quality,
-    QualitySummary, ScaledJacobianStats, StageQuality, StageTiming, SurfaceInput,
+    BranchingPoint, Extraction, Histogram, JobDocument, JobFailure, JobInput, JobLinks, JobStatus,
+    Quality, QualitySummary, ScaledJacobianStats, SkeletonDocument, StageQuality, StageTiming,
+    SurfaceDistance, SurfaceInput,
 };
 use super::routes::meshes::FormatName;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
@@ -16,9 +17,11 @@ use utoipa::{Modify, OpenApi};
 #[openapi(
     info(
         title = "tubehex",
-        description = "Pure hexahedral meshes of tubular shapes from their curve skeleton, as \
-            asynchronous jobs. POST a skeleton to /v1/jobs, poll the job until it has succeeded, \
-            then read its quality and download its mesh. Errors are RFC 9457 problem documents. \
+        description = "Pure hexahedral meshes of tubular shapes from their curve skeleton or \
+            their boundary surface, as asynchronous jobs. POST a skeleton, a closed triangle \
+            surface (its skeleton is then extracted), or both (the mesh is then fitted to the \
+            surface) to /v1/jobs, poll the job until it has succeeded, then read its quality \
+            and skeleton and download its mesh. Errors are RFC 9457 problem documents. \
             With API keys configured, every /v1 call needs `Authorization: Bearer <key>` and a \
             key sees only its own jobs.",
         license(name = "MIT OR Apache-2.0", identifier = "MIT OR Apache-2.0")
@@ -31,7 +34,7 @@ use utoipa::{Modify, OpenApi};
     components(schemas(
         Problem, JobDocument, JobStatus, JobFailure, JobInput, SurfaceInput, JobLinks,
         QualitySummary, Quality, ScaledJacobianStats, Histogram, BranchingPoint, StageTiming,
-        StageQuality,
+        StageQuality, SurfaceDistance, Extraction, SkeletonDocument,
         FormatName
     )),
     modifiers(&BearerAuth)

@@ -12,12 +12,15 @@
 use super::callback::Callbacks;
 use super::config::Config;
 use super::job::{
-    INPUT_FILE, JobFailure, JobId, JobRecord, JobResult, MeshFile, StageTiming, mesh_file_name,
+    INPUT_FILE, JobFailure, JobId, JobRecord, JobResult, MeshFile, SKELETON_FILE, SURFACE_FILE,
+    SkeletonDocument, StageTiming, mesh_file_name,
 };
 use super::store::{Finish, JobStore};
+use super::surface::read_upload;
 use crate::io::{MeshFormat, mesh_to_bytes};
-use crate::pipeline::{MeshOutput, Observer, PipelineError, mesh_skeleton};
-use crate::skeleton::{ReadOptions, SkeletonFormat, parse_skeleton};
+use crate::pipeline::{MeshOutput, Observer, PipelineError, mesh_skeleton, mesh_surface};
+use crate::skeleton::{ReadOptions, Skeleton, SkeletonFormat, parse_skeleton};
+use crate::surface::{SurfaceFormat, TriangleSurface};
 use bytes::Bytes;
 use sha2::Digest;
 use std::collections::{HashMap, VecDeque};
@@ -431,13 +434,84 @@ impl Runner {
         }
     }
 
-    /// Removes the mesh files of a run that did not succeed (best effort).
+    /// Removes the result files (meshes, skeleton) of a run that did not succeed (best
+    /// effort).
     fn remove_meshes(&self, id: JobId) {
         for format in MeshFormat::ALL {
             let _ = self
                 .rt
                 .block_on(self.store.remove_file(id, mesh_file_name(format)));
         }
+        let _ = self
+            .rt
+            .block_on(self.store.remove_file(id, SKELETON_FILE.to_string()));
+    }
+
+    /// A stored input file of a job, whole.
+    fn input_file(&self, id: JobId, name: &str) -> Result<Bytes, JobFailure> {
+        match self.rt.block_on(self.store.get_file(id, name.to_string())) {
+            Ok(Some(b)) => Ok(b),
+            Ok(None) => Err(JobFailure::new(
+                "internal",
+                format!("the {name} input file is missing"),
+            )),
+            Err(e) => {
+                tracing::error!(job = %id, file = name, error = %e, "cannot read input");
+                Err(JobFailure::new(
+                    "internal",
+                    format!("cannot read the {name} input file"),
+                ))
+            }
+        }
+    }
+
+    /// The job's skeleton (`None` for a job that extracts it) and surface (`None` for a
+    /// skeleton job), read again from the stored files as at acceptance.
+    #[allow(clippy::type_complexity)]
+    fn inputs(
+        &self,
+        job: &JobRecord,
+    ) -> Result<(Option<Skeleton>, Option<TriangleSurface>), JobFailure> {
+        let skeleton = match &job.input.format {
+            None => None,
+            Some(name) => {
+                let bytes = self.input_file(job.id, INPUT_FILE)?;
+                let format = name
+                    .parse::<SkeletonFormat>()
+                    .unwrap_or(SkeletonFormat::Json);
+                let read = ReadOptions {
+                    default_radius: job.input.default_radius,
+                };
+                match parse_skeleton(&bytes, format, &read) {
+                    Ok((s, _)) => Some(s),
+                    Err(e) => return Err(JobFailure::new("input", format!("skeleton: {e}"))),
+                }
+            }
+        };
+        let surface = match &job.input.surface {
+            None => None,
+            Some(input) => {
+                let bytes = self.input_file(job.id, SURFACE_FILE)?;
+                let format = input
+                    .format
+                    .parse::<SurfaceFormat>()
+                    .map_err(|e| JobFailure::new("input", format!("surface: {e}")))?;
+                // Accepted under the limit of that time: no limit now.
+                match read_upload(&bytes, format, u64::MAX) {
+                    Ok(checked) => Some(checked.surface),
+                    Err(e) => {
+                        return Err(JobFailure::new("input", format!("surface: {e}")));
+                    }
+                }
+            }
+        };
+        if skeleton.is_none() && surface.is_none() {
+            return Err(JobFailure::new(
+                "input",
+                "the job has neither a skeleton nor a surface",
+            ));
+        }
+        Ok((skeleton, surface))
     }
 
     fn execute(&self, job: &JobRecord, control: &RunControl, started: Instant) -> RunEnd {
@@ -466,35 +540,18 @@ impl Runner {
         if job.cancel_requested {
             return RunEnd::Stopped(StopReason::Canceled);
         }
-        let bytes = match self
-            .rt
-            .block_on(self.store.get_file(job.id, INPUT_FILE.to_string()))
-        {
-            Ok(Some(b)) => b,
-            Ok(None) => {
-                return RunEnd::Failed(JobFailure::new("internal", "the input file is missing"));
+        let (skeleton, surface) = match self.inputs(job) {
+            Ok(inputs) => inputs,
+            Err(f) => return RunEnd::Failed(f),
+        };
+        let run = self.pool.install(|| match (&surface, &skeleton) {
+            (Some(surface), skeleton) => {
+                mesh_surface(surface, skeleton.as_ref(), &job.options, &observer)
             }
-            Err(e) => {
-                tracing::error!(job = %job.id, error = %e, "cannot read input");
-                return RunEnd::Failed(JobFailure::new("internal", "cannot read the input file"));
-            }
-        };
-        let format = job
-            .input
-            .format
-            .parse::<SkeletonFormat>()
-            .unwrap_or(SkeletonFormat::Json);
-        let read = ReadOptions {
-            default_radius: job.input.default_radius,
-        };
-        let skeleton = match parse_skeleton(&bytes, format, &read) {
-            Ok((s, _)) => s,
-            Err(e) => return RunEnd::Failed(JobFailure::new("input", format!("skeleton: {e}"))),
-        };
-        let out: MeshOutput = match self
-            .pool
-            .install(|| mesh_skeleton(&skeleton, &job.options, &observer))
-        {
+            (None, Some(skeleton)) => mesh_skeleton(skeleton, &job.options, &observer),
+            (None, None) => Err(PipelineError::EmptySkeleton),
+        });
+        let out: MeshOutput = match run {
             Ok(out) => out,
             Err(PipelineError::Canceled { .. }) => return stopped(control.reason()),
             Err(e) => return RunEnd::Failed(JobFailure::new("pipeline", e.to_string())),
@@ -557,6 +614,29 @@ impl Runner {
             if observer.canceled() {
                 self.remove_meshes(job.id);
                 return stopped(control.reason());
+            }
+        }
+        // The skeleton the mesh was built from: the extracted one, else the input.
+        let used = out.extracted.as_ref().or(skeleton.as_ref());
+        if let Some(sk) = used {
+            let bytes = match serde_json::to_vec(&SkeletonDocument::of(sk)) {
+                Ok(b) => b,
+                Err(e) => {
+                    self.remove_meshes(job.id);
+                    return RunEnd::Failed(JobFailure::new(
+                        "internal",
+                        format!("writing the skeleton: {e}"),
+                    ));
+                }
+            };
+            if let Err(e) = self.rt.block_on(self.store.put_file(
+                job.id,
+                SKELETON_FILE.to_string(),
+                Bytes::from(bytes),
+            )) {
+                tracing::error!(job = %job.id, error = %e, "cannot store the skeleton");
+                self.remove_meshes(job.id);
+                return RunEnd::Failed(JobFailure::new("internal", "cannot store the skeleton"));
             }
         }
         result.timings_ms.push(StageTiming {

@@ -834,7 +834,7 @@ mod tests {
             callback_url: None,
             options: MeshOptions::DEFAULT,
             input: JobInput {
-                format: "json".into(),
+                format: Some("json".into()),
                 filename: None,
                 bytes: 1,
                 vertices: 2,

@@ -1,9 +1,9 @@
 //! Job routes: create (JSON or multipart), read (with ETag / 304), list, cancel, delete.
 //!
-//! A submission is read and validated before it is accepted: the skeleton goes through the
-//! same reader as the CLI, so a malformed one gets a 422 with the reader's message (line or
-//! JSON index). Only then does it take a place in the queue, get its input stored and its
-//! record inserted, and answer 202.
+//! A submission is read and validated before it is accepted: the skeleton and the surface go
+//! through the same readers as the CLI, so a malformed one gets a 422 with the reader's message
+//! (line, JSON index, face or vertex index). Only then does it take a place in the queue, get
+//! its input stored and its record inserted, and answer 202.
 
 use super::{cache_headers, etag_matches, load_job, retry_after};
 use crate::pipeline::MeshOptions;
@@ -17,8 +17,9 @@ use crate::service::job::{
 use crate::service::queue::{ReserveError, StopReason, hex};
 use crate::service::state::AppState;
 use crate::service::store::{CancelOutcome, Inserted, ListQuery};
-use crate::service::surface::count_triangles;
+use crate::service::surface::{SurfaceRefusal, read_upload, surface_format};
 use crate::skeleton::{ReadOptions, SkeletonFormat, parse_skeleton};
+use crate::surface::SurfaceFormat;
 use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -60,17 +61,31 @@ pub struct SkeletonJson {
     edges: Vec<[u32; 2]>,
 }
 
-/// The multipart body of `POST /v1/jobs`.
+/// The multipart body of `POST /v1/jobs`: a `skeleton` part, a `surface` part, or both (at
+/// least one).
+///
+/// - `skeleton` alone: the skeleton is meshed and the wall fitted to its tube;
+/// - `surface` alone: the skeleton is extracted from the surface (mean curvature flow; the
+///   stage `extract`), then meshed, and the wall fitted to the surface;
+/// - both: the skeleton is meshed and the wall fitted to the surface.
+///
+/// With a surface, the quality report adds `surface_distance` (mesh boundary to surface), and
+/// `GET /v1/jobs/{id}/skeleton` returns the skeleton the mesh was built from.
 #[derive(Debug, ToSchema)]
 #[allow(dead_code)]
 pub struct CreateJobForm {
     /// The skeleton file: `.json`, `.skel`, `.cg`/`.cgr` or `.graph` (by file name, else by
     /// content).
-    #[schema(value_type = String, format = Binary)]
-    skeleton: Vec<u8>,
-    /// A surface (`.obj`, `.off`, `.stl`); stored with the job, not used by the mesher yet.
+    #[schema(value_type = Option<String>, format = Binary)]
+    skeleton: Option<Vec<u8>>,
+    /// A closed, manifold triangle surface bounding the shape: `.off`, `.obj`, `.stl` (ASCII or
+    /// binary) or `.ply` (ASCII or binary), by file name, else by content. Read and validated
+    /// at acceptance (422 with the reader's located message when malformed); polygons are
+    /// triangulated; at most the service's triangle limit (413).
     #[schema(value_type = Option<String>, format = Binary)]
     surface: Option<Vec<u8>>,
+    /// Surface format, overriding the file name: `off`, `obj`, `stl`, `ply`.
+    surface_format: Option<String>,
     /// Pipeline options as JSON text.
     options: Option<String>,
     /// Completion callback URL.
@@ -99,14 +114,15 @@ struct Upload {
     filename: Option<String>,
 }
 
-/// A submission, read but not yet validated.
+/// A submission, read but not yet validated: a skeleton, a surface, or both.
 struct Submission {
-    skeleton: Upload,
-    format: SkeletonFormat,
+    skeleton: Option<(Upload, SkeletonFormat)>,
     options: MeshOptions,
     callback_url: Option<String>,
     default_radius: Option<f64>,
     surface: Option<Upload>,
+    /// The surface format the client named, if any.
+    surface_format: Option<SurfaceFormat>,
 }
 
 /// What validation learned.
@@ -122,6 +138,10 @@ const MAX_SUBDIVISION_LEVELS: u32 = 3;
 /// Most optimizer sweeps of each kind a job may ask for (the job time limit is only checked
 /// between stages).
 const MAX_SWEEPS: usize = 1000;
+/// Most surface vertices the skeleton extraction may keep (its linear solves grow with them).
+const MAX_EXTRACTION_VERTICES: usize = 50_000;
+/// Most contraction iterations of the skeleton extraction.
+const MAX_EXTRACTION_ITERATIONS: u32 = 1000;
 
 fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
     let opts: MeshOptions =
@@ -190,6 +210,54 @@ fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
             return bad(&format!("optimization.{what}"), v, "between -1 and 1");
         }
     }
+    let x = &opts.extraction;
+    if x.target_vertices > MAX_EXTRACTION_VERTICES {
+        return Err(ApiError::Unprocessable(format!(
+            "options.extraction.target_vertices = {}: at most {MAX_EXTRACTION_VERTICES}",
+            x.target_vertices
+        )));
+    }
+    if x.max_iterations > MAX_EXTRACTION_ITERATIONS {
+        return Err(ApiError::Unprocessable(format!(
+            "options.extraction.max_iterations = {}: at most {MAX_EXTRACTION_ITERATIONS}",
+            x.max_iterations
+        )));
+    }
+    for (what, v) in [
+        ("laplacian_weight", x.laplacian_weight),
+        ("velocity_weight", x.velocity_weight),
+        ("medial_weight", x.medial_weight),
+        ("fixed_weight", x.fixed_weight),
+        ("min_edge_rel", x.min_edge_rel),
+        ("area_ratio_stop", x.area_ratio_stop),
+        ("area_variation_stop", x.area_variation_stop),
+        ("prune_ratio", x.prune_ratio),
+        ("merge_ratio", x.merge_ratio),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return bad(&format!("extraction.{what}"), v, "a number ≥ 0");
+        }
+    }
+    if x.laplacian_weight == 0.0 {
+        return bad(
+            "extraction.laplacian_weight",
+            x.laplacian_weight,
+            "a positive number",
+        );
+    }
+    if !(x.flip_angle_deg.is_finite() && (0.0..=180.0).contains(&x.flip_angle_deg)) {
+        return bad(
+            "extraction.flip_angle_deg",
+            x.flip_angle_deg,
+            "between 0 and 180",
+        );
+    }
+    if x.smoothing_iterations > MAX_SWEEPS as u32 {
+        return Err(ApiError::Unprocessable(format!(
+            "options.extraction.smoothing_iterations = {}: at most {MAX_SWEEPS}",
+            x.smoothing_iterations
+        )));
+    }
     Ok(opts)
 }
 
@@ -244,15 +312,18 @@ async fn read_json(state: &AppState, req: Request) -> Result<Submission, ApiErro
         None => MeshOptions::DEFAULT,
     };
     Ok(Submission {
-        skeleton: Upload {
-            bytes: Bytes::copy_from_slice(parsed.skeleton.get().as_bytes()),
-            filename: None,
-        },
-        format: SkeletonFormat::Json,
+        skeleton: Some((
+            Upload {
+                bytes: Bytes::copy_from_slice(parsed.skeleton.get().as_bytes()),
+                filename: None,
+            },
+            SkeletonFormat::Json,
+        )),
         options,
         callback_url: parse_callback(parsed.callback_url)?,
         default_radius: parsed.default_radius,
         surface: None,
+        surface_format: None,
     })
 }
 
@@ -266,6 +337,7 @@ async fn read_multipart(state: &AppState, req: Request) -> Result<Submission, Ap
     let mut callback_url = None;
     let mut default_radius = None;
     let mut format_name = None;
+    let mut surface_format_name = None;
     let text = |b: Bytes, name: &str| {
         String::from_utf8(b.to_vec())
             .map_err(|_| ApiError::Unprocessable(format!("part '{name}' is not UTF-8 text")))
@@ -290,40 +362,52 @@ async fn read_multipart(state: &AppState, req: Request) -> Result<Submission, Ap
                 default_radius = Some(parse_radius(&text(bytes, "default_radius")?)?)
             }
             "skeleton_format" => format_name = Some(text(bytes, "skeleton_format")?),
+            "surface_format" => surface_format_name = Some(text(bytes, "surface_format")?),
             other => {
                 return Err(ApiError::Unprocessable(format!(
                     "unknown part '{other}' (expected skeleton, surface, options, callback_url, \
-                     default_radius, skeleton_format)"
+                     default_radius, skeleton_format, surface_format)"
                 )));
             }
         }
     }
-    let Some(skeleton) = skeleton else {
-        return Err(ApiError::Unprocessable(if surface.is_some() {
-            "a surface alone cannot be meshed yet (skeleton extraction is not implemented): \
-             send a 'skeleton' part too"
-                .into()
-        } else {
-            "the form has no 'skeleton' part".into()
-        }));
+    if skeleton.is_none() && surface.is_none() {
+        return Err(ApiError::Unprocessable(
+            "the form has neither a 'skeleton' nor a 'surface' part (send either or both)".into(),
+        ));
+    }
+    let skeleton = match skeleton {
+        None => None,
+        Some(skeleton) => {
+            let format = match format_name {
+                Some(name) => name
+                    .trim()
+                    .parse::<SkeletonFormat>()
+                    .map_err(|e| ApiError::Unprocessable(e.to_string()))?,
+                None => skeleton
+                    .filename
+                    .as_deref()
+                    .and_then(|n| SkeletonFormat::from_extension(std::path::Path::new(n)))
+                    .unwrap_or_else(|| SkeletonFormat::sniff(&skeleton.bytes)),
+            };
+            Some((skeleton, format))
+        }
     };
-    let format = match format_name {
-        Some(name) => name
-            .parse::<SkeletonFormat>()
-            .map_err(|e| ApiError::Unprocessable(e.to_string()))?,
-        None => skeleton
-            .filename
-            .as_deref()
-            .and_then(|n| SkeletonFormat::from_extension(std::path::Path::new(n)))
-            .unwrap_or_else(|| SkeletonFormat::sniff(&skeleton.bytes)),
+    let surface_format = match surface_format_name {
+        Some(name) => Some(
+            name.trim()
+                .parse::<SurfaceFormat>()
+                .map_err(|e| ApiError::Unprocessable(format!("surface_format: {e}")))?,
+        ),
+        None => None,
     };
     Ok(Submission {
         skeleton,
-        format,
         options,
         callback_url: parse_callback(callback_url)?,
         default_radius,
         surface,
+        surface_format,
     })
 }
 
@@ -341,10 +425,56 @@ fn resampled_estimate(skeleton: &crate::Skeleton, sampling: f64) -> f64 {
 }
 
 fn validate(sub: &Submission, limits: &Limits) -> Result<Checked, ApiError> {
+    let mut notes = Vec::new();
+    let (mut vertices, mut edges) = (0, 0);
+    if let Some((upload, format)) = &sub.skeleton {
+        let (v, e, warnings) = validate_skeleton(sub, upload, *format, limits)?;
+        (vertices, edges) = (v, e);
+        notes.extend(warnings);
+    }
+    let surface = match &sub.surface {
+        None => None,
+        Some(up) => {
+            let format = surface_format(&up.bytes, up.filename.as_deref(), sub.surface_format)
+                .map_err(|source| ApiError::InvalidSurface { source })?;
+            let checked = read_upload(&up.bytes, format, limits.max_surface_triangles).map_err(
+                |e| match e {
+                    SurfaceRefusal::Invalid(source) => ApiError::InvalidSurface { source },
+                    SurfaceRefusal::TooLarge { triangles, limit } => ApiError::TooLarge(format!(
+                        "the surface has {triangles} triangles, more than the limit of {limit}"
+                    )),
+                },
+            )?;
+            notes.extend(checked.warnings.iter().map(|w| format!("surface: {w}")));
+            Some(SurfaceInput {
+                format: checked.format.name().to_string(),
+                filename: up.filename.clone(),
+                bytes: up.bytes.len() as u64,
+                triangles: checked.surface.triangles.len() as u64,
+                vertices: checked.surface.positions.len() as u64,
+            })
+        }
+    };
+    Ok(Checked {
+        vertices,
+        edges,
+        warnings: notes,
+        surface,
+    })
+}
+
+/// Reads the skeleton and checks the size limits; returns its vertex and edge counts and the
+/// reader's warnings.
+fn validate_skeleton(
+    sub: &Submission,
+    upload: &Upload,
+    format: SkeletonFormat,
+    limits: &Limits,
+) -> Result<(usize, usize, Vec<String>), ApiError> {
     let read = ReadOptions {
         default_radius: sub.default_radius,
     };
-    let (skeleton, warnings) = parse_skeleton(&sub.skeleton.bytes, sub.format, &read)
+    let (skeleton, warnings) = parse_skeleton(&upload.bytes, format, &read)
         .map_err(|source| ApiError::InvalidSkeleton { source })?;
     let vertices = skeleton.positions.len();
     if vertices > limits.max_vertices {
@@ -378,40 +508,11 @@ fn validate(sub: &Submission, limits: &Limits) -> Result<Checked, ApiError> {
             limits.max_hexes
         )));
     }
-    let mut notes: Vec<String> = warnings.iter().map(|w| w.to_string()).collect();
-    let surface = match &sub.surface {
-        None => None,
-        Some(up) => {
-            let count = count_triangles(
-                &up.bytes,
-                up.filename.as_deref(),
-                limits.max_surface_triangles,
-            )
-            .map_err(ApiError::Unprocessable)?;
-            if count.triangles > limits.max_surface_triangles {
-                return Err(ApiError::TooLarge(format!(
-                    "the surface has more than {} triangles",
-                    limits.max_surface_triangles
-                )));
-            }
-            notes.push(
-                "the surface was stored with the job but is not used: surface fitting is not \
-                 implemented yet"
-                    .into(),
-            );
-            Some(SurfaceInput {
-                format: count.format.to_string(),
-                bytes: up.bytes.len() as u64,
-                triangles: count.triangles,
-            })
-        }
-    };
-    Ok(Checked {
+    Ok((
         vertices,
-        edges: skeleton.edges.len(),
-        warnings: notes,
-        surface,
-    })
+        skeleton.edges.len(),
+        warnings.iter().map(|w| w.to_string()).collect(),
+    ))
 }
 
 /// SHA-256 of the normalized submission: what an idempotent retry must repeat.
@@ -422,8 +523,16 @@ fn request_hash(sub: &Submission) -> String {
         h.update((bytes.len() as u64).to_le_bytes());
         h.update(bytes);
     };
-    field("format", sub.format.name().as_bytes());
-    field("skeleton", &sub.skeleton.bytes);
+    match &sub.skeleton {
+        Some((upload, format)) => {
+            field("format", format.name().as_bytes());
+            field("skeleton", &upload.bytes);
+        }
+        None => {
+            field("format", b"");
+            field("skeleton", b"");
+        }
+    }
     field(
         "options",
         serde_json::to_string(&sub.options)
@@ -444,6 +553,12 @@ fn request_hash(sub: &Submission) -> String {
     );
     if let Some(s) = &sub.surface {
         field("surface", &s.bytes);
+        if let Some(name) = s.filename.as_deref() {
+            field("surface_name", name.as_bytes());
+        }
+    }
+    if let Some(f) = sub.surface_format {
+        field("surface_format", f.name().as_bytes());
     }
     hex(&h.finalize())
 }
@@ -495,7 +610,9 @@ fn replay(job: JobRecord, hash: &str) -> Result<Response, ApiError> {
     params(("Idempotency-Key" = Option<String>, Header,
         description = "Same key and same request: the same job (replayed); same key, another request: 422")),
     request_body(
-        description = "A skeleton as JSON, or a multipart form with a skeleton file",
+        description = "A skeleton as JSON, or a multipart form with a skeleton file, a surface \
+            file (the skeleton is then extracted from it), or both (the wall is then fitted to \
+            the surface)",
         content(
             (CreateJobRequest = "application/json"),
             (CreateJobForm = "multipart/form-data")
@@ -509,7 +626,7 @@ fn replay(job: JobRecord, hash: &str) -> Result<Response, ApiError> {
         (status = 401, description = "Missing or unknown API key", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Over a size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Neither JSON nor multipart", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid skeleton or options, or an Idempotency-Key reused for another request", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid skeleton, surface or options, or an Idempotency-Key reused for another request", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "The queue is full or the service is stopping", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u32, description = "Seconds to wait"))),
     ),
@@ -569,10 +686,12 @@ pub async fn create_job(
         ReserveError::Closed => ApiError::ShuttingDown,
     })?;
     let id = JobId::random();
-    state
-        .store
-        .put_file(id, INPUT_FILE.into(), sub.skeleton.bytes.clone())
-        .await?;
+    if let Some((upload, _)) = &sub.skeleton {
+        state
+            .store
+            .put_file(id, INPUT_FILE.into(), upload.bytes.clone())
+            .await?;
+    }
     if let Some(s) = &sub.surface {
         state
             .store
@@ -595,9 +714,12 @@ pub async fn create_job(
         callback_url: sub.callback_url,
         options: sub.options,
         input: JobInput {
-            format: sub.format.name().to_string(),
-            filename: sub.skeleton.filename,
-            bytes: sub.skeleton.bytes.len() as u64,
+            format: sub.skeleton.as_ref().map(|(_, f)| f.name().to_string()),
+            filename: sub.skeleton.as_ref().and_then(|(u, _)| u.filename.clone()),
+            bytes: sub
+                .skeleton
+                .as_ref()
+                .map_or(0, |(u, _)| u.bytes.len() as u64),
             vertices: checked.vertices,
             edges: checked.edges,
             default_radius: sub.default_radius,
@@ -611,7 +733,12 @@ pub async fn create_job(
         Inserted::New(job) => {
             reservation.commit(job.id);
             metrics::counter!("tubehex_jobs_accepted_total").increment(1);
-            tracing::info!(job = %job.id, vertices = job.input.vertices, "job accepted");
+            tracing::info!(
+                job = %job.id,
+                vertices = job.input.vertices,
+                surface_triangles = job.input.surface.as_ref().map_or(0, |s| s.triangles),
+                "job accepted"
+            );
             Ok(accepted(&job, false))
         }
         Inserted::Existing(job) => {

@@ -1,11 +1,15 @@
-//! Results of finished jobs: the quality report and the mesh files.
+//! Results of finished jobs: the quality report, the mesh files and the skeleton meshed.
 
 use super::{cache_headers, etag_matches, load_job, retry_after};
 use crate::io::MeshFormat;
 use crate::service::auth::Owner;
 use crate::service::error::{ApiError, Problem};
-use crate::service::job::{JobRecord, JobResult, JobStatus, Quality, mesh_file_name};
+use crate::service::job::{
+    INPUT_FILE, JobRecord, JobResult, JobStatus, Quality, SKELETON_FILE, SkeletonDocument,
+    mesh_file_name,
+};
 use crate::service::state::AppState;
+use crate::skeleton::{ReadOptions, SkeletonFormat, parse_skeleton};
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -48,7 +52,8 @@ fn unfinished(err: ApiError, job: &JobRecord) -> Response {
 }
 
 /// The quality of a finished job's mesh: scaled-Jacobian statistics with a fixed-bin
-/// histogram, inversions, branching points.
+/// histogram, inversions, branching points; for jobs with a surface, the distances between the
+/// mesh boundary and the surface (and what the skeleton extraction found, when it ran).
 #[utoipa::path(
     get,
     path = "/v1/jobs/{id}/quality",
@@ -73,6 +78,71 @@ pub async fn get_quality(
         Ok(r) => Ok(axum::Json(r.quality.clone()).into_response()),
         Err(e) => Ok(unfinished(e, &job)),
     }
+}
+
+/// The skeleton a finished job was meshed from, in the JSON skeleton format (it reads back as
+/// a job's `skeleton`): for a job sent with a surface alone, the skeleton extracted from it
+/// (before resampling); otherwise the skeleton sent, as read.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}/skeleton",
+    tag = "meshes",
+    operation_id = "get_skeleton",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The skeleton", body = SkeletonDocument),
+        (status = 401, description = "Missing or unknown API key", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job (for this key)", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job has not succeeded (Retry-After while it may)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn get_skeleton(
+    State(state): State<AppState>,
+    owner: Owner,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let job = load_job(&state, &owner, &id).await?;
+    if let Err(e) = result_of(&job) {
+        return Ok(unfinished(e, &job));
+    }
+    let json = |bytes: Vec<u8>| {
+        (
+            [(
+                header::CONTENT_TYPE,
+                HeaderValue::from_static("application/json"),
+            )],
+            bytes,
+        )
+            .into_response()
+    };
+    if let Some(bytes) = state
+        .store
+        .get_file(job.id, SKELETON_FILE.to_string())
+        .await?
+    {
+        return Ok(json(bytes.to_vec()));
+    }
+    // Jobs that succeeded before the skeleton was stored: their input is the answer.
+    let format = job
+        .input
+        .format
+        .as_deref()
+        .and_then(|f| f.parse::<SkeletonFormat>().ok())
+        .ok_or_else(|| ApiError::Internal(format!("job {id}: the skeleton file is missing")))?;
+    let bytes = state
+        .store
+        .get_file(job.id, INPUT_FILE.to_string())
+        .await?
+        .ok_or_else(|| ApiError::Internal(format!("job {id}: the input file is missing")))?;
+    let read = ReadOptions {
+        default_radius: job.input.default_radius,
+    };
+    let (skeleton, _) = parse_skeleton(&bytes, format, &read)
+        .map_err(|e| ApiError::Internal(format!("job {id}: the stored input: {e}")))?;
+    let body = serde_json::to_vec(&SkeletonDocument::of(&skeleton))
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
+    Ok(json(body))
 }
 
 /// Query of the mesh download.

@@ -23,6 +23,7 @@ pub fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(jobs::cancel_job))
         .routes(routes!(meshes::get_quality))
         .routes(routes!(meshes::download_mesh))
+        .routes(routes!(meshes::get_skeleton))
         .routes(routes!(health::healthz))
         .routes(routes!(health::readyz))
         .routes(routes!(health::metrics))
