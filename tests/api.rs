@@ -183,6 +183,8 @@ impl TestServer {
         loop {
             let (status, doc) = self.job(id).await;
             assert_eq!(status, StatusCode::OK, "{doc}");
+            let progress = doc["progress"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&progress), "{doc}");
             let s = doc["status"].as_str().unwrap();
             if matches!(s, "succeeded" | "failed" | "canceled") {
                 return doc;
@@ -1754,6 +1756,20 @@ async fn api_surface_jobs() {
     )
     .await;
     assert!(p["detail"].as_str().unwrap().contains("extraction"), "{p}");
+    let p = problem(
+        post_form(
+            &s,
+            &[("surface", "t.off", torus.clone().into_bytes())],
+            &[("skeleton_format", "json".into())],
+        )
+        .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert!(
+        p["detail"].as_str().unwrap().contains("skeleton_format"),
+        "{p}"
+    );
 
     // The torus job.
     let doc = s.wait(&torus_id).await;

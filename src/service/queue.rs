@@ -295,10 +295,12 @@ struct JobObserver<'a> {
 }
 
 impl Observer for JobObserver<'_> {
-    /// Progress counts the pipeline's stages plus one for writing the files.
+    /// Progress counts the pipeline's stages plus one for writing the files. The pipeline's
+    /// count leaves out some optional stages (`untangle`, `subdivide`, `pad`), so an index can
+    /// pass it: progress is capped below the write stage's.
     fn stage(&self, name: &'static str, index: usize, count: usize) {
         self.stages.store(count, Ordering::SeqCst);
-        let progress = index as f64 / (count + 1) as f64;
+        let progress = index.min(count) as f64 / (count + 1) as f64;
         if let Err(e) =
             self.rt
                 .block_on(self.store.set_progress(self.id, name.to_string(), progress))

@@ -377,6 +377,11 @@ async fn read_multipart(state: &AppState, req: Request) -> Result<Submission, Ap
         ));
     }
     let skeleton = match skeleton {
+        None if format_name.is_some() => {
+            return Err(ApiError::Unprocessable(
+                "the form has a 'skeleton_format' part but no 'skeleton' part".into(),
+            ));
+        }
         None => None,
         Some(skeleton) => {
             let format = match format_name {
