@@ -1827,9 +1827,10 @@ async fn api_surface_jobs() {
     assert!(q_back.get("surface_distance").is_none(), "{q_back}");
 
     // The tube jobs: no extraction, the given skeleton served back. The mesh of a skeleton
-    // tube ends in flat disks at the skeleton's ends, and the fit keeps them (it does not
-    // extend the mesh): on the closed cylinder it matches the surface everywhere; on the
-    // capsule the hemispheres stay uncovered, one radius from the disk's centre.
+    // tube ends in disks at the skeleton's ends; surface jobs pad them and let them slide on
+    // the surface, which rounds the closed cylinder's sharp rims (measured 0.19 r, 2.3 % of
+    // the diagonal) and cannot push them into the capsule's hemispheres: those stay
+    // uncovered, about one radius from the disk's centre (measured 0.89 r).
     for (flat, id) in &tube_ids {
         let doc = s.wait(id).await;
         let q = check_result(&s, id, &doc).await;
@@ -1847,10 +1848,14 @@ async fn api_surface_jobs() {
         eprintln!("tube (flat ends: {flat}): surface distance {d}");
         let rel = d["hausdorff_relative"].as_f64().expect("surface_distance");
         if *flat {
-            assert!(rel <= SURFACE_HAUSDORFF_REL_MAX, "closed cylinder: {d}");
+            assert!(rel <= 0.03, "closed cylinder: {d}");
+            assert!(
+                d["hausdorff"].as_f64().unwrap() <= 0.25,
+                "closed cylinder: {d}"
+            );
         } else {
             let h = d["hausdorff"].as_f64().unwrap();
-            assert!((0.9..=1.05).contains(&h), "capsule: {d}");
+            assert!((0.8..=1.05).contains(&h), "capsule: {d}");
             // Away from the caps the fit holds: the mean stays small.
             assert!(d["mean_relative"].as_f64().unwrap() <= 0.02, "capsule: {d}");
         }
