@@ -222,9 +222,71 @@ fn corner_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
         g[i + 1] = c * (3.0 * sq * ge[i] / chi - s15 / (chi * chi) * dchi_de);
     }
     g[0] = -(g[1] + g[2] + g[3]);
-    let fp = f.powi(power);
-    let scale = power as f64 * f.powi(power - 1);
+    let fp = small_power(f, power);
+    let scale = power as f64 * small_power(f, power - 1);
     (fp, g.map(|x| x * scale))
+}
+
+/// `f^power` for the small powers used here; `powi` is a libm call, and `f * f` is what it
+/// computes for 2, bit for bit.
+#[inline]
+fn small_power(f: f64, power: i32) -> f64 {
+    match power {
+        0 => 1.0,
+        1 => f,
+        2 => f * f,
+        _ => f.powi(power),
+    }
+}
+
+/// The value of [`corner_energy`] alone, computed by the same operations (so that a line
+/// search comparing it with [`corner_energy`]'s value decides the same way), without the
+/// gradient.
+#[inline]
+fn corner_value(p: [DVec3; 4], eps_rel: f64, power: i32) -> f64 {
+    let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
+    let s = e1.length_squared() + e2.length_squared() + e3.length_squared();
+    let j = e1.dot(e2.cross(e3));
+    let sq = s.sqrt();
+    let s15 = s * sq;
+    let c = 1.0 / (3.0 * 3f64.sqrt());
+    let eps = eps_rel * s15 * c;
+    let root = (j * j + eps * eps).sqrt();
+    let chi = 0.5 * (j + root);
+    if chi <= 0.0 || !chi.is_finite() {
+        return f64::INFINITY;
+    }
+    small_power(c * s15 / chi, power)
+}
+
+/// [`vertex_energy`] without the gradient: the line search's trial positions.
+fn vertex_value(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    v: usize,
+    x: DVec3,
+    eps_rel: f64,
+    power: i32,
+) -> f64 {
+    let mut e = 0.0;
+    for &(h, k) in adj.of(v) {
+        let hex = &mesh.hexes[h as usize];
+        let pos = |i: usize| {
+            if i == k as usize {
+                x
+            } else {
+                mesh.positions[hex[i] as usize]
+            }
+        };
+        for &(corner, _) in &INVOLVED[k as usize] {
+            let t = &CORNERS[corner];
+            e += corner_value([pos(t[0]), pos(t[1]), pos(t[2]), pos(t[3])], eps_rel, power);
+        }
+        let p: [DVec3; 8] = std::array::from_fn(pos);
+        let axes = CENTRE_SIGNS.map(|signs| (0..8).map(|i| p[i] * signs[i]).sum::<DVec3>());
+        e += corner_value([DVec3::ZERO, axes[0], axes[1], axes[2]], eps_rel, power);
+    }
+    e
 }
 
 /// Energy of vertex `v` at position `x` (its incident corners) and its gradient.
@@ -347,7 +409,7 @@ fn try_move(
         if let (Some(t), Freedom::Slide) = (target, freedom) {
             y = t.closest(y).0;
         }
-        let (e1, _) = vertex_energy(mesh, adj, v, y, eps_rel, power);
+        let e1 = vertex_value(mesh, adj, v, y, eps_rel, power);
         if e1 < e0 && e1.is_finite() {
             if untangling {
                 return Some(y);
