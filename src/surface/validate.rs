@@ -481,7 +481,31 @@ pub fn validate(
 
     // Boundary loops (after flipping, a boundary half-edge's direction is final; twins are
     // unaffected by flips since they pair undirected edges).
-    if let Some((loops, loop_vertices, vertex)) = boundary_loops(&triangles, &twins) {
+    let open = boundary_loops(&triangles, &twins);
+    if open.is_none() {
+        // A closed part must enclose a solid: a flat one, or one folded onto itself, has no
+        // inside to mesh (and no orientation to call outward).
+        let mut lo = vec![DVec3::splat(f64::INFINITY); nc];
+        let mut hi = vec![DVec3::splat(f64::NEG_INFINITY); nc];
+        let mut first = vec![usize::MAX; nc];
+        for (t, tri) in triangles.iter().enumerate() {
+            let c = component[t] as usize;
+            first[c] = first[c].min(t);
+            for &v in tri {
+                lo[c] = lo[c].min(at(v));
+                hi[c] = hi[c].max(at(v));
+            }
+        }
+        for c in 0..nc {
+            let d = (hi[c] - lo[c]).length();
+            if volume[c].abs() <= 1e-9 * d * d * d {
+                return Err(SurfaceError::NoVolume {
+                    at: face_place(first[c]),
+                });
+            }
+        }
+    }
+    if let Some((loops, loop_vertices, vertex)) = open {
         let vertex_at = place_of_vertex(vertex as usize);
         if opts.allow_open {
             warnings.push(SurfaceWarning::OpenBoundary {
@@ -1000,5 +1024,24 @@ mod tests {
         let opts = SurfaceReadOptions::DEFAULT.with_allow_open(true);
         let e = validate(raw(&pos, &faces), &opts).unwrap_err();
         assert!(matches!(e, SurfaceError::NonOrientable { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_closed_part_without_volume_is_an_error() {
+        // A tetrahedron folded flat: its apex in the plane of its base.
+        let pos = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.25, 0.25, 0.0],
+        ];
+        let faces: [&[i64]; 4] = [&[0, 2, 1], &[0, 1, 3], &[1, 2, 3], &[2, 0, 3]];
+        let e = validate(raw(&pos, &faces), &SurfaceReadOptions::DEFAULT).unwrap_err();
+        assert!(matches!(e, SurfaceError::NoVolume { .. }), "{e}");
+        assert!(e.to_string().contains("encloses no volume"), "{e}");
+        // The same tetrahedron with its apex lifted is fine.
+        let mut lifted = pos;
+        lifted[3][2] = 0.5;
+        assert!(validate(raw(&lifted, &faces), &SurfaceReadOptions::DEFAULT).is_ok());
     }
 }

@@ -294,6 +294,15 @@ pub enum SurfaceError {
         /// A face where the orientation conflicts.
         at: Place,
     },
+    /// A closed part encloses no volume: it is flat, or folded onto itself.
+    #[error(
+        "{}: this face's closed part encloses no volume (flat or folded onto itself)",
+        .at.describe("face")
+    )]
+    NoVolume {
+        /// A face of that part.
+        at: Place,
+    },
     /// The surface has holes ([`SurfaceReadOptions::allow_open`] not set).
     #[error(
         "the surface is not closed: {loops} boundary loop(s); one has {loop_vertices} vertices, \
