@@ -214,12 +214,17 @@ pub struct MeshOutput {
     pub report: MeshReport,
 }
 
-const STAGES: [&str; 8] = [
+/// Every stage, in the order they run; a run skips some (no extraction for a skeleton, no
+/// optimization when switched off), and reports each one's place in this list.
+const STAGES: [&str; 11] = [
     "extract",
     "resample",
     "connections",
     "frames",
     "chunks",
+    "untangle",
+    "subdivide",
+    "pad",
     "fit",
     "optimize",
     "quality",
@@ -238,8 +243,12 @@ impl Clock<'_> {
         if self.observer.canceled() {
             return Err(PipelineError::Canceled { stage });
         }
-        self.observer.stage(stage, self.index, STAGES.len());
-        self.index += 1;
+        let index = STAGES
+            .iter()
+            .position(|s| *s == stage)
+            .unwrap_or(self.index);
+        self.observer.stage(stage, index, STAGES.len());
+        self.index = index + 1;
         self.started = Some((stage, Instant::now()));
         Ok(())
     }

@@ -302,3 +302,52 @@ mod invariance {
         }
     }
 }
+
+/// Records the stages an observer is told about.
+struct Recorder(std::sync::Mutex<Vec<(&'static str, usize, usize)>>);
+
+impl tubehex::pipeline::Observer for Recorder {
+    fn stage(&self, name: &'static str, index: usize, count: usize) {
+        if let Ok(mut v) = self.0.lock() {
+            v.push((name, index, count));
+        }
+    }
+}
+
+#[test]
+fn observers_see_every_stage_in_order_with_its_place() {
+    let s = star(&[DVec3::X, DVec3::Y, DVec3::Z], 4.0, 4, 0.5);
+    let recorder = Recorder(std::sync::Mutex::new(Vec::new()));
+    let out = tubehex::pipeline::mesh_skeleton(&s, &MeshOptions::DEFAULT, &recorder).unwrap();
+    let seen = recorder.0.into_inner().unwrap();
+    let names: Vec<&str> = seen.iter().map(|s| s.0).collect();
+    assert_eq!(
+        names,
+        [
+            "resample",
+            "connections",
+            "frames",
+            "chunks",
+            "untangle",
+            "subdivide",
+            "pad",
+            "fit",
+            "optimize",
+            "quality"
+        ]
+    );
+    // Places strictly increase and stay below the count (a skeleton job skips "extract", the
+    // first), so a progress fraction index / count never goes back nor past 1.
+    let count = seen[0].2;
+    assert!(seen.iter().all(|s| s.2 == count && s.1 < count));
+    assert!(seen.windows(2).all(|w| w[0].1 < w[1].1), "{seen:?}");
+    assert_eq!(seen[0].1, 1);
+    // The report's timings name the same stages.
+    let timed: Vec<&str> = out
+        .report
+        .timings_ms
+        .iter()
+        .map(|t| t.stage.as_str())
+        .collect();
+    assert_eq!(timed, names);
+}
