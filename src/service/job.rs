@@ -488,6 +488,7 @@ pub const SURFACE_FILE: &str = "surface";
 /// Store file name of the skeleton a succeeded job was meshed from (JSON skeleton format).
 pub const SKELETON_FILE: &str = "skeleton.json";
 
+// The schema of what `Skeleton::to_json` writes (the route serves that text).
 /// A skeleton in the JSON skeleton format (the body of `GET /v1/jobs/{id}/skeleton`, which
 /// reads back as a job's `skeleton`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -498,17 +499,6 @@ pub struct SkeletonDocument {
     pub radii: Vec<f64>,
     /// Edges `[i, j]`, 0-based vertex indices.
     pub edges: Vec<[u32; 2]>,
-}
-
-impl SkeletonDocument {
-    /// The document of a skeleton.
-    pub fn of(s: &crate::Skeleton) -> SkeletonDocument {
-        SkeletonDocument {
-            vertices: s.positions.iter().map(|p| p.to_array()).collect(),
-            radii: s.radii.clone(),
-            edges: s.edges.clone(),
-        }
-    }
 }
 
 /// Store file name of a mesh format.

@@ -13,7 +13,7 @@ use super::callback::Callbacks;
 use super::config::Config;
 use super::job::{
     INPUT_FILE, JobFailure, JobId, JobRecord, JobResult, MeshFile, SKELETON_FILE, SURFACE_FILE,
-    SkeletonDocument, StageTiming, mesh_file_name,
+    StageTiming, mesh_file_name,
 };
 use super::store::{Finish, JobStore};
 use super::surface::read_upload;
@@ -621,16 +621,7 @@ impl Runner {
         // The skeleton the mesh was built from: the extracted one, else the input.
         let used = out.extracted.as_ref().or(skeleton.as_ref());
         if let Some(sk) = used {
-            let bytes = match serde_json::to_vec(&SkeletonDocument::of(sk)) {
-                Ok(b) => b,
-                Err(e) => {
-                    self.remove_meshes(job.id);
-                    return RunEnd::Failed(JobFailure::new(
-                        "internal",
-                        format!("writing the skeleton: {e}"),
-                    ));
-                }
-            };
+            let bytes = sk.to_json().into_bytes();
             if let Err(e) = self.rt.block_on(self.store.put_file(
                 job.id,
                 SKELETON_FILE.to_string(),

@@ -38,12 +38,19 @@ impl Skeleton {
     /// The skeleton in the JSON input format (`vertices`, `radii`, `edges`), which the JSON
     /// reader reads back exactly.
     pub fn to_json(&self) -> String {
-        let doc = serde_json::json!({
-            "vertices": self.positions.iter().map(|p| p.to_array()).collect::<Vec<_>>(),
-            "radii": self.radii,
-            "edges": self.edges,
-        });
-        doc.to_string()
+        #[derive(serde::Serialize)]
+        struct Document<'a> {
+            vertices: Vec<[f64; 3]>,
+            radii: &'a [f64],
+            edges: &'a [[u32; 2]],
+        }
+        let doc = Document {
+            vertices: self.positions.iter().map(|p| p.to_array()).collect(),
+            radii: &self.radii,
+            edges: &self.edges,
+        };
+        // Plain numbers and arrays: serializing them cannot fail.
+        serde_json::to_string(&doc).unwrap_or_default()
     }
 
     /// Number of vertices.

@@ -140,9 +140,7 @@ pub async fn get_skeleton(
     };
     let (skeleton, _) = parse_skeleton(&bytes, format, &read)
         .map_err(|e| ApiError::Internal(format!("job {id}: the stored input: {e}")))?;
-    let body = serde_json::to_vec(&SkeletonDocument::of(&skeleton))
-        .map_err(|e| ApiError::Internal(e.to_string()))?;
-    Ok(json(body))
+    Ok(json(skeleton.to_json().into_bytes()))
 }
 
 /// Query of the mesh download.
