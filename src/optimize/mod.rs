@@ -196,19 +196,19 @@ fn colour(mesh: &HexMesh, adj: &Adjacency, movable: &[bool]) -> Vec<Vec<u32>> {
 
 /// Energy of one corner and its gradient with respect to the corner's 4 nodes (c, a, b, d).
 fn corner_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
-    let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
-    let s = e1.length_squared() + e2.length_squared() + e3.length_squared();
-    let j = e1.dot(e2.cross(e3));
-    let sq = s.sqrt();
-    let s15 = s * sq;
-    let c = 1.0 / (3.0 * 3f64.sqrt());
-    // ε scales like a volume: (s/3)^{3/2}.
-    let eps = eps_rel * s15 * c;
-    let root = (j * j + eps * eps).sqrt();
-    let chi = 0.5 * (j + root);
-    if chi <= 0.0 || !chi.is_finite() {
+    let Some(CornerTerms {
+        edges: [e1, e2, e3],
+        j,
+        sq,
+        s15,
+        c,
+        eps,
+        root,
+        chi,
+    }) = corner_terms(p, eps_rel)
+    else {
         return (f64::INFINITY, [DVec3::ZERO; 4]);
-    }
+    };
     let dchi = 0.5 * (1.0 + j / root);
     let f = c * s15 / chi;
     // ∂f/∂e_i = c [3 √s e_i / χ − s^{3/2}/χ² (∂χ/∂J ∂J/∂e_i + ∂χ/∂ε ∂ε/∂e_i)], with
@@ -239,24 +239,99 @@ fn small_power(f: f64, power: i32) -> f64 {
     }
 }
 
-/// The value of [`corner_energy`] alone, computed by the same operations (so that a line
-/// search comparing it with [`corner_energy`]'s value decides the same way), without the
-/// gradient.
+/// The quantities of a corner's energy that its value and its gradient share.
+struct CornerTerms {
+    edges: [DVec3; 3],
+    /// The corner's determinant.
+    j: f64,
+    /// √s and s^{3/2}, s the sum of the squared edge lengths.
+    sq: f64,
+    s15: f64,
+    /// 1 / (3√3): s^{3/2}·c is the determinant of a cube corner with the same edges.
+    c: f64,
+    eps: f64,
+    /// √(j² + ε²).
+    root: f64,
+    /// The regularized determinant χ = (j + √(j² + ε²)) / 2.
+    chi: f64,
+}
+
+/// The shared terms of a corner, or None when χ is not positive and finite (infinite energy).
 #[inline]
-fn corner_value(p: [DVec3; 4], eps_rel: f64, power: i32) -> f64 {
+fn corner_terms(p: [DVec3; 4], eps_rel: f64) -> Option<CornerTerms> {
     let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
     let s = e1.length_squared() + e2.length_squared() + e3.length_squared();
     let j = e1.dot(e2.cross(e3));
     let sq = s.sqrt();
     let s15 = s * sq;
     let c = 1.0 / (3.0 * 3f64.sqrt());
+    // ε scales like a volume: (s/3)^{3/2}.
     let eps = eps_rel * s15 * c;
     let root = (j * j + eps * eps).sqrt();
     let chi = 0.5 * (j + root);
-    if chi <= 0.0 || !chi.is_finite() {
-        return f64::INFINITY;
+    (chi > 0.0 && chi.is_finite()).then_some(CornerTerms {
+        edges: [e1, e2, e3],
+        j,
+        sq,
+        s15,
+        c,
+        eps,
+        root,
+        chi,
+    })
+}
+
+/// The value of [`corner_energy`] alone, from the same terms (so that a line search comparing
+/// it with [`corner_energy`]'s value decides the same way), without the gradient.
+#[inline]
+fn corner_value(p: [DVec3; 4], eps_rel: f64, power: i32) -> f64 {
+    match corner_terms(p, eps_rel) {
+        Some(t) => small_power(t.c * t.s15 / t.chi, power),
+        None => f64::INFINITY,
     }
-    small_power(c * s15 / chi, power)
+}
+
+/// How a triad's gradient maps to the moved vertex: through one of its 4 nodes, or (Verdict's
+/// centre triad, the principal axes, linear in all 8 nodes) through the node's signs.
+#[derive(Clone, Copy)]
+enum Role {
+    Node(usize),
+    Centre(usize),
+}
+
+/// Calls `visit` with every triad involving vertex `v` moved to `x`, hex by hex, in a fixed
+/// order (so that energies summed over it are the same bits whoever sums them).
+#[inline]
+fn for_each_triad(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    v: usize,
+    x: DVec3,
+    mut visit: impl FnMut([DVec3; 4], Role),
+) {
+    for &(h, k) in adj.of(v) {
+        let hex = &mesh.hexes[h as usize];
+        let pos = |i: usize| {
+            if i == k as usize {
+                x
+            } else {
+                mesh.positions[hex[i] as usize]
+            }
+        };
+        for &(corner, slot) in &INVOLVED[k as usize] {
+            let t = &CORNERS[corner];
+            visit(
+                [pos(t[0]), pos(t[1]), pos(t[2]), pos(t[3])],
+                Role::Node(slot),
+            );
+        }
+        let p: [DVec3; 8] = std::array::from_fn(pos);
+        let axes = CENTRE_SIGNS.map(|signs| (0..8).map(|i| p[i] * signs[i]).sum::<DVec3>());
+        visit(
+            [DVec3::ZERO, axes[0], axes[1], axes[2]],
+            Role::Centre(k as usize),
+        );
+    }
 }
 
 /// [`vertex_energy`] without the gradient: the line search's trial positions.
@@ -269,23 +344,7 @@ fn vertex_value(
     power: i32,
 ) -> f64 {
     let mut e = 0.0;
-    for &(h, k) in adj.of(v) {
-        let hex = &mesh.hexes[h as usize];
-        let pos = |i: usize| {
-            if i == k as usize {
-                x
-            } else {
-                mesh.positions[hex[i] as usize]
-            }
-        };
-        for &(corner, _) in &INVOLVED[k as usize] {
-            let t = &CORNERS[corner];
-            e += corner_value([pos(t[0]), pos(t[1]), pos(t[2]), pos(t[3])], eps_rel, power);
-        }
-        let p: [DVec3; 8] = std::array::from_fn(pos);
-        let axes = CENTRE_SIGNS.map(|signs| (0..8).map(|i| p[i] * signs[i]).sum::<DVec3>());
-        e += corner_value([DVec3::ZERO, axes[0], axes[1], axes[2]], eps_rel, power);
-    }
+    for_each_triad(mesh, adj, v, x, |p, _| e += corner_value(p, eps_rel, power));
     e
 }
 
@@ -300,32 +359,18 @@ fn vertex_energy(
 ) -> (f64, DVec3) {
     let mut e = 0.0;
     let mut g = DVec3::ZERO;
-    for &(h, k) in adj.of(v) {
-        let hex = &mesh.hexes[h as usize];
-        let pos = |i: usize| {
-            if i == k as usize {
-                x
-            } else {
-                mesh.positions[hex[i] as usize]
+    for_each_triad(mesh, adj, v, x, |p, role| {
+        let (f, grad) = corner_energy(p, eps_rel, power);
+        e += f;
+        g += match role {
+            Role::Node(slot) => grad[slot],
+            Role::Centre(k) => {
+                grad[1] * CENTRE_SIGNS[0][k]
+                    + grad[2] * CENTRE_SIGNS[1][k]
+                    + grad[3] * CENTRE_SIGNS[2][k]
             }
         };
-        for &(corner, slot) in &INVOLVED[k as usize] {
-            let t = &CORNERS[corner];
-            let (f, grad) =
-                corner_energy([pos(t[0]), pos(t[1]), pos(t[2]), pos(t[3])], eps_rel, power);
-            e += f;
-            g += grad[slot];
-        }
-        // Verdict's ninth triad, the principal axes: linear in all 8 nodes.
-        let p: [DVec3; 8] = std::array::from_fn(pos);
-        let axes = CENTRE_SIGNS.map(|signs| (0..8).map(|i| p[i] * signs[i]).sum::<DVec3>());
-        let (f, grad) = corner_energy([DVec3::ZERO, axes[0], axes[1], axes[2]], eps_rel, power);
-        e += f;
-        let k = k as usize;
-        g += grad[1] * CENTRE_SIGNS[0][k]
-            + grad[2] * CENTRE_SIGNS[1][k]
-            + grad[3] * CENTRE_SIGNS[2][k];
-    }
+    });
     (e, g)
 }
 
