@@ -8,7 +8,10 @@ use crate::extract::{ExtractError, ExtractOptions, ExtractStats, extract_skeleto
 use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget, boundary_distance};
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
-use crate::optimize::{FitStats, OptimizeOptions, OptimizeStats, fit_boundary, optimize_until};
+use crate::optimize::{
+    FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians, fit_boundary,
+    optimize_until,
+};
 use crate::quality::{QualitySummary, scaled_jacobians, summarize};
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{Incidence, ResampleOptions, Skeleton, branches, resample};
@@ -43,6 +46,11 @@ pub struct MeshOptions {
     pub optimization: OptimizeOptions,
     /// Skeleton-extraction parameters (surface jobs without a skeleton).
     pub extraction: ExtractOptions,
+    /// When the optimized mesh keeps an inverted hex, the run is repeated with other
+    /// resampling densities (× 0.8, × 1.5, × 0.65, in that order), at most this many times,
+    /// and the first inversion-free mesh (or the one with the fewest inverted hexes) kept.
+    /// Default value: 3.
+    pub retries: usize,
 }
 
 impl MeshOptions {
@@ -58,6 +66,7 @@ impl MeshOptions {
         tube_blend: 0.15,
         optimization: OptimizeOptions::DEFAULT,
         extraction: ExtractOptions::DEFAULT,
+        retries: 3,
     };
 }
 
@@ -197,7 +206,29 @@ pub struct MeshReport {
     /// Surface jobs: distances between the mesh boundary and the input surface.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub surface_distance: Option<SurfaceDistance>,
+    /// Every run made (more than one when a mesh kept inverted hexes), in order; the mesh is
+    /// the one marked `chosen`.
+    #[serde(default)]
+    pub attempts: Vec<Attempt>,
 }
+
+/// One run of the stages after extraction, as [`MeshOptions::retries`] makes them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Attempt {
+    /// The resampling density used.
+    pub sampling: f64,
+    /// Hexes of its mesh.
+    pub hex_count: usize,
+    /// Smallest scaled Jacobian of its mesh.
+    pub min_scaled_jacobian: f64,
+    /// Inverted hexes of its mesh.
+    pub inverted_count: usize,
+    /// Whether its mesh is the one returned.
+    pub chosen: bool,
+}
+
+/// Density factors of the retries, in order (see [`MeshOptions::retries`]).
+const RETRY_SAMPLING: [f64; 3] = [0.8, 1.5, 0.65];
 
 /// The result of a run.
 #[derive(Debug, Clone)]
@@ -216,7 +247,7 @@ pub struct MeshOutput {
 
 /// Every stage, in the order they run; a run skips some (no extraction for a skeleton, no
 /// optimization when switched off), and reports each one's place in this list.
-const STAGES: [&str; 11] = [
+const STAGES: [&str; 12] = [
     "extract",
     "resample",
     "connections",
@@ -228,6 +259,7 @@ const STAGES: [&str; 11] = [
     "fit",
     "optimize",
     "quality",
+    "retry",
 ];
 
 struct Clock<'a> {
@@ -275,7 +307,7 @@ pub fn mesh_skeleton(
         started: None,
         index: 1,
     };
-    mesh_with_target(input, None, opts, clock)
+    mesh_with_retries(input, None, opts, clock)
 }
 
 /// Meshes the shape bounded by a validated surface: its skeleton is extracted (mean curvature
@@ -312,11 +344,83 @@ pub fn mesh_surface(
     let mut opts = *opts;
     opts.optimization.fit_caps = true;
     opts.padding.pad_caps = true;
-    let mut out = mesh_with_target(input, Some(&target), &opts, clock)?;
+    let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
     out.report.extraction = stats;
     out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
     out.extracted = extracted;
     Ok(out)
+}
+
+/// [`mesh_with_target`], run again with other resampling densities while the mesh keeps
+/// inverted hexes (see [`MeshOptions::retries`]). Retries report their time as one `retry`
+/// stage; the chosen run's report is returned, with the first run's stage timings.
+fn mesh_with_retries(
+    input: &Skeleton,
+    surface: Option<&SurfaceTarget>,
+    opts: &MeshOptions,
+    clock: Clock<'_>,
+) -> Result<MeshOutput, PipelineError> {
+    let observer = clock.observer;
+    let mut best = mesh_with_target(input, surface, opts, clock)?;
+    let attempt_of = |out: &MeshOutput, sampling: f64| Attempt {
+        sampling,
+        hex_count: out.report.hex_count,
+        min_scaled_jacobian: out.report.quality.min,
+        inverted_count: out.report.quality.inverted_count,
+        chosen: false,
+    };
+    let mut attempts = vec![attempt_of(&best, opts.resampling.sampling)];
+    let mut chosen = 0;
+    let mut timings = std::mem::take(&mut best.report.timings_ms);
+    let retries = if opts.resample && opts.optimize {
+        opts.retries.min(RETRY_SAMPLING.len())
+    } else {
+        0
+    };
+    if best.report.quality.inverted_count > 0 && retries > 0 {
+        let mut clock = Clock {
+            observer,
+            timings: Vec::new(),
+            started: None,
+            index: 0,
+        };
+        clock.start("retry")?;
+        let quiet = CancelOnly(observer);
+        for factor in &RETRY_SAMPLING[..retries] {
+            let mut o = *opts;
+            o.resampling.sampling *= factor;
+            let inner = Clock {
+                observer: &quiet,
+                timings: Vec::new(),
+                started: None,
+                index: 0,
+            };
+            let out = mesh_with_target(input, surface, &o, inner)?;
+            attempts.push(attempt_of(&out, o.resampling.sampling));
+            let key = |m: &MeshOutput| (m.report.quality.inverted_count, -m.report.quality.min);
+            if key(&out) < key(&best) {
+                best = out;
+                chosen = attempts.len() - 1;
+            }
+            if best.report.quality.inverted_count == 0 {
+                break;
+            }
+        }
+        clock.stop();
+        timings.extend(clock.timings);
+    }
+    attempts[chosen].chosen = true;
+    best.report.timings_ms = timings;
+    best.report.attempts = attempts;
+    Ok(best)
+}
+
+/// Forwards only cancellation: retries must not move the progress an observer shows back.
+struct CancelOnly<'a>(&'a dyn Observer);
+impl Observer for CancelOnly<'_> {
+    fn canceled(&self) -> bool {
+        self.0.canceled()
+    }
 }
 
 /// The stages after the skeleton is known; `surface` replaces the skeleton's tube as target.
@@ -377,9 +481,27 @@ fn mesh_with_target(
         // hexes, and moving few vertices is cheap.
         clock.start("untangle")?;
         fit_boundary(&mut mesh, target, &opts.optimization);
-        let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
+        let mut stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
             observer.canceled()
         });
+        // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
+        // subdivision would then invert some of its children: if any would be, the coarse
+        // mesh is optimized again judging each hex by its children (8 times the work per
+        // hex, so half the sweeps).
+        if opts.subdivision_levels > 0
+            && !stats.stopped
+            && children_scaled_jacobians(&mesh).iter().any(|&s| s <= 0.0)
+        {
+            let o = &opts.optimization;
+            let coarse = OptimizeOptions {
+                judge_children: true,
+                untangle_sweeps: o.untangle_sweeps / 2,
+                quality_sweeps: o.quality_sweeps / 2,
+                polish_sweeps: o.polish_sweeps / 2,
+                ..*o
+            };
+            stats = optimize_until(&mut mesh, Some(target), &coarse, &|| observer.canceled());
+        }
         if stats.stopped {
             return Err(PipelineError::Canceled { stage: "untangle" });
         }
@@ -388,6 +510,18 @@ fn mesh_with_target(
     if opts.subdivision_levels > 0 {
         clock.start("subdivide")?;
         mesh = subdivide(&mesh, opts.subdivision_levels);
+        // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
+        // then some of its children are inverted: repair them before padding builds on them.
+        if let Some(target) = target
+            && scaled_jacobians(&mesh).iter().any(|&s| s <= 0.0)
+        {
+            let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
+                observer.canceled()
+            });
+            if stats.stopped {
+                return Err(PipelineError::Canceled { stage: "subdivide" });
+            }
+        }
         stage_quality.push(stage_quality_of("subdivide", &mesh));
     }
     if opts.pad {
@@ -437,6 +571,7 @@ fn mesh_with_target(
         optimization,
         extraction: None,
         surface_distance: None,
+        attempts: Vec::new(),
     };
     Ok(MeshOutput {
         extracted: None,

@@ -26,7 +26,7 @@ const AT_FLOOR: [&str; 9] = [
     "tree",
 ];
 /// High-degree stars: valid and inversion-free, below the floors until high-degree branching
-/// points get a better connectivity (measured: star7 0.57 / 0.89, star12 0.40 / 0.88).
+/// points get a better connectivity (measured: star7 0.573 / 0.894, star12 0.394 / 0.874).
 const BELOW_FLOOR: [&str; 2] = ["star7", "star12"];
 
 #[test]
@@ -36,6 +36,12 @@ fn default_pipeline_on_self_made_skeletons() {
         let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
         let q = &out.report.quality;
         assert_eq!(q.inverted_count, 0, "{name}: {q:?}");
+        // The coarse mesh is untangled as its children will be: subdivision inverts nothing.
+        for stage in &out.report.stage_quality {
+            if stage.stage == "untangle" || stage.stage == "subdivide" {
+                assert_eq!(stage.inverted_count, 0, "{name}: {stage:?}");
+            }
+        }
         assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
         if AT_FLOOR.contains(name) {
             assert!(
@@ -66,5 +72,41 @@ fn default_pipeline_on_self_made_skeletons() {
         // Subdivision and padding happened: 8× the coarse hexes plus one per padded quad.
         let coarse = out.report.stage_quality[0].hex_count;
         assert!(out.mesh.hexes.len() > 8 * coarse, "{name}");
+    }
+}
+
+/// Branches 25° and 37° apart (`tight.json`): their tubes overlap for 4.5 radii. The mesh is
+/// valid, inversion-free at every stage from the coarse untangle on, and contains the whole
+/// skeleton; its wall does not yet follow the tube into the creases between the branches
+/// (measured: 5 % of the diagonal, README), so the 2 % band is not asserted here.
+#[test]
+fn tight_junctions_are_inversion_free() {
+    let (s, _) = read_skeleton(&data("tight.json"), &Default::default()).unwrap();
+    let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
+    assert_eq!(
+        out.report.quality.inverted_count, 0,
+        "{:?}",
+        out.report.quality
+    );
+    for stage in &out.report.stage_quality[1..] {
+        assert_eq!(stage.inverted_count, 0, "{stage:?}");
+    }
+    assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
+    // The first joints of the two branches 25° apart lie beyond their overlap.
+    let overlap = 1.0 / 12.5f64.to_radians().tan();
+    for y in [1.0, -1.0] {
+        let dir = glam::DVec3::new(
+            12.5f64.to_radians().cos(),
+            y * 12.5f64.to_radians().sin(),
+            0.0,
+        );
+        let first = out
+            .skeleton
+            .positions
+            .iter()
+            .filter(|p| p.length() > 1e-9 && p.normalize().dot(dir) > 0.999)
+            .map(|p| p.length())
+            .fold(f64::INFINITY, f64::min);
+        assert!(first >= overlap, "{first} < {overlap}");
     }
 }

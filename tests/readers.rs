@@ -219,7 +219,9 @@ fn shared_graph_files_load() {
         let (s, w) = read_skeleton(path, &with_radius(0.1)).unwrap_or_else(|e| panic!("{e}"));
         assert_invariants(&s);
         // tree1.cgr has two equal edges leaving a vertex in one direction: their far ends are
-        // one point, merged (the only repair any shared graph needs).
+        // one point, merged; big_tree0.cgr and tree_filtered.cgr have a one-edge branch
+        // ending inside its branching point's ball, dropped. No other shared graph needs a
+        // repair.
         let overlaps = w
             .iter()
             .filter(|w| matches!(w, Warning::OverlappingEdge { .. }))
@@ -228,18 +230,29 @@ fn shared_graph_files_load() {
             .iter()
             .filter(|w| matches!(w, Warning::IsolatedVertex { .. }))
             .count();
+        let buried = w
+            .iter()
+            .filter(|w| matches!(w, Warning::BuriedBranch { .. }))
+            .count();
         assert_eq!(
-            (overlaps, dropped),
-            (usize::from(file == "tree1.cgr"), overlaps),
+            (overlaps, dropped, buried),
+            (
+                usize::from(file == "tree1.cgr"),
+                overlaps,
+                usize::from(file == "big_tree0.cgr" || file == "tree_filtered.cgr")
+            ),
             "{file}: {w:?}"
         );
         assert_eq!(
             (s.positions.len(), s.edges.len()),
-            (count("v ") - dropped, count("e ") - overlaps)
+            (
+                count("v ") - dropped - buried,
+                count("e ") - overlaps - buried
+            )
         );
         let no_default = read_skeleton(path, &NO_DEFAULT);
         if file.ends_with(".cgr") {
-            assert_eq!(w.len(), 2 * overlaps, "{file}: {w:?}");
+            assert_eq!(w.len(), 2 * overlaps + buried, "{file}: {w:?}");
             let (s2, _) = no_default.unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(s2, s);
             assert!(s.radii.iter().all(|&r| r != 0.1 || text.contains(" 0.1")));
@@ -298,6 +311,7 @@ const OWN_TABLE: &[(&str, usize, usize, usize, u32, usize)] = &[
     ("star7.json", 57, 56, 0, 7, 7),
     ("straight_tube.json", 21, 20, 0, 2, 2),
     ("t.json", 31, 30, 0, 3, 3),
+    ("tight.json", 33, 32, 0, 4, 4),
     ("tree.json", 311, 310, 0, 3, 17),
     ("y.json", 31, 30, 0, 3, 3),
 ];

@@ -266,6 +266,33 @@ fn chunk(positions: &[DVec3], a: Port, b: Port, hexes: &mut [[u32; 8]], walls: &
     }
 }
 
+/// Connection-surface vertices move out to the crease of the tubes only when it lies beyond
+/// this many radii: between two branches at an angle θ it lies at r / sin(θ/2), so branches
+/// closer than about 84° get it, and right-angled or wider junctions keep the sphere.
+const CREASE_THRESHOLD: f64 = 1.5;
+
+/// How far from a branching point of radius `r` its connection-surface vertex in unit
+/// direction `d` goes: r, or — between branches whose tubes overlap — out to where the ray
+/// leaves the tubes (radius r round each arm), so that the wall between two tight branches
+/// starts at their crease instead of deep inside both tubes. `arms`: each incident edge's
+/// unit direction and length; the crease stays short of the first joint.
+fn crease_distance(d: DVec3, r: f64, arms: &[(DVec3, f64)]) -> f64 {
+    let threshold = CREASE_THRESHOLD;
+    let mut rho = r;
+    for &(a, len) in arms {
+        let c = d.dot(a);
+        if c <= 0.0 {
+            continue;
+        }
+        let sin = (1.0 - c * c).max(0.0).sqrt();
+        // Exit from the half-cylinder round the arm, its axial part within 0.8 of the edge.
+        let exit = if sin > 1e-9 { r / sin } else { f64::INFINITY };
+        let exit = exit.min(0.8 * len / c);
+        rho = rho.max(exit);
+    }
+    if rho > threshold * r { rho } else { r }
+}
+
 /// Appends vertex `v`'s positions, ports, own hexes and boundary quads to `out`, with global
 /// ids starting at `base`.
 fn vertex_block(input: &Input, v: usize, base: u32, sink: &mut Sink, out: &mut Block) {
@@ -317,8 +344,15 @@ fn vertex_block(input: &Input, v: usize, base: u32, sink: &mut Sink, out: &mut B
         Connection::Surface { surface, .. } => {
             let nsv = surface.vertices.len() as u32;
             sink.position(x);
+            let arms: Vec<(DVec3, f64)> = incident[v]
+                .iter()
+                .map(|&e| {
+                    let d = neighbour(e) - x;
+                    (d.normalize_or_zero(), d.length())
+                })
+                .collect();
             for d in surface.vertices.iter().chain(&surface.edge_points) {
-                sink.position(x + r * *d);
+                sink.position(x + crease_distance(*d, r, &arms) * *d);
             }
             for (q, qe) in surface.quads.iter().zip(&surface.quad_edges) {
                 let mut ring = [0u32; 8];

@@ -77,6 +77,11 @@ pub struct OptimizeOptions {
     pub fit_caps: bool,
     /// Maximum max-min polish sweeps on the worst hexes. Default value: 20.
     pub polish_sweeps: usize,
+    /// Judge each hex by the 8 children one 1 → 8 subdivision would make of it, and let the
+    /// energy see them: a hex valid at its corners and centre can still fold inside, and
+    /// then some children are inverted. For a mesh that will be subdivided. Default value:
+    /// false.
+    pub judge_children: bool,
 }
 
 impl OptimizeOptions {
@@ -89,6 +94,7 @@ impl OptimizeOptions {
         slide_boundary: true,
         fit_caps: false,
         polish_sweeps: 20,
+        judge_children: false,
     };
 }
 
@@ -129,14 +135,27 @@ enum Freedom {
     Fixed,
 }
 
+/// The hexes around each vertex, and how hexes are judged ([`OptimizeOptions::judge_children`]).
 struct Adjacency {
     offsets: Vec<u32>,
     /// (hex, local index of the vertex in it)
     entries: Vec<(u32, u8)>,
+    children: bool,
 }
 
 impl Adjacency {
-    fn new(mesh: &HexMesh) -> Adjacency {
+    /// The scaled Jacobian the optimizer works on: Verdict's, or the smallest of the children's.
+    fn quality(&self, p: &[DVec3; 8]) -> f64 {
+        if self.children {
+            let grid = subdivision_grid(p);
+            (0..8)
+                .map(|c| scaled_jacobian(&child_nodes(&grid, c)))
+                .fold(f64::INFINITY, f64::min)
+        } else {
+            scaled_jacobian(p)
+        }
+    }
+    fn new(mesh: &HexMesh, children: bool) -> Adjacency {
         let n = mesh.positions.len();
         let mut offsets = vec![0u32; n + 1];
         for h in &mesh.hexes {
@@ -155,7 +174,11 @@ impl Adjacency {
                 fill[v as usize] += 1;
             }
         }
-        Adjacency { offsets, entries }
+        Adjacency {
+            offsets,
+            entries,
+            children,
+        }
     }
     fn of(&self, v: usize) -> &[(u32, u8)] {
         &self.entries[self.offsets[v] as usize..self.offsets[v + 1] as usize]
@@ -297,6 +320,102 @@ fn corner_value(p: [DVec3; 4], eps_rel: f64, power: i32) -> f64 {
 enum Role {
     Node(usize),
     Centre(usize),
+    /// A child's triad: the moved vertex's weight in each of the 4 points.
+    Weights([f64; 4]),
+}
+
+/// Parametric coordinates of the 8 hex nodes (VTK order).
+const PARAMETRIC: [[f64; 3]; 8] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [1.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 0.0, 1.0],
+    [1.0, 0.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [0.0, 1.0, 1.0],
+];
+
+/// The 3 × 3 × 3 grid of one subdivision: point `x + 3y + 9z` sits at parametric
+/// (x/2, y/2, z/2); `GRID_WEIGHTS[g][i]` is the weight of parent node i in point g (the
+/// trilinear map, so each point is the mean of 1, 2, 4 or 8 parent nodes).
+const GRID_WEIGHTS: [[f64; 8]; 27] = {
+    let mut w = [[0.0; 8]; 27];
+    let mut g = 0;
+    while g < 27 {
+        let t = [
+            (g % 3) as f64 * 0.5,
+            (g / 3 % 3) as f64 * 0.5,
+            (g / 9) as f64 * 0.5,
+        ];
+        let mut i = 0;
+        while i < 8 {
+            let mut weight = 1.0;
+            let mut axis = 0;
+            while axis < 3 {
+                weight *= if PARAMETRIC[i][axis] == 1.0 {
+                    t[axis]
+                } else {
+                    1.0 - t[axis]
+                };
+                axis += 1;
+            }
+            w[g][i] = weight;
+            i += 1;
+        }
+        g += 1;
+    }
+    w
+};
+
+/// `CHILD_GRID[c][m]`: the grid point that is node m of child c. Child c is the octant at
+/// parent corner c, a half-size copy of the parent's parameter cube, so its node m sits at
+/// the parametric midpoint of parent nodes c and m (VTK order, same orientation).
+const CHILD_GRID: [[usize; 8]; 8] = {
+    let mut out = [[0; 8]; 8];
+    let mut c = 0;
+    while c < 8 {
+        let mut m = 0;
+        while m < 8 {
+            let (a, b) = (PARAMETRIC[c], PARAMETRIC[m]);
+            out[c][m] =
+                (a[0] + b[0]) as usize + 3 * (a[1] + b[1]) as usize + 9 * (a[2] + b[2]) as usize;
+            m += 1;
+        }
+        c += 1;
+    }
+    out
+};
+
+/// The 27 points of one subdivision of the hex `p` (see [`GRID_WEIGHTS`]).
+fn subdivision_grid(p: &[DVec3; 8]) -> [DVec3; 27] {
+    std::array::from_fn(|g| {
+        let mut x = DVec3::ZERO;
+        for (i, &w) in GRID_WEIGHTS[g].iter().enumerate() {
+            if w != 0.0 {
+                x += p[i] * w;
+            }
+        }
+        x
+    })
+}
+
+/// Per hex, the smallest scaled Jacobian of the 8 children one 1 → 8 subdivision makes of it.
+pub fn children_scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
+    let judge = Adjacency {
+        offsets: Vec::new(),
+        entries: Vec::new(),
+        children: true,
+    };
+    mesh.hexes
+        .par_iter()
+        .map(|h| judge.quality(&h.map(|v| mesh.positions[v as usize])))
+        .collect()
+}
+
+/// The 8 nodes of child `c`, from the subdivision grid.
+fn child_nodes(grid: &[DVec3; 27], c: usize) -> [DVec3; 8] {
+    CHILD_GRID[c].map(|g| grid[g])
 }
 
 /// Calls `visit` with every triad involving vertex `v` moved to `x`, hex by hex, in a fixed
@@ -318,6 +437,29 @@ fn for_each_triad(
                 mesh.positions[hex[i] as usize]
             }
         };
+        if adj.children {
+            let p: [DVec3; 8] = std::array::from_fn(pos);
+            let grid = subdivision_grid(&p);
+            let k = k as usize;
+            for c in 0..8 {
+                let n = child_nodes(&grid, c);
+                let w = CHILD_GRID[c].map(|g| GRID_WEIGHTS[g][k]);
+                for t in &CORNERS {
+                    visit(
+                        [n[t[0]], n[t[1]], n[t[2]], n[t[3]]],
+                        Role::Weights([w[t[0]], w[t[1]], w[t[2]], w[t[3]]]),
+                    );
+                }
+                let axes = CENTRE_SIGNS.map(|signs| (0..8).map(|m| n[m] * signs[m]).sum::<DVec3>());
+                let axis_weight =
+                    CENTRE_SIGNS.map(|signs| (0..8).map(|m| w[m] * signs[m]).sum::<f64>());
+                visit(
+                    [DVec3::ZERO, axes[0], axes[1], axes[2]],
+                    Role::Weights([0.0, axis_weight[0], axis_weight[1], axis_weight[2]]),
+                );
+            }
+            continue;
+        }
         for &(corner, slot) in &INVOLVED[k as usize] {
             let t = &CORNERS[corner];
             visit(
@@ -364,6 +506,7 @@ fn vertex_energy(
         e += f;
         g += match role {
             Role::Node(slot) => grad[slot],
+            Role::Weights(w) => grad[0] * w[0] + grad[1] * w[1] + grad[2] * w[2] + grad[3] * w[3],
             Role::Centre(k) => {
                 grad[1] * CENTRE_SIGNS[0][k]
                     + grad[2] * CENTRE_SIGNS[1][k]
@@ -386,9 +529,26 @@ fn local_min_sj(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3) -> f64 {
                     mesh.positions[hex[i] as usize]
                 }
             });
-            scaled_jacobian(&p)
+            adj.quality(&p)
         })
         .fold(f64::INFINITY, f64::min)
+}
+
+/// Whether moving vertex `v` from `x` to `y` leaves every hex around it that was valid valid.
+fn keeps_valid_hexes(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3, y: DVec3) -> bool {
+    adj.of(v).iter().all(|&(h, k)| {
+        let hex = &mesh.hexes[h as usize];
+        let at = |z: DVec3| -> [DVec3; 8] {
+            std::array::from_fn(|i| {
+                if i == k as usize {
+                    z
+                } else {
+                    mesh.positions[hex[i] as usize]
+                }
+            })
+        };
+        adj.quality(&at(x)) <= 0.0 || adj.quality(&at(y)) > 0.0
+    })
 }
 
 fn mean_edge(mesh: &HexMesh, adj: &Adjacency, v: usize) -> f64 {
@@ -457,9 +617,19 @@ fn try_move(
         let e1 = vertex_value(mesh, adj, v, y, eps_rel, power);
         if e1 < e0 && e1.is_finite() {
             if untangling {
-                return Some(y);
+                // Any decrease is taken, except one that inverts a hex that was valid: the
+                // set of valid hexes only grows.
+                if keeps_valid_hexes(mesh, adj, v, x, y) {
+                    return Some(y);
+                }
+                step *= 0.5;
+                continue;
             }
-            if local_min_sj(mesh, adj, v, y) >= old_min.min(keep) {
+            // Around an inverted hex the old minimum is negative: a valid hex may still not
+            // invert.
+            if local_min_sj(mesh, adj, v, y) >= old_min.min(keep)
+                && (old_min > 0.0 || keeps_valid_hexes(mesh, adj, v, x, y))
+            {
                 return Some(y);
             }
         }
@@ -505,14 +675,14 @@ pub fn optimize_until(
     opts: &OptimizeOptions,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> OptimizeStats {
-    let adj = Adjacency::new(mesh);
+    let adj = Adjacency::new(mesh, opts.judge_children);
     let freedom = freedoms(mesh, target, opts);
     let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
     let classes = colour(mesh, &adj, &movable);
     let sj = |m: &HexMesh| -> Vec<f64> {
         m.hexes
             .par_iter()
-            .map(|h| scaled_jacobian(&h.map(|v| m.positions[v as usize])))
+            .map(|h| adj.quality(&h.map(|v| m.positions[v as usize])))
             .collect()
     };
     let mut q = sj(mesh);
@@ -794,7 +964,7 @@ fn polish_vertex(
                 y = t.closest(y).0;
             }
             let m = local_min_sj(mesh, adj, v, y);
-            if m > best.0 + 1e-6 {
+            if m > best.0 + 1e-6 && (current > 0.0 || keeps_valid_hexes(mesh, adj, v, x, y)) {
                 best = (m, y);
             }
         }
@@ -822,7 +992,7 @@ pub struct FitStats {
 /// that keeps the hexes around it at a scaled Jacobian ≥ min(their old minimum, 0.2) — so
 /// the projection never inverts a hex (padding layers are thin; optimization.md pitfall 2).
 pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOptions) -> FitStats {
-    let adj = Adjacency::new(mesh);
+    let adj = Adjacency::new(mesh, opts.judge_children);
     let freedom = freedoms(mesh, Some(target), opts);
     let movable: Vec<bool> = freedom.iter().map(|f| *f == Freedom::Slide).collect();
     let classes = colour(mesh, &adj, &movable);
@@ -936,6 +1106,59 @@ mod tests {
                     g[node].dot(axis)
                 );
             }
+        }
+    }
+
+    /// A 2×2×2 block whose vertices are moved by up to ±0.15 (still valid).
+    fn perturbed_block(seed: u64) -> HexMesh {
+        let mut m = block(2);
+        let mut state = seed;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for p in &mut m.positions {
+            *p += 0.3 * DVec3::new(rnd(), rnd(), rnd());
+        }
+        m
+    }
+
+    #[test]
+    fn judged_by_children_a_hex_is_its_worst_child_after_subdivision() {
+        let m = perturbed_block(11);
+        let adj = Adjacency::new(&m, true);
+        let children = crate::refine::subdivide(&m, 1);
+        let q = crate::quality::scaled_jacobians(&children);
+        for (h, hex) in m.hexes.iter().enumerate() {
+            let p = hex.map(|v| m.positions[v as usize]);
+            // subdivide() writes hex h's children as hexes 8h .. 8h + 8.
+            let worst = q[8 * h..8 * h + 8]
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
+            assert!((adj.quality(&p) - worst).abs() < 1e-12, "hex {h}");
+        }
+    }
+
+    #[test]
+    fn children_energy_gradient_matches_finite_differences() {
+        let m = perturbed_block(5);
+        let adj = Adjacency::new(&m, true);
+        let v = 13; // the block's centre vertex: 8 hexes around it
+        let x = m.positions[v];
+        let (_, g) = vertex_energy(&m, &adj, v, x, 0.05, 2);
+        for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
+            let h = 1e-6;
+            let fd = (vertex_value(&m, &adj, v, x + axis * h, 0.05, 2)
+                - vertex_value(&m, &adj, v, x - axis * h, 0.05, 2))
+                / (2.0 * h);
+            assert!(
+                (fd - g.dot(axis)).abs() < 1e-5 * fd.abs().max(1.0),
+                "{fd} vs {}",
+                g.dot(axis)
+            );
         }
     }
 

@@ -82,7 +82,8 @@ pub fn resample(skeleton: &Skeleton, opts: &ResampleOptions) -> Skeleton {
     } else {
         1.0
     };
-    for b in &branch_list {
+    let reach = junction_reach(skeleton, &branch_list, &kept, &degrees);
+    for (bi, b) in branch_list.iter().enumerate() {
         let pts: Vec<DVec3> = b
             .vertices
             .iter()
@@ -107,13 +108,13 @@ pub fn resample(skeleton: &Skeleton, opts: &ResampleOptions) -> Skeleton {
         let mut joints = joints;
         let keep_min = min_edges.saturating_sub(1);
         if branching(a) {
-            let limit = opts.clearance * rad[0];
+            let limit = (opts.clearance * rad[0]).max(reach[bi][0]);
             while joints.len() > keep_min && (joints[0].0 - pts[0]).length() < limit {
                 joints.remove(0);
             }
         }
         if branching(z) {
-            let limit = opts.clearance * rad[rad.len() - 1];
+            let limit = (opts.clearance * rad[rad.len() - 1]).max(reach[bi][1]);
             let end = pts[pts.len() - 1];
             while joints.len() > keep_min
                 && joints.last().is_some_and(|j| (j.0 - end).length() < limit)
@@ -141,6 +142,86 @@ pub fn resample(skeleton: &Skeleton, opts: &ResampleOptions) -> Skeleton {
         out.edges.push([prev, new_index[z as usize]]);
     }
     out
+}
+
+/// For each branch end at a branching point, the distance along the branch at which its tube
+/// leaves the tubes of the other branches there (0 at other ends). Two tubes of radii rᵢ, rⱼ
+/// whose axes leave a point at an angle θ overlap up to an axial distance of about
+/// (rᵢ + rⱼ) / (2 tan(θ/2)): 1 r at a right angle, 4.5 r at 25°. A chunk starting before that
+/// would cut into its neighbour's, so the first joint must lie beyond it.
+fn junction_reach(
+    skeleton: &Skeleton,
+    branch_list: &[super::Branch],
+    kept: &[bool],
+    degrees: &[u32],
+) -> Vec<[f64; 2]> {
+    // Direction of each branch end: towards the polyline point about two radii away, so that
+    // the first, possibly tiny, edge of a dense skeleton does not decide it.
+    let mut ends: HashMap<u32, Vec<Reach>> = HashMap::new();
+    for (bi, b) in branch_list.iter().enumerate() {
+        if b.closed {
+            continue;
+        }
+        for end in 0..2 {
+            let seq: Vec<u32> = if end == 0 {
+                b.vertices.clone()
+            } else {
+                b.vertices.iter().rev().copied().collect()
+            };
+            let v = seq[0];
+            if degrees[v as usize] < 3 || !kept[v as usize] {
+                continue;
+            }
+            let x = skeleton.positions[v as usize];
+            let r = skeleton.radii[v as usize];
+            let (mut far, mut far_r) = (x, r);
+            for &w in &seq[1..] {
+                if (far - x).length() >= 2.0 * r {
+                    break;
+                }
+                (far, far_r) = (skeleton.positions[w as usize], skeleton.radii[w as usize]);
+            }
+            let end = Reach {
+                branch: bi,
+                end,
+                direction: (far - x).normalize_or_zero(),
+                radius: far_r.min(r),
+            };
+            ends.entry(v).or_default().push(end);
+        }
+    }
+    let mut reach = vec![[0.0; 2]; branch_list.len()];
+    for list in ends.values() {
+        for a in list {
+            let mut worst: f64 = 0.0;
+            for b in list {
+                if (a.branch, a.end) == (b.branch, b.end) {
+                    continue;
+                }
+                let half = 0.5 * a.direction.dot(b.direction).clamp(-1.0, 1.0).acos();
+                let r = 0.5 * (a.radius + b.radius);
+                // Nearly parallel branches would push the joint away without bound.
+                let t = if half > 1e-3 {
+                    r / half.tan()
+                } else {
+                    f64::INFINITY
+                };
+                worst = worst.max(t.min(20.0 * r));
+            }
+            reach[a.branch][a.end] = 1.1 * worst;
+        }
+    }
+    reach
+}
+
+/// A branch end at a branching point, as [`junction_reach`] sees it.
+struct Reach {
+    branch: usize,
+    end: usize,
+    /// Unit direction of the branch leaving the branching point.
+    direction: DVec3,
+    /// Radius of the branch near the branching point.
+    radius: f64,
 }
 
 /// Joints (position, radius) strictly inside the polyline, evenly spaced in ∫ ds / (s·r).
@@ -251,6 +332,44 @@ mod tests {
         let r = resample(&s, &ResampleOptions::DEFAULT);
         assert_eq!(r.edges.len(), 3);
         assert_eq!(r.cycle_count(), 1);
+    }
+
+    #[test]
+    fn first_joints_of_tight_branches_lie_beyond_their_overlap() {
+        // Two branches 25° apart and one opposite, radius 1, length 20.
+        let half = 12.5f64.to_radians();
+        let dirs = [
+            DVec3::new(half.cos(), half.sin(), 0.0),
+            DVec3::new(half.cos(), -half.sin(), 0.0),
+            DVec3::new(-1.0, 0.0, 0.0),
+        ];
+        let mut sk = Skeleton::default();
+        sk.positions.push(DVec3::ZERO);
+        sk.radii.push(1.0);
+        for d in dirs {
+            sk.positions.push(d * 20.0);
+            sk.radii.push(1.0);
+            sk.edges.push([0, sk.positions.len() as u32 - 1]);
+        }
+        let out = resample(&sk, &ResampleOptions::DEFAULT);
+        let first = |d: DVec3| {
+            out.positions
+                .iter()
+                .skip(1)
+                .filter(|p| p.normalize().dot(d) > 0.999)
+                .map(|p| p.length())
+                .fold(f64::INFINITY, f64::min)
+        };
+        // Tubes 25° apart overlap up to 1 / tan(12.5°) ≈ 4.51 radii along each.
+        let overlap = 1.0 / half.tan();
+        for d in &dirs[..2] {
+            let t = first(*d);
+            assert!(t >= overlap, "{t} < {overlap}");
+            assert!(t < overlap + 2.0, "{t}");
+        }
+        // The opposite branch only needs the usual clearance.
+        let t = first(dirs[2]);
+        assert!((1.25..2.5).contains(&t), "{t}");
     }
 
     #[test]

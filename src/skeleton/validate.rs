@@ -112,6 +112,14 @@ pub enum Warning {
         /// Where the vertex it now starts from is.
         through: Source,
     },
+    /// A terminal branch ends inside the ball of the branching point it leaves (its tube adds
+    /// nothing outside that ball, and its cap could not be meshed); it was dropped.
+    BuriedBranch {
+        /// Where its extremity is.
+        at: Source,
+        /// Where the branching point is.
+        junction: Source,
+    },
     /// Only some vertices of the file give a radius; the others got the default radius.
     PartialRadius {
         /// Number of vertices that give a radius.
@@ -142,6 +150,12 @@ impl fmt::Display for Warning {
                 "{}: overlaps a shorter edge of the same vertex, rerouted through the vertex at {}",
                 at.describe("edges"),
                 through.describe("vertices")
+            ),
+            Warning::BuriedBranch { at, junction } => write!(
+                f,
+                "{}: extremity inside the ball of the branching point at {}, its branch dropped",
+                at.describe("vertices"),
+                junction.describe("vertices")
             ),
             Warning::PartialRadius {
                 with_radius,
@@ -257,6 +271,7 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
     }
 
     reroute_overlapping(&scaled, tolerance, &vertices, &mut kept, &mut warnings);
+    let buried = drop_buried_branches(&scaled, inv, &vertices, &mut kept, &mut warnings);
 
     // Drop isolated vertices and renumber.
     let mut used = vec![false; n];
@@ -276,7 +291,7 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
             next += 1; // n ≤ u32::MAX, checked above
             skeleton.positions.push(DVec3::from_array(v.position));
             skeleton.radii.push(v.radius);
-        } else {
+        } else if !buried.contains(&v.source) {
             warnings.push(Warning::IsolatedVertex { at: v.source });
         }
     }
@@ -358,6 +373,77 @@ fn reroute_overlapping(
     }
 }
 
+/// Drops every terminal branch whose extremity lies inside the ball of the branching point
+/// it leaves (distance < that point's radius), repeating while some do; returns the sources
+/// of the vertices so dropped. `scaled` positions are the input's times `inv`.
+fn drop_buried_branches(
+    scaled: &[DVec3],
+    inv: f64,
+    vertices: &[RawVertex],
+    kept: &mut Vec<([usize; 2], Source)>,
+    warnings: &mut Vec<Warning>,
+) -> Vec<Source> {
+    let mut dropped = Vec::new();
+    loop {
+        let mut incident: Vec<Vec<usize>> = vec![Vec::new(); scaled.len()];
+        for (i, &([a, b], _)) in kept.iter().enumerate() {
+            incident[a].push(i);
+            incident[b].push(i);
+        }
+        let other = |e: usize, v: usize| {
+            let [a, b] = kept[e].0;
+            if a == v { b } else { a }
+        };
+        let mut found = None;
+        'leaves: for leaf in (0..scaled.len()).filter(|&v| incident[v].len() == 1) {
+            // Walk to the branching point, collecting the branch's edges.
+            let (mut v, mut e) = (leaf, incident[leaf][0]);
+            let mut edges = vec![e];
+            loop {
+                let w = other(e, v);
+                match incident[w].len() {
+                    2 => {
+                        e = if incident[w][0] == e {
+                            incident[w][1]
+                        } else {
+                            incident[w][0]
+                        };
+                        v = w;
+                        edges.push(e);
+                    }
+                    d if d >= 3 => {
+                        let radius = vertices.get(w).map_or(0.0, |x| x.radius);
+                        if scaled[leaf].distance(scaled[w]) / inv < radius {
+                            found = Some((leaf, w, edges));
+                            break 'leaves;
+                        }
+                        break;
+                    }
+                    _ => break, // another extremity: an isolated chain
+                }
+            }
+        }
+        let Some((leaf, junction, mut edges)) = found else {
+            return dropped;
+        };
+        warnings.push(Warning::BuriedBranch {
+            at: source_of(vertices, leaf),
+            junction: source_of(vertices, junction),
+        });
+        // The branch's inner vertices and the leaf lose all their edges.
+        edges.sort_unstable();
+        for &e in edges.iter().rev() {
+            let [a, b] = kept[e].0;
+            for x in [a, b] {
+                if x != junction {
+                    dropped.push(source_of(vertices, x));
+                }
+            }
+            kept.remove(e);
+        }
+    }
+}
+
 fn source_of(vertices: &[RawVertex], i: usize) -> Source {
     vertices.get(i).map_or(Source::Index(i), |v| v.source)
 }
@@ -422,6 +508,40 @@ mod tests {
                 }
             ]
         );
+    }
+
+    #[test]
+    fn a_branch_ending_inside_its_junction_ball_is_dropped() {
+        // Vertex 0 (radius 1) has two long branches and a stub ending 0.5 away: the stub's
+        // tube lies inside 0's ball. A stub ending 1.5 away is kept.
+        for (stub, dropped) in [(0.5, true), (1.5, false)] {
+            let raw = RawSkeleton {
+                vertices: vec![
+                    v(0, [0.0; 3]),
+                    v(1, [10.0, 0.0, 0.0]),
+                    v(2, [-10.0, 0.0, 0.0]),
+                    v(3, [0.0, stub * 0.5, 0.0]),
+                    v(4, [0.0, stub, 0.0]),
+                ],
+                edges: vec![e(0, 0, 1), e(1, 0, 2), e(2, 0, 3), e(3, 3, 4)],
+            };
+            let (sk, warnings) = validate(raw).unwrap();
+            if dropped {
+                assert_eq!(sk.positions.len(), 3);
+                assert_eq!(sk.edges, vec![[0, 1], [0, 2]]);
+                assert_eq!(
+                    warnings,
+                    vec![Warning::BuriedBranch {
+                        at: Source::Index(4),
+                        junction: Source::Index(0)
+                    }]
+                );
+                assert!(warnings[0].to_string().contains("vertices[4]"));
+            } else {
+                assert_eq!(sk.edges.len(), 4);
+                assert!(warnings.is_empty(), "{warnings:?}");
+            }
+        }
     }
 
     #[test]

@@ -13,6 +13,8 @@ as long as the radius (radius 1 unless said). Output is deterministic.
   star7, star12  one vertex with 7 / 12 branches of length 8 along Fibonacci-sphere directions
   ring_arms      a circle of radius 10 with 4 outward 8-long arms (1 cycle)
   grid3x3        a 3x3 grid 10 apart in the xy plane, grid edges subdivided to ~1.43 (4 cycles)
+  tight          four 8-long branches: two 25 degrees apart (their tubes overlap for 4.5
+                 radii), one 35 degrees from them out of plane, one opposite
   tree           a bifurcating 3-D tree of depth 4 (31 branches, 16 leaves): length and radius
                  shrink 0.7x per level, children at 40 degrees from their parent
 """
@@ -147,6 +149,12 @@ def main():
     star([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], 10, 10).write("jack")
     star(fibonacci_sphere(7), 8, 8).write("star7")
     star(fibonacci_sphere(12), 8, 8).write("star12")
+
+    # tight: narrow angles at one branching point.
+    h = math.radians(12.5)
+    up = math.radians(35)
+    star([[math.cos(h), math.sin(h), 0], [math.cos(h), -math.sin(h), 0],
+          [math.cos(up), 0, math.sin(up)], [-1, 0, 0]], 8, 8).write("tight")
 
     # ring_arms: 64-gon of radius 10 (edges ~0.98), arms at 0, 90, 180, 270 degrees.
     b = Builder()
