@@ -110,3 +110,40 @@ fn tight_junctions_are_inversion_free() {
         assert!(first >= overlap, "{first} < {overlap}");
     }
 }
+
+/// The default pipeline on every file of `../shared/data/skeletons` and `../shared/data/graphs`
+/// (`--radius 0.05` where a file gives none): a valid mesh without a single inverted hex.
+/// The quality floors are not reached there yet (README, Table 1 and Status).
+#[test]
+fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
+    let opts = tubehex::skeleton::ReadOptions {
+        default_radius: Some(0.05),
+    };
+    let mut seen = 0;
+    for sub in ["skeletons", "graphs"] {
+        let Some(dir) = crate::util::shared_data(sub) else {
+            return;
+        };
+        let mut files: Vec<_> = std::fs::read_dir(&dir)
+            .expect("shared data")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        files.sort();
+        for path in files {
+            let name = path.display().to_string();
+            let (s, _) = read_skeleton(&path, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            let q = &out.report.quality;
+            assert_eq!(
+                q.inverted_count, 0,
+                "{name}: {q:?} {:?}",
+                out.report.attempts
+            );
+            assert!(q.min > 0.0, "{name}: {q:?}");
+            assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
+            seen += 1;
+        }
+    }
+    assert!(seen >= 40, "only {seen} shared skeletons");
+}
