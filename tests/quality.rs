@@ -25,9 +25,10 @@ const AT_FLOOR: [&str; 9] = [
     "grid3x3",
     "tree",
 ];
-/// High-degree stars: valid and inversion-free, below the floors until high-degree branching
-/// points get a better connectivity (measured: star7 0.573 / 0.894, star12 0.394 / 0.874).
-const BELOW_FLOOR: [&str; 2] = ["star7", "star12"];
+/// High-degree stars and narrow angles: valid and inversion-free, below the floors until
+/// such branching points get a better connectivity (measured: star7 0.570 / 0.895, star12
+/// 0.392 / 0.874, tight 0.204 / 0.823).
+const BELOW_FLOOR: [&str; 3] = ["star7", "star12", "tight"];
 
 #[test]
 fn default_pipeline_on_self_made_skeletons() {
@@ -75,10 +76,9 @@ fn default_pipeline_on_self_made_skeletons() {
     }
 }
 
-/// Branches 25° and 37° apart (`tight.json`): their tubes overlap for 4.5 radii. The mesh is
-/// valid, inversion-free at every stage from the coarse untangle on, and contains the whole
-/// skeleton; its wall does not yet follow the tube into the creases between the branches
-/// (measured: 5 % of the diagonal, README), so the 2 % band is not asserted here.
+/// Branches 25° and 37° apart (`tight.json`): their tubes overlap for 4.5 radii. Besides what
+/// every self-made skeleton gets, every stage from the coarse untangle on is inversion-free
+/// and the first joints lie beyond the overlap.
 #[test]
 fn tight_junctions_are_inversion_free() {
     let (s, _) = read_skeleton(&data("tight.json"), &Default::default()).unwrap();
