@@ -15,9 +15,13 @@ use tubehex::service::{AppState, Config, Server};
 /// [`CLEAN`] skeletons meshed with the default pipeline (with the optimizer). `None` switches
 /// it off.
 const MIN_SJ_FLOOR: Option<f64> = Some(0.5);
-/// The same floor for the shared Table-1 models (default pipeline, release builds only);
-/// off until the optimizer reaches it on every model (dinopet: 0.27 today).
-const SHARED_MIN_SJ_FLOOR: Option<f64> = None;
+/// The paper's Table-1 minima, asserted on `/quality` for the shared Table-1 skeletons
+/// (default pipeline, release builds only). Their means are not reached yet (README).
+const TABLE_1_MIN_SJ: &[(&str, f64)] = &[
+    ("cactus.skel", 0.635),
+    ("dinopet.skel", 0.540),
+    ("santa_edited.skel", 0.514),
+];
 
 /// Self-made skeletons meshed with the default pipeline, no inverted hex, [`MIN_SJ_FLOOR`].
 const CLEAN: &[&str] = &["straight_tube", "y", "t", "plus", "jack"];
@@ -480,27 +484,22 @@ async fn api_shared_skeletons() {
             s.submit_file(&name, bytes, Some(&options)).await,
         ));
     }
+    assert!(ids.len() >= 5, "{ids:?}");
     for (name, id) in &ids {
         let doc = s.wait(id).await;
-        if doc["status"] != "succeeded" {
-            // The mesher may still reject some models; the service must say why.
-            assert_eq!(doc["status"], "failed", "{name}: {doc}");
-            assert!(
-                doc["error"]["detail"]
-                    .as_str()
-                    .is_some_and(|d| !d.is_empty())
-            );
-            eprintln!("{name}: failed: {}", doc["error"]["detail"]);
-            continue;
-        }
+        assert_eq!(doc["status"], "succeeded", "{name}: {doc}");
         let q = check_result(&s, id, &doc).await;
         eprintln!(
             "{name}: {} hexes, min SJ {:.3}, inverted {}",
             q["hex_count"], q["scaled_jacobian"]["min"], q["inverted_count"]
         );
-        if let Some(floor) = SHARED_MIN_SJ_FLOOR.filter(|_| optimized_build()) {
+        if !optimized_build() {
+            continue;
+        }
+        assert_eq!(q["inverted_count"], 0, "{name}: {q}");
+        if let Some((_, floor)) = TABLE_1_MIN_SJ.iter().find(|(model, _)| model == name) {
             let min = q["scaled_jacobian"]["min"].as_f64().unwrap();
-            assert!(min >= floor, "{name}: min SJ {min} < {floor}");
+            assert!(min >= *floor, "{name}: min SJ {min} < the paper's {floor}");
         }
     }
     s.stop().await;
