@@ -1206,6 +1206,65 @@ async fn api_etags_gzip_and_listing() {
     )
     .unwrap();
     assert_eq!(unzipped, plain);
+    // Ranges: one byte range, 206 with Content-Range, never gzipped; 416 beyond the end;
+    // an If-Range that names another copy gets the whole file.
+    let mesh = format!("/v1/jobs/{id}/mesh?format=vtk");
+    let n = plain.len();
+    assert_eq!(s.bytes(&mesh).await.1["accept-ranges"], "bytes");
+    for (range, start, end) in [
+        ("bytes=10-99".to_string(), 10, 99),
+        ("bytes=-50".to_string(), n - 50, n - 1),
+        (format!("bytes={}-", n - 7), n - 7, n - 1),
+    ] {
+        let resp = s
+            .get(&mesh)
+            .header("range", &range)
+            .header("accept-encoding", "gzip")
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(resp.status(), StatusCode::PARTIAL_CONTENT, "{range}");
+        let h = resp.headers().clone();
+        assert_eq!(
+            h["content-range"],
+            format!("bytes {start}-{end}/{n}").as_str()
+        );
+        assert!(h.get("content-encoding").is_none(), "{range}: {h:?}");
+        assert_eq!(
+            &resp.bytes().await.unwrap()[..],
+            &plain[start..=end],
+            "{range}"
+        );
+    }
+    let resp = s
+        .get(&mesh)
+        .header("range", format!("bytes={n}-"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::RANGE_NOT_SATISFIABLE);
+    assert_eq!(
+        resp.headers()["content-range"],
+        format!("bytes */{n}").as_str()
+    );
+    assert_eq!(resp.headers()["content-type"], "application/problem+json");
+    let resp = s
+        .get(&mesh)
+        .header("range", "bytes=0-9")
+        .header("if-range", "\"someone-else\"")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert_eq!(resp.bytes().await.unwrap().len(), n);
+    let resp = s
+        .get(&mesh)
+        .header("range", "bytes=0-9")
+        .header("if-range", &etag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::PARTIAL_CONTENT);
     // Listing: newest first, pages joined by the cursor, status filter.
     let mut seen = Vec::new();
     let mut cursor: Option<String> = None;

@@ -89,6 +89,12 @@ pub enum ApiError {
     /// The service is stopping (503).
     #[error("the service is shutting down")]
     ShuttingDown,
+    /// A `Range` that starts beyond the file (416 + `Content-Range: bytes */len`).
+    #[error("range not satisfiable: the file has {len} bytes")]
+    RangeNotSatisfiable {
+        /// The file's length.
+        len: u64,
+    },
     /// A bug or an infrastructure failure (500, opaque to the client).
     #[error("internal: {0}")]
     Internal(String),
@@ -130,6 +136,9 @@ impl ApiError {
             }
             ApiError::QueueFull { .. } => (StatusCode::SERVICE_UNAVAILABLE, "queue-full"),
             ApiError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting-down"),
+            ApiError::RangeNotSatisfiable { .. } => {
+                (StatusCode::RANGE_NOT_SATISFIABLE, "range-not-satisfiable")
+            }
             ApiError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal"),
         }
     }
@@ -172,6 +181,11 @@ impl IntoResponse for ApiError {
             ApiError::QueueFull { .. } | ApiError::ShuttingDown => {
                 resp.headers_mut()
                     .insert(header::RETRY_AFTER, HeaderValue::from_static("5"));
+            }
+            ApiError::RangeNotSatisfiable { len } => {
+                if let Ok(v) = HeaderValue::from_str(&format!("bytes */{len}")) {
+                    resp.headers_mut().insert(header::CONTENT_RANGE, v);
+                }
             }
             ApiError::Unauthorized(_) => {
                 resp.headers_mut().insert(

@@ -14,6 +14,7 @@ use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
+use tokio::io::AsyncReadExt;
 use utoipa::IntoParams;
 
 /// The result of a job, or 409 saying why there is none (yet).
@@ -180,17 +181,22 @@ pub enum FormatName {
     tag = "meshes",
     operation_id = "download_mesh",
     params(("id" = String, Path, description = "Job id"), MeshParams,
-           ("If-None-Match" = Option<String>, Header, description = "The ETag of a copy you have")),
+           ("If-None-Match" = Option<String>, Header, description = "The ETag of a copy you have"),
+           ("Range" = Option<String>, Header, description = "One byte range: bytes=a-b, bytes=a- or bytes=-n"),
+           ("If-Range" = Option<String>, Header, description = "Apply Range only if this is the file's ETag")),
     responses(
         (status = 200, description = "The mesh file (gzip-encoded when Accept-Encoding allows)",
             content(("application/xml"), ("text/plain")),
             headers(("ETag" = String, description = "SHA-256 of the file"),
                     ("Content-Disposition" = String, description = "attachment; filename=…"))),
+        (status = 206, description = "The asked byte range (never gzip-encoded)",
+            headers(("Content-Range" = String, description = "bytes a-b/length"))),
         (status = 304, description = "Unchanged"),
         (status = 400, description = "Unknown format", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "Missing or unknown API key", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such job (for this key)", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The job has not succeeded (Retry-After while it may)", body = Problem, content_type = "application/problem+json"),
+        (status = 416, description = "The range starts beyond the file (Content-Range: bytes */length)", body = Problem, content_type = "application/problem+json"),
     ),
     security((), ("bearer" = []))
 )]
@@ -230,13 +236,39 @@ pub async fn download_mesh(
         MeshFormat::Msh22 => format!("tubehex-{}-msh22.msh", job.id),
         f => format!("tubehex-{}.{}", job.id, f.extension()),
     };
+    // A single byte range, when asked for and the copy the client has is this one.
+    let range = headers
+        .get(header::RANGE)
+        .and_then(|v| v.to_str().ok())
+        .filter(|_| if_range_matches(&headers, &etag))
+        .map(|v| byte_range(v, file.len))
+        .unwrap_or(ByteRange::Whole);
+    let (mut reader, len) = (file.reader, file.len);
+    let (status, sent) = match range {
+        ByteRange::Whole => (StatusCode::OK, len),
+        ByteRange::Unsatisfiable => return Err(ApiError::RangeNotSatisfiable { len }),
+        ByteRange::Part { start, end } => {
+            // The store gives a stream: skip to the start.
+            tokio::io::copy(&mut (&mut reader).take(start), &mut tokio::io::sink())
+                .await
+                .map_err(|e| ApiError::Internal(format!("job {id}: reading the mesh: {e}")))?;
+            (StatusCode::PARTIAL_CONTENT, end - start + 1)
+        }
+    };
     let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::with_capacity(
-        file.reader,
+        reader.take(sent),
         1 << 16,
     ));
-    let mut resp = body.into_response();
+    let mut resp = (status, body).into_response();
     let h = resp.headers_mut();
-    h.insert(header::CONTENT_LENGTH, HeaderValue::from(file.len));
+    h.insert(header::CONTENT_LENGTH, HeaderValue::from(sent));
+    h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
+    if let ByteRange::Part { start, end } = range
+        && let Ok(v) = HeaderValue::from_str(&format!("bytes {start}-{end}/{len}"))
+    {
+        // The compression layer leaves responses with a Content-Range alone.
+        h.insert(header::CONTENT_RANGE, v);
+    }
     h.insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static(format.mime_type()),
@@ -246,4 +278,104 @@ pub async fn download_mesh(
     }
     cache_headers(h, &etag, true);
     Ok(resp)
+}
+
+/// What a `Range` header asks of a file of `len` bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ByteRange {
+    /// No usable range (absent, several ranges, another unit, malformed): the whole file.
+    Whole,
+    /// Bytes `start..=end`.
+    Part { start: u64, end: u64 },
+    /// A range that starts beyond the file.
+    Unsatisfiable,
+}
+
+/// Parses one `bytes=` range (RFC 9110 §14.1.2): `a-b`, `a-` or the suffix `-n`.
+fn byte_range(value: &str, len: u64) -> ByteRange {
+    let Some(spec) = value.trim().strip_prefix("bytes=") else {
+        return ByteRange::Whole;
+    };
+    if spec.contains(',') {
+        return ByteRange::Whole;
+    }
+    let Some((first, last)) = spec.trim().split_once('-') else {
+        return ByteRange::Whole;
+    };
+    let number = |s: &str| -> Option<u64> {
+        let s = s.trim();
+        (!s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()))
+            .then(|| s.parse().ok())
+            .flatten()
+    };
+    let (first, last) = (first.trim(), last.trim());
+    if first.is_empty() {
+        // Suffix: the last n bytes.
+        return match number(last) {
+            Some(0) => ByteRange::Unsatisfiable,
+            Some(_) if len == 0 => ByteRange::Unsatisfiable,
+            Some(n) => ByteRange::Part {
+                start: len.saturating_sub(n),
+                end: len - 1,
+            },
+            None => ByteRange::Whole,
+        };
+    }
+    let Some(start) = number(first) else {
+        return ByteRange::Whole;
+    };
+    let end = if last.is_empty() {
+        None
+    } else {
+        match number(last) {
+            Some(e) => Some(e),
+            None => return ByteRange::Whole,
+        }
+    };
+    if end.is_some_and(|e| e < start) {
+        return ByteRange::Whole;
+    }
+    if start >= len {
+        return ByteRange::Unsatisfiable;
+    }
+    ByteRange::Part {
+        start,
+        end: end.map_or(len - 1, |e| e.min(len - 1)),
+    }
+}
+
+/// `If-Range`: absent, or the file's current `ETag` (then the range applies).
+fn if_range_matches(headers: &HeaderMap, etag: &str) -> bool {
+    headers
+        .get(header::IF_RANGE)
+        .and_then(|v| v.to_str().ok())
+        .is_none_or(|v| v.trim() == etag)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn byte_ranges_follow_rfc_9110() {
+        let part = |start, end| ByteRange::Part { start, end };
+        assert_eq!(byte_range("bytes=0-99", 1000), part(0, 99));
+        assert_eq!(byte_range("bytes=500-", 1000), part(500, 999));
+        assert_eq!(byte_range("bytes=900-5000", 1000), part(900, 999));
+        assert_eq!(byte_range("bytes=-100", 1000), part(900, 999));
+        assert_eq!(byte_range("bytes=-5000", 1000), part(0, 999));
+        assert_eq!(byte_range("bytes=1000-", 1000), ByteRange::Unsatisfiable);
+        assert_eq!(byte_range("bytes=-0", 1000), ByteRange::Unsatisfiable);
+        // Ignored: several ranges, other units, malformed, reversed.
+        for v in [
+            "bytes=0-1,5-6",
+            "items=0-1",
+            "bytes=a-b",
+            "bytes=9-3",
+            "bytes=",
+            "0-1",
+        ] {
+            assert_eq!(byte_range(v, 1000), ByteRange::Whole, "{v}");
+        }
+    }
 }
