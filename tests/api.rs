@@ -90,6 +90,8 @@ fn config(dir: &Path) -> Config {
     c.threads = 2;
     c.callbacks.first_backoff = Duration::from_millis(50);
     c.callbacks.timeout = Duration::from_secs(2);
+    // The tests' callback receivers listen on loopback.
+    c.callbacks.allow_private = true;
     c.shutdown_grace = Duration::from_secs(5);
     c
 }
@@ -513,6 +515,35 @@ fn shared_skeletons() -> Option<PathBuf> {
         eprintln!("skipping: {} is absent", p.display());
         None
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_callbacks_may_not_reach_internal_addresses() {
+    // The default: internal callback targets are refused at acceptance.
+    let s = TestServer::with(|c| c.callbacks.allow_private = false).await;
+    for url in [
+        "http://127.0.0.1:9/hook",
+        "http://[::1]:9/hook",
+        "http://localhost:9/hook",
+        "http://169.254.169.254/latest/meta-data",
+        "http://10.0.0.7/hook",
+    ] {
+        let body = json!({"skeleton": y_skeleton(), "options": coarse(), "callback_url": url});
+        let resp = s.post("/v1/jobs").json(&body).send().await.unwrap();
+        let p = problem(resp, StatusCode::UNPROCESSABLE_ENTITY).await;
+        let detail = p["detail"].as_str().unwrap();
+        assert!(
+            detail.contains("callback_url") && detail.contains("--allow-private-callbacks"),
+            "{url}: {p}"
+        );
+    }
+    // A public name is accepted (delivery fails later, never the job).
+    let id = s
+        .submit(&json!({"skeleton": y_skeleton(), "options": coarse(),
+                        "callback_url": "https://hooks.example.invalid/x"}))
+        .await;
+    assert_eq!(s.wait(&id).await["status"], "succeeded");
+    s.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -35,6 +35,11 @@ pub struct ServeArgs {
     /// Secret for the HMAC-SHA256 signature of completion callbacks.
     #[arg(long, env = "TUBEHEX_CALLBACK_SECRET", hide_env_values = true)]
     pub callback_secret: Option<String>,
+    /// Let completion callbacks go to loopback, private, link-local and other internal
+    /// addresses (refused by default: a job's callback_url must not reach the service's own
+    /// network).
+    #[arg(long, env = "TUBEHEX_ALLOW_PRIVATE_CALLBACKS")]
+    pub allow_private_callbacks: bool,
     /// Log format on stderr.
     #[arg(long, env = "TUBEHEX_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
@@ -112,6 +117,9 @@ pub struct CallbackConfig {
     pub first_backoff: Duration,
     /// Time limit of one delivery. Default value: 10 s.
     pub timeout: Duration,
+    /// Allow callbacks to internal addresses (see [`super::callback::is_internal`]). Default
+    /// value: false.
+    pub allow_private: bool,
 }
 
 /// The checked configuration of a service instance.
@@ -161,6 +169,7 @@ impl Config {
                 attempts: 5,
                 first_backoff: Duration::from_secs(1),
                 timeout: Duration::from_secs(10),
+                allow_private: false,
             },
             limits: Limits {
                 max_body_bytes: 32 << 20,
@@ -214,6 +223,7 @@ impl Config {
             );
         }
         c.callbacks.secret = args.callback_secret.clone().filter(|s| !s.is_empty());
+        c.callbacks.allow_private = args.allow_private_callbacks;
         c.log_format = args.log_format;
         ensure!(
             args.job_timeout_secs >= 1,

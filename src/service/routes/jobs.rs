@@ -666,6 +666,12 @@ pub async fn create_job(
             }
         )));
     };
+    if let Some(url) = &sub.callback_url {
+        let parsed = reqwest::Url::parse(url)
+            .map_err(|e| ApiError::Unprocessable(format!("callback_url '{url}': {e}")))?;
+        super::super::callback::check_target(&parsed, &state.config.callbacks)
+            .map_err(|why| ApiError::Unprocessable(format!("callback_url '{url}': {why}")))?;
+    }
     let limits = state.config.limits.clone();
     let (sub, checked) = tokio::task::spawn_blocking(move || {
         let checked = validate(&sub, &limits);
