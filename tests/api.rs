@@ -518,6 +518,82 @@ fn shared_skeletons() -> Option<PathBuf> {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_interrupted_callbacks_are_sent_again_after_a_restart() {
+    use std::sync::{Arc, Mutex};
+    let got: Arc<Mutex<Vec<String>>> = Arc::default();
+    let receiver = {
+        let got = got.clone();
+        axum::Router::new().route(
+            "/hook",
+            axum::routing::post(move |headers: axum::http::HeaderMap| {
+                let got = got.clone();
+                async move {
+                    let id = headers["webhook-id"].to_str().unwrap_or("").to_string();
+                    got.lock().unwrap().push(id);
+                    axum::http::StatusCode::NO_CONTENT
+                }
+            }),
+        )
+    };
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let hook = format!("http://{}/hook", listener.local_addr().unwrap());
+    tokio::spawn(async move { axum::serve(listener, receiver).await });
+    let dir = tempfile::tempdir().unwrap();
+    let pending = |id: &str| -> i64 {
+        let db = rusqlite::Connection::open(dir.path().join("tubehex.sqlite3")).unwrap();
+        db.query_row(
+            "SELECT callback_pending FROM jobs WHERE id = ?1",
+            [id],
+            |r| r.get(0),
+        )
+        .unwrap()
+    };
+    let delivered = |n: usize| {
+        let got = got.clone();
+        async move {
+            let t = Instant::now();
+            while got.lock().unwrap().len() < n {
+                assert!(t.elapsed() < Duration::from_secs(20), "no delivery {n}");
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        }
+    };
+    // First run: delivered once, then marked done.
+    let s = TestServer::on(dir.path(), |_| {}).await;
+    let id = s
+        .submit(&json!({ "skeleton": y_skeleton(), "options": coarse(), "callback_url": hook }))
+        .await;
+    assert_eq!(s.wait(&id).await["status"], "succeeded");
+    delivered(1).await;
+    let t = Instant::now();
+    while pending(&id) != 0 {
+        assert!(t.elapsed() < Duration::from_secs(10), "never marked done");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    s.stop().await;
+    // A crash during the delivery leaves it pending (simulated on the stopped store).
+    rusqlite::Connection::open(dir.path().join("tubehex.sqlite3"))
+        .unwrap()
+        .execute("UPDATE jobs SET callback_pending = 1 WHERE id = ?1", [&id])
+        .unwrap();
+    // Second run: sent again, same webhook-id, done again.
+    let s = TestServer::on(dir.path(), |_| {}).await;
+    delivered(2).await;
+    assert_eq!(*got.lock().unwrap(), vec![id.clone(), id.clone()]);
+    let t = Instant::now();
+    while pending(&id) != 0 {
+        assert!(t.elapsed() < Duration::from_secs(10), "never marked done");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    s.stop().await;
+    // Third run: nothing pending, nothing sent.
+    let s = TestServer::on(dir.path(), |_| {}).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(got.lock().unwrap().len(), 2);
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn api_callbacks_may_not_reach_internal_addresses() {
     // The default: internal callback targets are refused at acceptance.
     let s = TestServer::with(|c| c.callbacks.allow_private = false).await;

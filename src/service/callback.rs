@@ -7,6 +7,7 @@
 
 use super::config::CallbackConfig;
 use super::job::{JobDocument, JobRecord};
+use super::store::JobStore;
 use base64::Engine;
 use hmac::{Hmac, Mac};
 use sha2::Sha256;
@@ -148,8 +149,10 @@ impl Callbacks {
         })
     }
 
-    /// Sends the document of `job` to `url` in the background.
-    pub fn deliver(&self, rt: &Handle, url: String, job: &JobRecord) {
+    /// Sends the document of `job` to `url` in the background; once delivered (or given up,
+    /// or refused) the store marks the callback done, so that only interrupted deliveries
+    /// are sent again after a restart.
+    pub fn deliver(&self, rt: &Handle, url: String, job: &JobRecord, store: Arc<dyn JobStore>) {
         let body = match serde_json::to_vec(&JobDocument::of(job)) {
             Ok(b) => b,
             Err(e) => {
@@ -157,9 +160,14 @@ impl Callbacks {
                 return;
             }
         };
-        let id = job.id.to_string();
+        let (job_id, id) = (job.id, job.id.to_string());
         let this = self.clone();
-        rt.spawn(async move { this.send_with_retries(url, id, body).await });
+        rt.spawn(async move {
+            this.send_with_retries(url, id, body).await;
+            if let Err(e) = store.callback_done(job_id).await {
+                tracing::warn!(job = %job_id, error = %e, "cannot mark the callback done");
+            }
+        });
     }
 
     async fn send_with_retries(&self, url: String, id: String, body: Vec<u8>) {

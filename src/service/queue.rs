@@ -432,7 +432,8 @@ impl Runner {
             }
         }
         if let Some(url) = &job.callback_url {
-            self.callbacks.deliver(&self.rt, url.clone(), job);
+            self.callbacks
+                .deliver(&self.rt, url.clone(), job, self.store.clone());
         }
     }
 

@@ -72,6 +72,24 @@ impl AppState {
             .context("cannot start the meshing thread pool")?;
         let callbacks = Callbacks::new(config.callbacks.clone())
             .context("cannot build the HTTP client for callbacks")?;
+        // Callbacks a crash interrupted: sent again (receivers dedupe by `webhook-id`).
+        let pending = store
+            .pending_callbacks()
+            .await
+            .context("cannot list the pending callbacks")?;
+        if !pending.is_empty() {
+            tracing::info!(count = pending.len(), "resending interrupted callbacks");
+        }
+        for job in &pending {
+            if let Some(url) = &job.callback_url {
+                callbacks.deliver(
+                    &tokio::runtime::Handle::current(),
+                    url.clone(),
+                    job,
+                    store.clone(),
+                );
+            }
+        }
         let config = Arc::new(config);
         let runner = Runner::new(
             store.clone(),

@@ -165,6 +165,10 @@ pub trait JobStore: Send + Sync + 'static {
     fn remove_file(&self, id: JobId, name: String) -> StoreFuture<'_, ()>;
     /// Checks that the store answers (readiness).
     fn check(&self) -> StoreFuture<'_, ()>;
+    /// Marks a job's completion callback as done (delivered or given up).
+    fn callback_done(&self, id: JobId) -> StoreFuture<'_, ()>;
+    /// Finished jobs whose completion callback is still pending (a restart resends them).
+    fn pending_callbacks(&self) -> StoreFuture<'_, Vec<JobRecord>>;
 }
 
 /// The embedded store: SQLite (WAL) for records, the data folder for files.
@@ -177,7 +181,8 @@ pub struct SqliteStore {
     files: Arc<FileArea>,
 }
 
-const MIGRATIONS: &[&str] = &[r#"
+const MIGRATIONS: &[&str] = &[
+    r#"
 CREATE TABLE jobs (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
     id TEXT NOT NULL UNIQUE,
@@ -203,7 +208,13 @@ CREATE UNIQUE INDEX jobs_idempotency ON jobs(owner, idempotency_key)
     WHERE idempotency_key IS NOT NULL;
 CREATE INDEX jobs_owner_seq ON jobs(owner, seq);
 CREATE INDEX jobs_status_seq ON jobs(status, seq);
-"#];
+"#,
+    // 2: a finished job's callback stays pending until delivered or given up, so that a
+    // restart sends the ones a crash interrupted.
+    r#"
+ALTER TABLE jobs ADD COLUMN callback_pending INTEGER NOT NULL DEFAULT 0;
+"#,
+];
 
 const COLUMNS: &str = "id, owner, status, stage, progress, attempts, created_at, started_at, \
     finished_at, cancel_requested, idempotency_key, request_hash, callback_url, options, input, \
@@ -542,17 +553,19 @@ impl JobStore for SqliteStore {
             let n = match &how {
                 Finish::Succeeded(result) => conn.execute(
                     "UPDATE jobs SET status = 'succeeded', finished_at = ?2, progress = 1, \
-                     result = ?3, error = NULL \
+                     result = ?3, error = NULL, callback_pending = callback_url IS NOT NULL \
                      WHERE id = ?1 AND status = 'running' AND cancel_requested = 0",
                     params![id, now, to_json(result)],
                 )?,
                 Finish::Failed(err) => conn.execute(
-                    "UPDATE jobs SET status = 'failed', finished_at = ?2, error = ?3 \
+                    "UPDATE jobs SET status = 'failed', finished_at = ?2, error = ?3, \
+                     callback_pending = callback_url IS NOT NULL \
                      WHERE id = ?1 AND status = 'running'",
                     params![id, now, to_json(err)],
                 )?,
                 Finish::Canceled => conn.execute(
-                    "UPDATE jobs SET status = 'canceled', finished_at = ?2 \
+                    "UPDATE jobs SET status = 'canceled', finished_at = ?2, \
+                     callback_pending = callback_url IS NOT NULL \
                      WHERE id = ?1 AND status = 'running'",
                     params![id, now],
                 )?,
@@ -741,6 +754,31 @@ impl JobStore for SqliteStore {
         self.with_conn(|conn| {
             conn.query_row("SELECT 1", [], |_| Ok(()))?;
             Ok(())
+        })
+    }
+
+    fn callback_done(&self, id: JobId) -> StoreFuture<'_, ()> {
+        self.with_conn(move |conn| {
+            conn.execute(
+                "UPDATE jobs SET callback_pending = 0 WHERE id = ?1",
+                [id.to_string()],
+            )?;
+            Ok(())
+        })
+    }
+
+    fn pending_callbacks(&self) -> StoreFuture<'_, Vec<JobRecord>> {
+        self.with_conn(|conn| {
+            let mut stmt = conn.prepare(&format!(
+                "SELECT {COLUMNS} FROM jobs WHERE callback_pending = 1 \
+                 AND status IN ('succeeded', 'failed', 'canceled') ORDER BY seq"
+            ))?;
+            let raws = stmt
+                .query_map([], raw_row)?
+                .collect::<Result<Vec<_>, _>>()?;
+            raws.into_iter()
+                .map(|r| decode(r).map(|(j, _)| j))
+                .collect()
         })
     }
 }
