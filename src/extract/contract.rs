@@ -43,6 +43,7 @@ pub(crate) fn contract(
     mut medial: Vec<Option<DVec3>>,
     min_edge: f64,
     opts: &ExtractOptions,
+    stop: &dyn Fn() -> bool,
 ) -> Result<ContractOutcome, ExtractError> {
     let mut va = VertexAttributes {
         medial: std::mem::take(&mut medial),
@@ -63,6 +64,9 @@ pub(crate) fn contract(
     let fixed = &mut va.fixed.clone();
     remesh(mesh, &mut va, min_edge, opts.flip_angle_deg.to_radians());
     for _ in 0..opts.max_iterations {
+        if stop() {
+            return Err(ExtractError::Canceled);
+        }
         outcome.iterations += 1;
         solve_step(mesh, &va, opts)?;
         remesh(mesh, &mut va, min_edge, opts.flip_angle_deg.to_radians());

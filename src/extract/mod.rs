@@ -136,6 +136,9 @@ pub enum ExtractError {
         /// Number of triangles on the offending edge.
         faces: usize,
     },
+    /// The caller asked to stop (see [`extract_skeleton_until`]).
+    #[error("canceled")]
+    Canceled,
     /// The surface has no extent or no area.
     #[error("degenerate surface: {0}")]
     Degenerate(&'static str),
@@ -232,6 +235,23 @@ pub fn extract_skeleton(
     surface: &TriangleSurface,
     opts: &ExtractOptions,
 ) -> Result<(Skeleton, ExtractStats), ExtractError> {
+    extract_skeleton_until(surface, opts, &|| false)
+}
+
+/// [`extract_skeleton`], asking `stop` between its steps and before every contraction
+/// iteration: when it answers true, [`ExtractError::Canceled`].
+pub fn extract_skeleton_until(
+    surface: &TriangleSurface,
+    opts: &ExtractOptions,
+    stop: &dyn Fn() -> bool,
+) -> Result<(Skeleton, ExtractStats), ExtractError> {
+    let check = || {
+        if stop() {
+            Err(ExtractError::Canceled)
+        } else {
+            Ok(())
+        }
+    };
     let start = Instant::now();
     let mut clock = Instant::now();
     let mut lap = || {
@@ -251,6 +271,7 @@ pub fn extract_skeleton(
     }
     stats.timings.validate_ms = lap();
 
+    check()?;
     let mut m = mesh::Mesh::new(surface.positions.clone(), surface.triangles.clone());
     if opts.target_vertices > 0 {
         mesh::decimate(&mut m, opts.target_vertices.max(8));
@@ -259,6 +280,7 @@ pub fn extract_skeleton(
     stats.decimated_vertices = pos.len();
     stats.timings.decimate_ms = lap();
 
+    check()?;
     let query = query::SurfaceQuery::new(&surface.positions, &surface.triangles);
     let normals = medial::vertex_normals(&surface.positions, &surface.triangles);
     let medial_points =
@@ -266,7 +288,8 @@ pub fn extract_skeleton(
     stats.timings.medial_ms = lap();
 
     let mut m = mesh::Mesh::new(pos, faces);
-    let outcome = contract::contract(&mut m, medial_points, opts.min_edge_rel * diag, opts)?;
+    check()?;
+    let outcome = contract::contract(&mut m, medial_points, opts.min_edge_rel * diag, opts, stop)?;
     stats.iterations = outcome.iterations;
     stats.converged = outcome.converged;
     stats.area_ratio = outcome.area_ratio;

@@ -295,3 +295,49 @@ fn winding_number_tells_inside_from_outside() {
         "{inside} {outside}"
     );
 }
+
+#[test]
+fn extraction_stops_when_asked_even_mid_contraction() {
+    let axis = segment(DVec3::ZERO, DVec3::new(0.0, 0.0, 4.0), 40);
+    let s = tube(&axis, 0.5, 24);
+    // Stop at the n-th question: before decimation, medial points, contraction, or within
+    // the contraction's iterations.
+    for n in [1, 3, 4, 6] {
+        let asked = std::sync::atomic::AtomicUsize::new(0);
+        let stop = || asked.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1 >= n;
+        let r = extract_skeleton_until(&s, &ExtractOptions::DEFAULT, &stop);
+        assert!(matches!(r, Err(ExtractError::Canceled)), "{n}: {r:?}");
+        assert_eq!(asked.load(std::sync::atomic::Ordering::SeqCst), n);
+    }
+}
+
+/// An observer that cancels once a given stage has started.
+struct CancelAt(&'static str, std::sync::atomic::AtomicBool);
+
+impl crate::pipeline::Observer for CancelAt {
+    fn stage(&self, name: &'static str, _index: usize, _count: usize) {
+        if name == self.0 {
+            self.1.store(true, std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+    fn canceled(&self) -> bool {
+        self.1.load(std::sync::atomic::Ordering::SeqCst)
+    }
+}
+
+#[test]
+fn surface_jobs_cancel_inside_the_extraction() {
+    let axis = segment(DVec3::ZERO, DVec3::new(0.0, 0.0, 4.0), 40);
+    let s = tube(&axis, 0.5, 24);
+    let observer = CancelAt("extract", std::sync::atomic::AtomicBool::new(false));
+    let r = crate::pipeline::mesh_surface(&s, None, &MeshOptions::DEFAULT, &observer);
+    // The next stage's start would name "resample": the extraction itself stopped.
+    assert!(
+        matches!(
+            r,
+            Err(crate::pipeline::PipelineError::Canceled { stage: "extract" })
+        ),
+        "{:?}",
+        r.err()
+    );
+}
