@@ -25,9 +25,21 @@ const TABLE_1_MIN_SJ: &[(&str, f64)] = &[
 
 /// Self-made skeletons meshed with the default pipeline, no inverted hex, [`MIN_SJ_FLOOR`].
 const CLEAN: &[&str] = &["straight_tube", "y", "t", "plus", "jack"];
-/// The other self-made skeletons (posted as multipart files, coarse mesh only: the default
-/// pipeline takes seconds on them).
-const OTHERS: &[&str] = &["arc", "star7", "star12", "ring_arms", "grid3x3", "tree"];
+/// The other self-made skeletons, posted as multipart files: the default pipeline in release
+/// builds (the coarse mesh in debug ones), no inverted hex, and [`MIN_SJ_FLOOR`] but on
+/// [`BELOW_FLOOR`].
+const OTHERS: &[&str] = &[
+    "arc",
+    "star7",
+    "star12",
+    "ring_arms",
+    "grid3x3",
+    "tree",
+    "tight",
+];
+/// Self-made skeletons whose meshes are below the floor today (the quality issue: star12
+/// 0.39, tight 0.20).
+const BELOW_FLOOR: &[&str] = &["star12", "tight"];
 
 /// Whether the tests run optimized, so that the full pipeline on larger models is affordable.
 fn optimized_build() -> bool {
@@ -437,7 +449,11 @@ async fn api_self_made_skeletons_json_and_multipart() {
     }
     for name in OTHERS {
         let file = format!("{name}.json");
-        let options = coarse();
+        let options = if optimized_build() {
+            json!({})
+        } else {
+            coarse()
+        };
         ids.push((
             *name,
             s.submit_file(&file, read_data(name), Some(&options)).await,
@@ -451,9 +467,9 @@ async fn api_self_made_skeletons_json_and_multipart() {
             "{name}: {} hexes, min SJ {min:.3}, inverted {}",
             q["hex_count"], q["inverted_count"]
         );
-        if CLEAN.contains(name) {
+        if CLEAN.contains(name) || optimized_build() {
             assert_eq!(q["inverted_count"], 0, "{name}");
-            if let Some(floor) = MIN_SJ_FLOOR {
+            if let Some(floor) = MIN_SJ_FLOOR.filter(|_| !BELOW_FLOOR.contains(name)) {
                 assert!(min >= floor, "{name}: min SJ {min} < {floor}");
             }
         }
