@@ -25,6 +25,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::quality::CORNER_TRIADS as CORNERS;
+use crate::refine::HEX_CORNER_PARAMETRIC as PARAMETRIC;
 
 /// Coefficients of the nodes in Verdict's principal axes (the centre triad).
 const CENTRE_SIGNS: [[f64; 8]; 3] = [
@@ -324,18 +325,6 @@ enum Role {
     Weights([f64; 4]),
 }
 
-/// Parametric coordinates of the 8 hex nodes (VTK order).
-const PARAMETRIC: [[f64; 3]; 8] = [
-    [0.0, 0.0, 0.0],
-    [1.0, 0.0, 0.0],
-    [1.0, 1.0, 0.0],
-    [0.0, 1.0, 0.0],
-    [0.0, 0.0, 1.0],
-    [1.0, 0.0, 1.0],
-    [1.0, 1.0, 1.0],
-    [0.0, 1.0, 1.0],
-];
-
 /// The 3 × 3 × 3 grid of one subdivision: point `x + 3y + 9z` sits at parametric
 /// (x/2, y/2, z/2); `GRID_WEIGHTS[g][i]` is the weight of parent node i in point g (the
 /// trilinear map, so each point is the mean of 1, 2, 4 or 8 parent nodes).
@@ -353,7 +342,7 @@ const GRID_WEIGHTS: [[f64; 8]; 27] = {
             let mut weight = 1.0;
             let mut axis = 0;
             while axis < 3 {
-                weight *= if PARAMETRIC[i][axis] == 1.0 {
+                weight *= if PARAMETRIC[i][axis] == 1 {
                     t[axis]
                 } else {
                     1.0 - t[axis]
@@ -378,8 +367,7 @@ const CHILD_GRID: [[usize; 8]; 8] = {
         let mut m = 0;
         while m < 8 {
             let (a, b) = (PARAMETRIC[c], PARAMETRIC[m]);
-            out[c][m] =
-                (a[0] + b[0]) as usize + 3 * (a[1] + b[1]) as usize + 9 * (a[2] + b[2]) as usize;
+            out[c][m] = (a[0] + b[0]) + 3 * (a[1] + b[1]) + 9 * (a[2] + b[2]);
             m += 1;
         }
         c += 1;

@@ -15,6 +15,7 @@ mod pad;
 mod subdivide;
 
 pub use pad::{MIN_FRACTION, PadOptions, PadStats, pad};
+pub(crate) use subdivide::CORNER as HEX_CORNER_PARAMETRIC;
 pub use subdivide::subdivide;
 
 /// Hand-made meshes for the unit tests.

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// Parametric coordinates of the 8 hex nodes (VTK order) in the unit cube.
-const CORNER: [[usize; 3]; 8] = [
+pub(crate) const CORNER: [[usize; 3]; 8] = [
     [0, 0, 0],
     [1, 0, 0],
     [1, 1, 0],
