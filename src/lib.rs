@@ -33,6 +33,7 @@ pub mod refine;
 pub mod service;
 pub mod skeleton;
 pub mod surface;
+mod text;
 
 pub use hexmesh::HexMesh;
 pub use skeleton::Skeleton;

@@ -20,6 +20,7 @@ pub mod skel;
 
 use super::Skeleton;
 use super::validate::{RawSkeleton, Source, Warning, validate};
+use crate::text::shorten;
 use std::borrow::Cow;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -466,18 +467,6 @@ fn decode(bytes: &[u8]) -> Cow<'_, str> {
 /// The lines of a text, numbered from 1, trimmed (leading tabs, trailing spaces and `\r`).
 fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
     text.split('\n').enumerate().map(|(i, l)| (i + 1, l.trim()))
-}
-
-/// A token for a message, shortened to 40 characters.
-fn shorten(text: &str) -> String {
-    const MAX: usize = 40;
-    if text.chars().count() <= MAX {
-        text.to_string()
-    } else {
-        let mut s: String = text.chars().take(MAX).collect();
-        s.push('…');
-        s
-    }
 }
 
 /// The tokens of one line, with the line number, for the parse helpers.

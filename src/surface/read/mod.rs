@@ -22,6 +22,7 @@ pub mod stl;
 
 use super::TriangleSurface;
 use super::validate::{Place, RawSurface, SurfaceWarning, validate};
+use crate::text::shorten;
 use std::borrow::Cow;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -444,18 +445,6 @@ fn content_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
         .enumerate()
         .map(|(i, l)| (i + 1, strip_comment(l).trim()))
         .filter(|(_, l)| !l.is_empty())
-}
-
-/// A token for a message, shortened to 40 characters.
-fn shorten(text: &str) -> String {
-    const MAX: usize = 40;
-    if text.chars().count() <= MAX {
-        text.to_string()
-    } else {
-        let mut s: String = text.chars().take(MAX).collect();
-        s.push('…');
-        s
-    }
 }
 
 /// The tokens of one line, with the line number, for the parse helpers.
