@@ -517,8 +517,9 @@ fn mesh_with_target(
         mesh = subdivide(&mesh, opts.subdivision_levels);
         // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
         // then some of its children are inverted: repair them before padding builds on them.
+        let mut q = scaled_jacobians(&mesh);
         if let Some(target) = target
-            && scaled_jacobians(&mesh).iter().any(|&s| s <= 0.0)
+            && q.iter().any(|&s| s <= 0.0)
         {
             let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
                 observer.canceled()
@@ -526,8 +527,9 @@ fn mesh_with_target(
             if stats.stopped {
                 return Err(PipelineError::Canceled { stage: "subdivide" });
             }
+            q = scaled_jacobians(&mesh);
         }
-        stage_quality.push(stage_quality_of("subdivide", &mesh));
+        stage_quality.push(stage_quality_from("subdivide", &q));
     }
     if opts.pad {
         clock.start("pad")?;
@@ -588,7 +590,10 @@ fn mesh_with_target(
 }
 
 fn stage_quality_of(stage: &str, mesh: &HexMesh) -> StageQuality {
-    let q = scaled_jacobians(mesh);
+    stage_quality_from(stage, &scaled_jacobians(mesh))
+}
+
+fn stage_quality_from(stage: &str, q: &[f64]) -> StageQuality {
     StageQuality {
         stage: stage.to_string(),
         hex_count: q.len(),

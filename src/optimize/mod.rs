@@ -136,27 +136,52 @@ enum Freedom {
     Fixed,
 }
 
-/// The hexes around each vertex, and how hexes are judged ([`OptimizeOptions::judge_children`]).
+/// How the optimizer judges a hex ([`OptimizeOptions::judge_children`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Judge {
+    /// Verdict's scaled Jacobian of the hex.
+    Verdict,
+    /// The smallest scaled Jacobian of the 8 children one subdivision makes of it.
+    Children,
+}
+
+impl Judge {
+    fn of(opts: &OptimizeOptions) -> Judge {
+        if opts.judge_children {
+            Judge::Children
+        } else {
+            Judge::Verdict
+        }
+    }
+
+    /// The scaled Jacobian the optimizer works on.
+    fn quality(self, p: &[DVec3; 8]) -> f64 {
+        match self {
+            Judge::Verdict => scaled_jacobian(p),
+            Judge::Children => {
+                let grid = subdivision_grid(p);
+                (0..8)
+                    .map(|c| scaled_jacobian(&child_nodes(&grid, c)))
+                    .fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+}
+
+/// The hexes around each vertex, and the [`Judge`] of those hexes (carried along so that
+/// every local evaluation uses the same one).
 struct Adjacency {
     offsets: Vec<u32>,
     /// (hex, local index of the vertex in it)
     entries: Vec<(u32, u8)>,
-    children: bool,
+    judge: Judge,
 }
 
 impl Adjacency {
-    /// The scaled Jacobian the optimizer works on: Verdict's, or the smallest of the children's.
     fn quality(&self, p: &[DVec3; 8]) -> f64 {
-        if self.children {
-            let grid = subdivision_grid(p);
-            (0..8)
-                .map(|c| scaled_jacobian(&child_nodes(&grid, c)))
-                .fold(f64::INFINITY, f64::min)
-        } else {
-            scaled_jacobian(p)
-        }
+        self.judge.quality(p)
     }
-    fn new(mesh: &HexMesh, children: bool) -> Adjacency {
+    fn new(mesh: &HexMesh, judge: Judge) -> Adjacency {
         let n = mesh.positions.len();
         let mut offsets = vec![0u32; n + 1];
         for h in &mesh.hexes {
@@ -178,7 +203,7 @@ impl Adjacency {
         Adjacency {
             offsets,
             entries,
-            children,
+            judge,
         }
     }
     fn of(&self, v: usize) -> &[(u32, u8)] {
@@ -390,14 +415,9 @@ fn subdivision_grid(p: &[DVec3; 8]) -> [DVec3; 27] {
 
 /// Per hex, the smallest scaled Jacobian of the 8 children one 1 → 8 subdivision makes of it.
 pub fn children_scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
-    let judge = Adjacency {
-        offsets: Vec::new(),
-        entries: Vec::new(),
-        children: true,
-    };
     mesh.hexes
         .par_iter()
-        .map(|h| judge.quality(&h.map(|v| mesh.positions[v as usize])))
+        .map(|h| Judge::Children.quality(&h.map(|v| mesh.positions[v as usize])))
         .collect()
 }
 
@@ -425,7 +445,7 @@ fn for_each_triad(
                 mesh.positions[hex[i] as usize]
             }
         };
-        if adj.children {
+        if adj.judge == Judge::Children {
             let p: [DVec3; 8] = std::array::from_fn(pos);
             let grid = subdivision_grid(&p);
             let k = k as usize;
@@ -663,7 +683,7 @@ pub fn optimize_until(
     opts: &OptimizeOptions,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> OptimizeStats {
-    let adj = Adjacency::new(mesh, opts.judge_children);
+    let adj = Adjacency::new(mesh, Judge::of(opts));
     let freedom = freedoms(mesh, target, opts);
     let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
     let classes = colour(mesh, &adj, &movable);
@@ -980,7 +1000,7 @@ pub struct FitStats {
 /// that keeps the hexes around it at a scaled Jacobian ≥ min(their old minimum, 0.2) — so
 /// the projection never inverts a hex (padding layers are thin; optimization.md pitfall 2).
 pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOptions) -> FitStats {
-    let adj = Adjacency::new(mesh, opts.judge_children);
+    let adj = Adjacency::new(mesh, Judge::of(opts));
     let freedom = freedoms(mesh, Some(target), opts);
     let movable: Vec<bool> = freedom.iter().map(|f| *f == Freedom::Slide).collect();
     let classes = colour(mesh, &adj, &movable);
@@ -1116,7 +1136,7 @@ mod tests {
     #[test]
     fn judged_by_children_a_hex_is_its_worst_child_after_subdivision() {
         let m = perturbed_block(11);
-        let adj = Adjacency::new(&m, true);
+        let adj = Adjacency::new(&m, Judge::Children);
         let children = crate::refine::subdivide(&m, 1);
         let q = crate::quality::scaled_jacobians(&children);
         for (h, hex) in m.hexes.iter().enumerate() {
@@ -1133,7 +1153,7 @@ mod tests {
     #[test]
     fn children_energy_gradient_matches_finite_differences() {
         let m = perturbed_block(5);
-        let adj = Adjacency::new(&m, true);
+        let adj = Adjacency::new(&m, Judge::Children);
         let v = 13; // the block's centre vertex: 8 hexes around it
         let x = m.positions[v];
         let (_, g) = vertex_energy(&m, &adj, v, x, 0.05, 2);
