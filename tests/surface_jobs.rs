@@ -53,7 +53,7 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 2.8–8.2 % of the diagonal and min/mean SJ below the paper \
+#[ignore = "not met yet: Hausdorff 2.8–7.2 % of the diagonal and min/mean SJ below the paper \
             (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {
