@@ -66,6 +66,10 @@ struct MeshArgs {
     /// Angle threshold of the cube case, in degrees [default: 30].
     #[arg(long)]
     cube_angle: Option<f64>,
+    /// Split branching points with at least this many branches into clusters of lower degree
+    /// (0: never) [default: 7].
+    #[arg(long, value_name = "DEGREE")]
+    split_degree: Option<usize>,
     /// Use the paper's priority (cube, orange slice, sphere partition) instead of keeping the
     /// kind with the best local quality.
     #[arg(long)]
@@ -195,6 +199,9 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
         opts.connection.cube_angle_deg = a;
     }
     opts.connection.choose_best &= !args.paper_priority;
+    if let Some(d) = args.split_degree {
+        opts.junctions.min_degree = d;
+    }
     if let Some(levels) = args.subdivide {
         opts.subdivision_levels = levels;
     }
@@ -204,6 +211,7 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
         opts = MeshOptions {
             connection: opts.connection,
             resampling: opts.resampling,
+            junctions: opts.junctions,
             resample: opts.resample,
             ..MeshOptions::COARSE
         };

@@ -14,7 +14,10 @@ use crate::optimize::{
 };
 use crate::quality::{QualitySummary, scaled_jacobians, summarize};
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
-use crate::skeleton::{Incidence, ResampleOptions, Skeleton, branches, resample};
+use crate::skeleton::{
+    Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
+    split_junctions,
+};
 use crate::surface::{SurfaceError, TriangleSurface};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -28,6 +31,8 @@ pub struct MeshOptions {
     pub resample: bool,
     /// Resampling parameters.
     pub resampling: ResampleOptions,
+    /// Splitting of high-degree branching points into clusters (before resampling).
+    pub junctions: SplitOptions,
     /// Connection-surface parameters.
     pub connection: ConnectionOptions,
     /// Global 1 → 8 subdivisions after the coarse mesh. Default value: 1.
@@ -58,6 +63,7 @@ impl MeshOptions {
     pub const DEFAULT: MeshOptions = MeshOptions {
         resample: true,
         resampling: ResampleOptions::DEFAULT,
+        junctions: SplitOptions::DEFAULT,
         connection: ConnectionOptions::DEFAULT,
         subdivision_levels: 1,
         pad: true,
@@ -188,6 +194,9 @@ pub struct MeshReport {
     /// Every branching point (degree ≥ 3), and every bend that got a cube, with its
     /// construction.
     pub branching_points: Vec<BranchingPointReport>,
+    /// The high-degree branching points of the input that were split into clusters.
+    #[serde(default)]
+    pub junction_splits: Vec<JunctionSplit>,
     /// Total entry points outside their quad.
     pub entry_points_outside: usize,
     /// Per-stage timings, in order.
@@ -440,10 +449,11 @@ fn mesh_with_target(
         return Err(PipelineError::EmptySkeleton);
     }
     clock.start("resample")?;
+    let (split, junction_splits) = split_junctions(input, &opts.junctions);
     let skeleton = if opts.resample {
-        resample(input, &opts.resampling)
+        resample(&split, &opts.resampling)
     } else {
-        input.clone()
+        split
     };
     clock.start("connections")?;
     let incident = skeleton.incident_edges();
@@ -571,6 +581,7 @@ fn mesh_with_target(
             .map(|b| b.entry_points_outside)
             .sum(),
         branching_points,
+        junction_splits,
         timings_ms: clock.timings,
         stage_quality,
         padding,

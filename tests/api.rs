@@ -37,9 +37,9 @@ const OTHERS: &[&str] = &[
     "tree",
     "tight",
 ];
-/// Self-made skeletons whose meshes are below the floor today (the quality issue: star12
-/// 0.39, tight 0.20).
-const BELOW_FLOOR: &[&str] = &["star12", "tight"];
+/// Self-made skeletons whose meshes are below the floor today (the quality issue: tight,
+/// branches 25° apart, 0.275).
+const BELOW_FLOOR: &[&str] = &["tight"];
 
 /// Whether the tests run optimized, so that the full pipeline on larger models is affordable.
 fn optimized_build() -> bool {

@@ -73,8 +73,14 @@ fn planar_junctions_have_no_inverted_hex() {
 
 #[test]
 fn high_degree_stars_are_valid() {
+    // The sphere partition itself, at every degree: no junction splitting.
+    let unsplit = MeshOptions {
+        junctions: tubehex::skeleton::SplitOptions::OFF,
+        ..MeshOptions::COARSE
+    };
     for n in [5, 7, 9, 12, 16, 20, 32] {
-        let out = mesh(&star(&fibonacci(n), 8.0, 1, 1.0));
+        let s = star(&fibonacci(n), 8.0, 1, 1.0);
+        let out = mesh_skeleton(&s, &unsplit, &Silent).expect("meshing");
         assert_valid_mesh(&out.mesh, 0, 1);
         let bp = &out.report.branching_points[0];
         eprintln!(
@@ -82,6 +88,25 @@ fn high_degree_stars_are_valid() {
             bp.kind, out.report.quality.min, bp.entry_points_outside
         );
         assert_eq!(bp.degree, n);
+        assert!(out.report.junction_splits.is_empty());
+        // By default the star becomes a cluster of junctions of degree 7 at most, as valid.
+        let split = mesh(&s);
+        assert_valid_mesh(&split.mesh, 0, 1);
+        assert_eq!(split.report.junction_splits.len(), 1, "star{n}");
+        let degrees: Vec<usize> = split
+            .report
+            .branching_points
+            .iter()
+            .map(|b| b.degree)
+            .collect();
+        assert!(degrees.iter().all(|&d| d <= 7), "star{n}: {degrees:?}");
+        assert_eq!(
+            split.report.junction_splits[0]
+                .group_sizes
+                .iter()
+                .sum::<usize>(),
+            n
+        );
     }
 }
 

@@ -14,25 +14,27 @@ fn data(name: &str) -> std::path::PathBuf {
 }
 
 /// Skeletons whose meshes reach the quality issue's floors (min ≥ 0.5, mean ≥ 0.90).
-const AT_FLOOR: [&str; 9] = [
+const AT_FLOOR: [&str; 10] = [
     "straight_tube",
     "arc",
     "y",
     "t",
     "plus",
     "jack",
+    "star7",
     "ring_arms",
     "grid3x3",
     "tree",
 ];
-/// High-degree stars and narrow angles: valid and inversion-free, below the floors until
-/// such branching points get a better connectivity (measured: star7 0.570 / 0.895, star12
-/// 0.392 / 0.874, tight 0.204 / 0.823).
-const BELOW_FLOOR: [&str; 3] = ["star7", "star12", "tight"];
+/// The degree-12 star, split into a cluster: the minimum floor only (measured 0.571 / 0.881;
+/// 0.392 / 0.874 unsplit).
+const AT_MIN_FLOOR: [&str; 1] = ["star12"];
+/// Branches 25° apart: valid and inversion-free, below the floors (measured 0.275 / 0.883).
+const BELOW_FLOOR: [&str; 1] = ["tight"];
 
 #[test]
 fn default_pipeline_on_self_made_skeletons() {
-    for name in AT_FLOOR.iter().chain(&BELOW_FLOOR) {
+    for name in AT_FLOOR.iter().chain(&AT_MIN_FLOOR).chain(&BELOW_FLOOR) {
         let (s, _) = read_skeleton(&data(&format!("{name}.json")), &Default::default()).unwrap();
         let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
         let q = &out.report.quality;
@@ -51,6 +53,24 @@ fn default_pipeline_on_self_made_skeletons() {
                 q.min,
                 q.mean
             );
+        }
+        if AT_MIN_FLOOR.contains(name) {
+            assert!(q.min >= 0.5, "{name}: min {}", q.min);
+        }
+        // Every input skeleton vertex lies inside the mesh (also where a junction was split
+        // and its nearest vertices dropped).
+        for (v, &p) in s.positions.iter().enumerate() {
+            assert!(
+                crate::util::point_in_mesh(&out.mesh, p),
+                "{name}: skeleton vertex {v} at {p} outside the mesh"
+            );
+        }
+        // (The test can fail: a point 3 radii beyond an extremity's cap is outside.)
+        if let Some(&[a, b]) = s.edges.iter().find(|e| s.degrees()[e[0] as usize] == 1) {
+            let (a, b) = (a as usize, b as usize);
+            let beyond =
+                s.positions[a] + (s.positions[a] - s.positions[b]).normalize() * 3.0 * s.radii[a];
+            assert!(!crate::util::point_in_mesh(&out.mesh, beyond), "{name}");
         }
         // The boundary follows the tube: every wall vertex within 2 % of the bounding-box
         // diagonal of the target (one-sided: mesh → tube).
@@ -111,15 +131,48 @@ fn tight_junctions_are_inversion_free() {
     }
 }
 
+/// Shared inputs whose meshes reach the minimum floor (min SJ ≥ 0.5) today — the degree 5–12
+/// branching points among them since they are split into clusters (test13: 0.187 → 0.704).
+const SHARED_AT_MIN_FLOOR: [&str; 27] = [
+    "cactus.skel",
+    "dino.skel",
+    "dinopet.skel",
+    "santa_edited.skel",
+    "2_3s_1_4.cgr",
+    "2_3s_1_5.cgr",
+    "2_3s_1_6.cgr",
+    "crasher0.cgr",
+    "crasher1.cgr",
+    "crasher3.cgr",
+    "crasher4.cgr",
+    "inter4.cgr",
+    "inter5.cgr",
+    "inter6.cgr",
+    "inter6-2.cgr",
+    "inter6_cube.cgr",
+    "test10.cgr",
+    "test13.cgr",
+    "test14.cgr",
+    "test15.cgr",
+    "test16.cgr",
+    "test18.cgr",
+    "test19.cgr",
+    "test20.cgr",
+    "tree00.cgr",
+    "tree01.cgr",
+    "truncated_oct.cgr",
+];
+
 /// The default pipeline on every file of `../shared/data/skeletons` and `../shared/data/graphs`
-/// (`--radius 0.05` where a file gives none): a valid mesh without a single inverted hex.
-/// The quality floors are not reached there yet (README, Table 1 and Status).
+/// (`--radius 0.05` where a file gives none): a valid mesh without a single inverted hex, and
+/// the minimum floor on [`SHARED_AT_MIN_FLOOR`]. The other floors are not reached everywhere
+/// yet (README, Status).
 #[test]
 fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
     let opts = tubehex::skeleton::ReadOptions {
         default_radius: Some(0.05),
     };
-    let mut seen = 0;
+    let (mut seen, mut floors) = (0, 0);
     for sub in ["skeletons", "graphs"] {
         let Some(dir) = crate::util::shared_data(sub) else {
             return;
@@ -141,9 +194,18 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
                 out.report.attempts
             );
             assert!(q.min > 0.0, "{name}: {q:?}");
+            let file = path
+                .file_name()
+                .and_then(|f| f.to_str())
+                .unwrap_or_default();
+            if SHARED_AT_MIN_FLOOR.contains(&file) {
+                assert!(q.min >= 0.5, "{name}: min {}", q.min);
+                floors += 1;
+            }
             assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
             seen += 1;
         }
     }
     assert!(seen >= 40, "only {seen} shared skeletons");
+    assert_eq!(floors, SHARED_AT_MIN_FLOOR.len());
 }

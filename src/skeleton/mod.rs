@@ -6,6 +6,7 @@
 mod branches;
 pub mod read;
 mod resample;
+mod split;
 mod validate;
 
 pub use branches::{Branch, branches, branches_between};
@@ -13,6 +14,7 @@ pub use read::{
     ReadOptions, SkeletonError, SkeletonFormat, parse_skeleton, read_skeleton, read_skeleton_as,
 };
 pub use resample::{ResampleOptions, resample};
+pub use split::{JunctionSplit, SplitOptions, split_junctions};
 pub use validate::{
     COINCIDENT_TOLERANCE, RawEdge, RawSkeleton, RawVertex, Source, Warning, validate,
 };

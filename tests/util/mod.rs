@@ -108,3 +108,54 @@ pub fn has_coincident_vertices(s: &Skeleton) -> bool {
             .any(|j| (p[j] - p[i]).length() <= tol)
     })
 }
+
+/// Whether `p` lies inside some hex of `mesh`: the trilinear map of a hex whose bounding box
+/// holds `p` is inverted by Newton's method, and `p` is inside when its parameters lie in
+/// [0, 1]³ (to 1e-6).
+pub fn point_in_mesh(mesh: &HexMesh, p: DVec3) -> bool {
+    // Parametric corners in VTK node order.
+    const CORNERS: [[f64; 3]; 8] = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [1.0, 1.0, 1.0],
+        [0.0, 1.0, 1.0],
+    ];
+    mesh.hexes.iter().any(|h| {
+        let x = h.map(|v| mesh.positions[v as usize]);
+        let (lo, hi) = x
+            .iter()
+            .fold((x[0], x[0]), |(lo, hi), q| (lo.min(*q), hi.max(*q)));
+        let pad = (hi - lo) * 1e-6;
+        if p.cmplt(lo - pad).any() || p.cmpgt(hi + pad).any() {
+            return false;
+        }
+        let mut u = DVec3::splat(0.5);
+        for _ in 0..30 {
+            let (mut f, mut du, mut dv, mut dw) =
+                (DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO);
+            for (c, xc) in CORNERS.iter().zip(&x) {
+                let w = |k: usize, t: f64| if c[k] == 1.0 { t } else { 1.0 - t };
+                let s = |k: usize| if c[k] == 1.0 { 1.0 } else { -1.0 };
+                let (a, b, g) = (w(0, u.x), w(1, u.y), w(2, u.z));
+                f += a * b * g * *xc;
+                du += s(0) * b * g * *xc;
+                dv += a * s(1) * g * *xc;
+                dw += a * b * s(2) * *xc;
+            }
+            let jac = glam::DMat3::from_cols(du, dv, dw);
+            if jac.determinant().abs() < 1e-300 {
+                return false;
+            }
+            let step = jac.inverse() * (f - p);
+            u -= step;
+            if step.length() < 1e-12 {
+                break;
+            }
+        }
+        u.cmpge(DVec3::splat(-1e-6)).all() && u.cmple(DVec3::splat(1.0 + 1e-6)).all()
+    })
+}

@@ -1,0 +1,564 @@
+//! Junction splitting: a branching point of high degree becomes a small cluster of
+//! lower-degree branching points.
+//!
+//! Input: a validated [`Skeleton`]. Output: a skeleton where every branching point with at
+//! least [`SplitOptions::min_degree`] branches (when a valid split exists) is replaced by a
+//! *hub* (the original vertex) joined by short internal edges to 2–6 *sub-centres*, each
+//! carrying a group of neighbouring branches.
+//!
+//! Why: in the paper's construction all 4·d chunk hexes of a degree-d branching point share
+//! its centre vertex, so their corners' solid angles average 4π/(4d) and the scaled Jacobian is
+//! capped near 0.57 at d = 8 and 0.42 at d = 12 — no optimizer can beat that connectivity.
+//! After the split the hub has degree k ≤ 6 and each sub-centre at most 7 (its group and the
+//! internal edge), and tight branches that leave the same point end up at different points.
+//!
+//! The branches are grouped by a balanced spherical k-means of their directions; the
+//! sub-centre of a group sits `offset × r` from the hub along the group's mean direction,
+//! and each branch is re-attached at its first vertex beyond `(offset + reach) × r` (the
+//! vertices before it are dropped: they must lie inside the new tube, so every input vertex
+//! stays inside the mesh). Several offsets, group sizes and reaches are tried; the one whose
+//! junctions (hub and sub-centres) have the largest smallest angle between their branches is
+//! kept. The shape changes within about `(offset + reach) × r` of the junction: the blob where
+//! the branches meet becomes a cluster of smaller junctions.
+
+use super::Skeleton;
+use glam::DVec3;
+
+/// Options of [`split_junctions`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SplitOptions {
+    /// Branching points with at least this many branches are split; 0 switches splitting
+    /// off. Default value: 5.
+    pub min_degree: usize,
+    /// Degree-4 branching points are split too when two of their branches are closer than
+    /// this angle (degrees). Default value: 30.
+    pub tight_angle_deg: f64,
+}
+
+impl SplitOptions {
+    /// The defaults.
+    pub const DEFAULT: SplitOptions = SplitOptions {
+        min_degree: 5,
+        tight_angle_deg: 30.0,
+    };
+
+    /// No splitting.
+    pub const OFF: SplitOptions = SplitOptions {
+        min_degree: 0,
+        tight_angle_deg: 0.0,
+    };
+}
+
+impl Default for SplitOptions {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// How one branching point was split.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct JunctionSplit {
+    /// The branching point, as a vertex index of the input skeleton.
+    pub vertex: u32,
+    /// Its number of branches.
+    pub degree: usize,
+    /// Number of branches of each sub-centre's group.
+    pub group_sizes: Vec<usize>,
+    /// Distance from the hub to the sub-centres, in units of the branching point's radius.
+    pub offset: f64,
+    /// Smallest angle (degrees) between two branches at the branching point before the split.
+    pub min_angle_before_deg: f64,
+    /// Smallest angle (degrees) between two branches at any junction of the cluster.
+    pub min_angle_after_deg: f64,
+}
+
+/// Candidate hub → sub-centre offsets, in radii, largest first: a smaller offset must beat a
+/// larger one's angle by [`ANGLE_MARGIN_DEG`] (a short internal edge squeezes its chunk).
+const OFFSETS: [f64; 4] = [5.0, 4.0, 3.0, 2.5];
+/// See [`OFFSETS`].
+const ANGLE_MARGIN_DEG: f64 = 2.0;
+/// The offset tried only when none of [`OFFSETS`] gives a valid split (short arms, dense
+/// skeletons): the internal edge is then barely longer than the two spheres it joins.
+const FALLBACK_OFFSET: f64 = 2.0;
+/// Candidate branches per group.
+const GROUP_SIZES: [usize; 2] = [2, 3];
+/// Candidate distances beyond the sub-centre where a branch is re-attached, in radii.
+const REACHES: [f64; 2] = [1.5, 3.0];
+/// A dropped vertex must lie this deep inside the new tube (fraction of its radius).
+const INSIDE_MARGIN: f64 = 1.0;
+/// The lowest degree [`SplitOptions::tight_angle_deg`] applies to: at degree 3 the two
+/// close branches would share a sub-centre and stay as close.
+const TIGHT_MIN_DEGREE: usize = 4;
+/// Most sub-centres per hub (the hub's degree).
+const MAX_GROUPS: usize = 6;
+
+/// A branch leaving the junction: its vertices outward up to the next vertex that is not a
+/// joint (degree ≠ 2), that one included.
+struct Arm {
+    chain: Vec<u32>,
+}
+
+/// One way of splitting a junction.
+struct Candidate {
+    offset: f64,
+    /// Per arm, the index in its chain of the vertex it is re-attached at.
+    attach: Vec<usize>,
+    /// Per arm, its group.
+    group: Vec<usize>,
+    centres: Vec<DVec3>,
+    score: f64,
+}
+
+/// Splits every branching point of degree ≥ `opts.min_degree` (see the module documentation);
+/// returns the new skeleton and what was split. Vertices that stay keep their order, the
+/// sub-centres come last.
+pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, Vec<JunctionSplit>) {
+    if opts.min_degree < 3 {
+        return (skeleton.clone(), Vec::new());
+    }
+    let incident = skeleton.incident_edges();
+    let n = skeleton.positions.len();
+    let other = |e: u32, v: u32| {
+        let [a, b] = skeleton.edges[e as usize];
+        if a == v { b } else { a }
+    };
+    let neighbour_angle = |v: u32| {
+        let ends = incident[v as usize]
+            .iter()
+            .map(|&e| skeleton.positions[other(e, v) as usize]);
+        min_angle_at(skeleton.positions[v as usize], ends)
+    };
+    let mut order: Vec<u32> = (0..n as u32)
+        .filter(|&v| {
+            let d = incident[v as usize].len();
+            d >= opts.min_degree
+                || (d >= TIGHT_MIN_DEGREE && neighbour_angle(v) < opts.tight_angle_deg)
+        })
+        .collect();
+    order.sort_by_key(|&v| (std::cmp::Reverse(incident[v as usize].len()), v));
+    // Vertices a split removed or depends on: no other split may touch them.
+    let mut locked = vec![false; n];
+    let mut dropped = vec![false; n];
+    let mut splits = Vec::new();
+    let mut new_edges: Vec<[u32; 2]> = Vec::new();
+    let mut removed_edges = vec![false; skeleton.edges.len()];
+    let mut new_positions: Vec<(DVec3, f64)> = Vec::new();
+    for c in order {
+        if locked[c as usize] {
+            continue;
+        }
+        // Walk each branch outward.
+        let mut arms = Vec::new();
+        let mut arm_edges = Vec::new();
+        for &e0 in &incident[c as usize] {
+            let mut chain = Vec::new();
+            let mut edges = vec![e0];
+            let mut cur = other(e0, c);
+            loop {
+                chain.push(cur);
+                if cur == c || incident[cur as usize].len() != 2 {
+                    break;
+                }
+                let next_edge = incident[cur as usize]
+                    .iter()
+                    .copied()
+                    .find(|&e| edges.last() != Some(&e));
+                let Some(e) = next_edge else { break };
+                edges.push(e);
+                cur = other(e, cur);
+            }
+            arms.push(Arm { chain });
+            arm_edges.push(edges);
+        }
+        // A branch that comes back to c (a cycle) or runs into another split is left alone.
+        if arms
+            .iter()
+            .any(|a| a.chain.iter().any(|&v| v == c || locked[v as usize]))
+        {
+            continue;
+        }
+        let before = min_angle_at(
+            skeleton.positions[c as usize],
+            arms.iter().map(|a| skeleton.positions[a.chain[0] as usize]),
+        );
+        let Some(best) = best_candidate(skeleton, c, &arms) else {
+            continue;
+        };
+        if best.score < before.min(60.0) {
+            continue;
+        }
+        // Apply it.
+        locked[c as usize] = true;
+        for (arm, (&attach, edges)) in arms.iter().zip(best.attach.iter().zip(&arm_edges)) {
+            for &v in &arm.chain[..attach] {
+                dropped[v as usize] = true;
+                locked[v as usize] = true;
+            }
+            locked[arm.chain[attach] as usize] = true;
+            for &e in &edges[..=attach] {
+                removed_edges[e as usize] = true;
+            }
+        }
+        let r = skeleton.radii[c as usize];
+        let mut group_sizes = vec![0; best.centres.len()];
+        for (j, &centre) in best.centres.iter().enumerate() {
+            let id = (n + new_positions.len()) as u32;
+            new_positions.push((centre, r));
+            new_edges.push([c, id]);
+            for (i, arm) in arms.iter().enumerate() {
+                if best.group[i] == j {
+                    new_edges.push([id, arm.chain[best.attach[i]]]);
+                    group_sizes[j] += 1;
+                }
+            }
+        }
+        splits.push(JunctionSplit {
+            vertex: c,
+            degree: arms.len(),
+            group_sizes,
+            offset: best.offset,
+            min_angle_before_deg: before,
+            min_angle_after_deg: best.score,
+        });
+    }
+    if splits.is_empty() {
+        return (skeleton.clone(), splits);
+    }
+    // Renumber: kept vertices in order, then the sub-centres.
+    let mut index = vec![u32::MAX; n + new_positions.len()];
+    let mut out = Skeleton::default();
+    for v in 0..n {
+        if !dropped[v] {
+            index[v] = out.positions.len() as u32;
+            out.positions.push(skeleton.positions[v]);
+            out.radii.push(skeleton.radii[v]);
+        }
+    }
+    for (k, &(p, r)) in new_positions.iter().enumerate() {
+        index[n + k] = out.positions.len() as u32;
+        out.positions.push(p);
+        out.radii.push(r);
+    }
+    for (e, &[a, b]) in skeleton.edges.iter().enumerate() {
+        if !removed_edges[e] && !dropped[a as usize] && !dropped[b as usize] {
+            out.edges.push([index[a as usize], index[b as usize]]);
+        }
+    }
+    for [a, b] in new_edges {
+        out.edges.push([index[a as usize], index[b as usize]]);
+    }
+    (out, splits)
+}
+
+/// The valid candidate with the largest smallest angle, if any.
+fn best_candidate(skeleton: &Skeleton, c: u32, arms: &[Arm]) -> Option<Candidate> {
+    best_candidate_among(skeleton, c, arms, &OFFSETS)
+        .or_else(|| best_candidate_among(skeleton, c, arms, &[FALLBACK_OFFSET]))
+}
+
+/// [`best_candidate`] with the given offsets.
+fn best_candidate_among(
+    skeleton: &Skeleton,
+    c: u32,
+    arms: &[Arm],
+    offsets: &[f64],
+) -> Option<Candidate> {
+    let centre = skeleton.positions[c as usize];
+    let r = skeleton.radii[c as usize];
+    let d = arms.len();
+    let mut best: Option<Candidate> = None;
+    for &offset in offsets {
+        for &reach in &REACHES {
+            // Where each arm is re-attached: its first vertex far enough out, or its end when
+            // that is still clear of the sub-centre.
+            let mut attach = Vec::with_capacity(d);
+            for arm in arms {
+                let far = arm.chain.iter().position(|&v| {
+                    (skeleton.positions[v as usize] - centre).length() >= (offset + reach) * r
+                });
+                let last = arm.chain.len() - 1;
+                let end_ok = (skeleton.positions[arm.chain[last] as usize] - centre).length()
+                    >= (offset + 1.0) * r;
+                match far {
+                    Some(i) => attach.push(i),
+                    None if end_ok => attach.push(last),
+                    None => break,
+                }
+            }
+            if attach.len() < d {
+                continue;
+            }
+            let ends: Vec<DVec3> = arms
+                .iter()
+                .zip(&attach)
+                .map(|(a, &i)| skeleton.positions[a.chain[i] as usize])
+                .collect();
+            let dirs: Vec<DVec3> = ends.iter().map(|&p| (p - centre).normalize()).collect();
+            for &size in &GROUP_SIZES {
+                let k = d.div_ceil(size).clamp(2, MAX_GROUPS);
+                let (group, means) = balanced_kmeans(&dirs, k);
+                let centres: Vec<DVec3> = means.iter().map(|&m| centre + offset * r * m).collect();
+                // Two branches of one group ending at the same vertex would be one edge twice.
+                let mut pairs: Vec<(usize, u32)> = (0..d)
+                    .map(|i| (group[i], arms[i].chain[attach[i]]))
+                    .collect();
+                pairs.sort_unstable();
+                if pairs.windows(2).any(|w| w[0] == w[1]) {
+                    continue;
+                }
+                if !dropped_inside(skeleton, c, arms, &attach, &group, &centres) {
+                    continue;
+                }
+                let mut score = min_angle_at(centre, centres.iter().copied());
+                for (j, &s) in centres.iter().enumerate() {
+                    let branch_ends = std::iter::once(centre)
+                        .chain((0..d).filter(|&i| group[i] == j).map(|i| ends[i]));
+                    score = score.min(min_angle_at(s, branch_ends));
+                }
+                let margin = match &best {
+                    Some(b) if b.offset > offset => ANGLE_MARGIN_DEG,
+                    _ => 1e-9,
+                };
+                if best.as_ref().is_none_or(|b| score > b.score + margin) {
+                    best = Some(Candidate {
+                        offset,
+                        attach: attach.clone(),
+                        group,
+                        centres,
+                        score,
+                    });
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Whether every vertex an arm drops lies inside the new tube (the hub → sub-centre and
+/// sub-centre → re-attachment segments, radii interpolated along them).
+fn dropped_inside(
+    skeleton: &Skeleton,
+    c: u32,
+    arms: &[Arm],
+    attach: &[usize],
+    group: &[usize],
+    centres: &[DVec3],
+) -> bool {
+    let hub = skeleton.positions[c as usize];
+    let r = skeleton.radii[c as usize];
+    let mut segments: Vec<(DVec3, f64, DVec3, f64)> =
+        centres.iter().map(|&s| (hub, r, s, r)).collect();
+    for (i, arm) in arms.iter().enumerate() {
+        let v = arm.chain[attach[i]] as usize;
+        segments.push((
+            centres[group[i]],
+            r,
+            skeleton.positions[v],
+            skeleton.radii[v],
+        ));
+    }
+    arms.iter().zip(attach).all(|(arm, &a)| {
+        arm.chain[..a].iter().all(|&v| {
+            let p = skeleton.positions[v as usize];
+            segments.iter().any(|&(a, ra, b, rb)| {
+                let ab = b - a;
+                let t =
+                    ((p - a).dot(ab) / ab.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                let radius = ra + t * (rb - ra);
+                (p - (a + t * ab)).length() <= INSIDE_MARGIN * radius
+            })
+        })
+    })
+}
+
+/// Smallest angle (degrees) at `at` between the directions to `ends`; 180 with fewer than two.
+fn min_angle_at(at: DVec3, ends: impl Iterator<Item = DVec3>) -> f64 {
+    let dirs: Vec<DVec3> = ends.map(|p| (p - at).normalize_or_zero()).collect();
+    let mut best = 180.0f64;
+    for i in 0..dirs.len() {
+        for j in i + 1..dirs.len() {
+            best = best.min(dirs[i].dot(dirs[j]).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+    }
+    best
+}
+
+/// Groups unit vectors into `k` groups of at most ⌈n/k⌉ by a spherical k-means (greedy
+/// capacity-respecting assignment), started from a farthest-point seeding at each vector; the
+/// grouping with the largest total cosine to its group means wins. Returns each vector's group
+/// and the group means (unit).
+fn balanced_kmeans(dirs: &[DVec3], k: usize) -> (Vec<usize>, Vec<DVec3>) {
+    let n = dirs.len();
+    let cap = n.div_ceil(k);
+    let mut best: Option<(f64, Vec<usize>, Vec<DVec3>)> = None;
+    for seed in 0..n {
+        let mut means = vec![dirs[seed]];
+        while means.len() < k {
+            let far = (0..n)
+                .min_by(|&a, &b| {
+                    let fa = means
+                        .iter()
+                        .map(|m| m.dot(dirs[a]))
+                        .fold(f64::MIN, f64::max);
+                    let fb = means
+                        .iter()
+                        .map(|m| m.dot(dirs[b]))
+                        .fold(f64::MIN, f64::max);
+                    fa.total_cmp(&fb)
+                })
+                .unwrap_or(0);
+            means.push(dirs[far]);
+        }
+        let mut group = vec![usize::MAX; n];
+        for _ in 0..20 {
+            let mut pairs: Vec<(f64, usize, usize)> = Vec::with_capacity(n * k);
+            for (i, d) in dirs.iter().enumerate() {
+                for (j, m) in means.iter().enumerate() {
+                    pairs.push((d.dot(*m), i, j));
+                }
+            }
+            pairs.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+            let mut count = vec![0; k];
+            group.fill(usize::MAX);
+            for &(_, i, j) in &pairs {
+                if group[i] == usize::MAX && count[j] < cap {
+                    group[i] = j;
+                    count[j] += 1;
+                }
+            }
+            let mut next = vec![DVec3::ZERO; k];
+            for (i, &g) in group.iter().enumerate() {
+                next[g] += dirs[i];
+            }
+            let next: Vec<DVec3> = next
+                .iter()
+                .zip(&means)
+                .map(|(s, old)| s.try_normalize().unwrap_or(*old))
+                .collect();
+            let moved = next
+                .iter()
+                .zip(&means)
+                .any(|(a, b)| (*a - *b).length() > 1e-12);
+            means = next;
+            if !moved {
+                break;
+            }
+        }
+        let score: f64 = group
+            .iter()
+            .enumerate()
+            .map(|(i, &g)| dirs[i].dot(means[g]))
+            .sum();
+        if best.as_ref().is_none_or(|b| score > b.0 + 1e-12) {
+            best = Some((score, group, means));
+        }
+    }
+    best.map(|(_, g, m)| (g, m)).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A star: `dirs.len()` straight arms of `segments` unit edges from the origin, radius 1.
+    fn star(dirs: &[DVec3], segments: usize) -> Skeleton {
+        let mut s = Skeleton {
+            positions: vec![DVec3::ZERO],
+            radii: vec![1.0],
+            edges: Vec::new(),
+        };
+        for d in dirs {
+            let mut prev = 0u32;
+            for k in 1..=segments {
+                s.positions.push(d.normalize() * k as f64);
+                s.radii.push(1.0);
+                let id = s.positions.len() as u32 - 1;
+                s.edges.push([prev, id]);
+                prev = id;
+            }
+        }
+        s
+    }
+
+    fn fibonacci(n: usize) -> Vec<DVec3> {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        (0..n)
+            .map(|i| {
+                let z = 1.0 - (2 * i + 1) as f64 / n as f64;
+                let rho = (1.0 - z * z).sqrt();
+                let phi = golden * i as f64;
+                DVec3::new(rho * phi.cos(), rho * phi.sin(), z)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_degree_12_star_becomes_a_cluster_of_low_degree_junctions() {
+        let input = star(&fibonacci(12), 8);
+        let (out, splits) = split_junctions(&input, &SplitOptions::DEFAULT);
+        assert_eq!(splits.len(), 1);
+        let s = &splits[0];
+        assert_eq!((s.vertex, s.degree), (0, 12));
+        assert_eq!(s.group_sizes.iter().sum::<usize>(), 12);
+        assert!(s.min_angle_after_deg > s.min_angle_before_deg);
+        // Still a tree with 12 leaves, now no vertex above degree 7.
+        assert_eq!(out.cycle_count(), 0);
+        assert_eq!(out.component_count(), 1);
+        let deg = out.degrees();
+        assert_eq!(deg.iter().filter(|&&d| d == 1).count(), 12);
+        assert!(deg.iter().all(|&d| d <= 7), "{deg:?}");
+        assert_eq!(deg[0] as usize, s.group_sizes.len());
+        // Every dropped vertex lies inside the new tube.
+        let kept: Vec<DVec3> = out.positions.clone();
+        for p in &input.positions {
+            let inside = out.edges.iter().any(|&[a, b]| {
+                let (a, b) = (out.positions[a as usize], out.positions[b as usize]);
+                let t = ((*p - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
+                (*p - (a + t * (b - a))).length() <= 1.0
+            });
+            assert!(inside || kept.contains(p), "{p} left outside");
+        }
+        // A valid skeleton: no coincident vertices on an edge, no duplicate edge.
+        let mut edges: Vec<[u32; 2]> = out
+            .edges
+            .iter()
+            .map(|&[a, b]| [a.min(b), a.max(b)])
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        assert_eq!(edges.len(), out.edges.len());
+        assert!(out.edges.iter().all(|&[a, b]| {
+            (out.positions[a as usize] - out.positions[b as usize]).length() > 0.5
+        }));
+    }
+
+    #[test]
+    fn low_degree_junctions_cycles_and_disabled_splitting_are_left_alone() {
+        let plus = star(&[DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y], 8);
+        assert!(split_junctions(&plus, &SplitOptions::DEFAULT).1.is_empty());
+        // The same with two branches 30° apart is split, and those two are separated.
+        let close = DVec3::new(30f64.to_radians().cos(), 30f64.to_radians().sin(), 0.0);
+        let tight = star(&[DVec3::X, close, -DVec3::X, -DVec3::Y], 8);
+        let (out, splits) = split_junctions(&tight, &SplitOptions::DEFAULT);
+        assert_eq!(splits.len(), 1, "{splits:?}");
+        assert!(splits[0].min_angle_after_deg > 30.0, "{splits:?}");
+        assert_eq!(out.degrees().iter().filter(|&&d| d == 1).count(), 4);
+        let twelve = star(&fibonacci(12), 8);
+        assert_eq!(split_junctions(&twelve, &SplitOptions::OFF).0, twelve);
+        // Arms too short for any offset: nothing to split.
+        let short = star(&fibonacci(12), 2);
+        assert!(split_junctions(&short, &SplitOptions::DEFAULT).1.is_empty());
+    }
+
+    #[test]
+    fn balanced_groups_respect_their_capacity() {
+        let dirs = fibonacci(11);
+        let (group, means) = balanced_kmeans(&dirs, 4);
+        assert_eq!(means.len(), 4);
+        for j in 0..4 {
+            let size = group.iter().filter(|&&g| g == j).count();
+            assert!((1..=3).contains(&size), "group {j}: {size}");
+        }
+    }
+}
