@@ -90,6 +90,12 @@ const INSIDE_MARGIN: f64 = 1.0;
 /// The lowest degree [`SplitOptions::tight_angle_deg`] applies to: at degree 3 the two
 /// close branches would share a sub-centre and stay as close.
 const TIGHT_MIN_DEGREE: usize = 4;
+/// Branching points above this degree are left to the sphere partition: the candidate search
+/// grows with the square of the degree, and six sub-centres of more than 11 branches each
+/// would need splitting again.
+const MAX_SPLIT_DEGREE: usize = 64;
+/// At most this many k-means starts (evenly spread over the branches).
+const MAX_SEEDS: usize = 16;
 /// Most sub-centres per hub (the hub's degree).
 const MAX_GROUPS: usize = 6;
 
@@ -132,8 +138,9 @@ pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, V
     let mut order: Vec<u32> = (0..n as u32)
         .filter(|&v| {
             let d = incident[v as usize].len();
-            d >= opts.min_degree
-                || (d >= TIGHT_MIN_DEGREE && neighbour_angle(v) < opts.tight_angle_deg)
+            d <= MAX_SPLIT_DEGREE
+                && (d >= opts.min_degree
+                    || (d >= TIGHT_MIN_DEGREE && neighbour_angle(v) < opts.tight_angle_deg))
         })
         .collect();
     order.sort_by_key(|&v| (std::cmp::Reverse(incident[v as usize].len()), v));
@@ -392,7 +399,8 @@ fn balanced_kmeans(dirs: &[DVec3], k: usize) -> (Vec<usize>, Vec<DVec3>) {
     let n = dirs.len();
     let cap = n.div_ceil(k);
     let mut best: Option<(f64, Vec<usize>, Vec<DVec3>)> = None;
-    for seed in 0..n {
+    let seeds = n.min(MAX_SEEDS);
+    for seed in (0..seeds).map(|s| s * n / seeds) {
         let mut means = vec![dirs[seed]];
         while means.len() < k {
             let far = (0..n)
@@ -546,6 +554,13 @@ mod tests {
         assert_eq!(out.degrees().iter().filter(|&&d| d == 1).count(), 4);
         let twelve = star(&fibonacci(12), 8);
         assert_eq!(split_junctions(&twelve, &SplitOptions::OFF).0, twelve);
+        // Beyond the degree the search is bounded for, nothing is split.
+        let hundred = star(&fibonacci(100), 8);
+        assert!(
+            split_junctions(&hundred, &SplitOptions::DEFAULT)
+                .1
+                .is_empty()
+        );
         // Arms too short for any offset: nothing to split.
         let short = star(&fibonacci(12), 2);
         assert!(split_junctions(&short, &SplitOptions::DEFAULT).1.is_empty());
