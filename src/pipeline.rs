@@ -481,7 +481,10 @@ fn mesh_with_target(
     let frames = compute_frames(&skeleton, &branch_list, &connections, &incident);
     clock.start("chunks")?;
     let (mut mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
-    let mut stage_quality = vec![stage_quality_of("chunks", &mesh)];
+    // The scaled Jacobians of the mesh as it is now: every stage that moves or replaces
+    // hexes recomputes them for its stage quality, and the last ones are the result's.
+    let mut current = scaled_jacobians(&mesh);
+    let mut stage_quality = vec![stage_quality_from("chunks", &current)];
     let (mut fit, mut optimization, mut padding) = (None, None, None);
     let tube =
         (opts.optimize && surface.is_none()).then(|| TubeTarget::new(&skeleton, opts.tube_blend));
@@ -520,7 +523,8 @@ fn mesh_with_target(
         if stats.stopped {
             return Err(PipelineError::Canceled { stage: "untangle" });
         }
-        stage_quality.push(stage_quality_of("untangle", &mesh));
+        current = scaled_jacobians(&mesh);
+        stage_quality.push(stage_quality_from("untangle", &current));
     }
     if opts.subdivision_levels > 0 {
         clock.start("subdivide")?;
@@ -540,18 +544,21 @@ fn mesh_with_target(
             q = scaled_jacobians(&mesh);
         }
         stage_quality.push(stage_quality_from("subdivide", &q));
+        current = q;
     }
     if opts.pad {
         clock.start("pad")?;
         let (padded, stats) = pad(&mesh, &opts.padding);
         mesh = padded;
         padding = Some(stats);
-        stage_quality.push(stage_quality_of("pad", &mesh));
+        current = scaled_jacobians(&mesh);
+        stage_quality.push(stage_quality_from("pad", &current));
     }
     if let Some(target) = target {
         clock.start("fit")?;
         fit = Some(fit_boundary(&mut mesh, target, &opts.optimization));
-        stage_quality.push(stage_quality_of("fit", &mesh));
+        current = scaled_jacobians(&mesh);
+        stage_quality.push(stage_quality_from("fit", &current));
         clock.start("optimize")?;
         let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
             observer.canceled()
@@ -560,10 +567,11 @@ fn mesh_with_target(
             return Err(PipelineError::Canceled { stage: "optimize" });
         }
         optimization = Some(stats);
-        stage_quality.push(stage_quality_of("optimize", &mesh));
+        current = scaled_jacobians(&mesh);
+        stage_quality.push(stage_quality_from("optimize", &current));
     }
     clock.start("quality")?;
-    let scaled_jacobian = scaled_jacobians(&mesh);
+    let scaled_jacobian = current;
     let quality = summarize(&scaled_jacobian);
     clock.stop();
     let report = MeshReport {
@@ -598,10 +606,6 @@ fn mesh_with_target(
         scaled_jacobian,
         report,
     })
-}
-
-fn stage_quality_of(stage: &str, mesh: &HexMesh) -> StageQuality {
-    stage_quality_from(stage, &scaled_jacobians(mesh))
 }
 
 fn stage_quality_from(stage: &str, q: &[f64]) -> StageQuality {
