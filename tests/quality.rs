@@ -209,3 +209,57 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
     assert!(seen >= 40, "only {seen} shared skeletons");
     assert_eq!(floors, SHARED_AT_MIN_FLOOR.len());
 }
+
+/// The floors survive rigid motions and uniform scalings (the quality issue asks for them
+/// under any): three fixed motions of the Y, the jack and the split degree-7 star keep
+/// min ≥ 0.5 and mean ≥ 0.90 and the same hex count. The optimizer is not exactly
+/// invariant (last-bit differences change its path): the minima moved by up to 0.016 here
+/// when measured. star12 is left out: its minimum moves between 0.41 and 0.59 under motions
+/// (README, Status).
+#[test]
+fn floors_hold_under_rigid_motions_and_scaling() {
+    use glam::{DQuat, DVec3};
+    let motions = [
+        (
+            DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7),
+            1e-2,
+            DVec3::new(5.0, -3.0, 1.0),
+        ),
+        (
+            DQuat::from_axis_angle(DVec3::new(-2.0, 0.5, 1.0).normalize(), 2.3),
+            1e2,
+            DVec3::new(-40.0, 7.0, 0.5),
+        ),
+        (
+            DQuat::from_axis_angle(DVec3::new(0.3, -1.0, 0.2).normalize(), -1.1),
+            3.7,
+            DVec3::ZERO,
+        ),
+    ];
+    for name in ["y", "jack", "star7"] {
+        let (s, _) = read_skeleton(&data(&format!("{name}.json")), &Default::default()).unwrap();
+        let base = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
+        for (k, &(rotation, scale, shift)) in motions.iter().enumerate() {
+            let mut moved = s.clone();
+            for p in &mut moved.positions {
+                *p = rotation * *p * scale + shift;
+            }
+            for r in &mut moved.radii {
+                *r *= scale;
+            }
+            let out = mesh_skeleton(&moved, &MeshOptions::DEFAULT, &Silent).unwrap();
+            let q = &out.report.quality;
+            assert_eq!(
+                out.mesh.hexes.len(),
+                base.mesh.hexes.len(),
+                "{name} motion {k}"
+            );
+            assert!(
+                q.min >= 0.5 && q.mean >= 0.90,
+                "{name} motion {k}: min {} mean {}",
+                q.min,
+                q.mean
+            );
+        }
+    }
+}
