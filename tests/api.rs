@@ -26,8 +26,7 @@ const TABLE_1_MIN_SJ: &[(&str, f64)] = &[
 /// Self-made skeletons meshed with the default pipeline, no inverted hex, [`MIN_SJ_FLOOR`].
 const CLEAN: &[&str] = &["straight_tube", "y", "t", "plus", "jack"];
 /// The other self-made skeletons, posted as multipart files: the default pipeline in release
-/// builds (the coarse mesh in debug ones), no inverted hex, and [`MIN_SJ_FLOOR`] but on
-/// [`BELOW_FLOOR`].
+/// builds (the coarse mesh in debug ones), no inverted hex, and [`MIN_SJ_FLOOR`].
 const OTHERS: &[&str] = &[
     "arc",
     "star7",
@@ -37,9 +36,6 @@ const OTHERS: &[&str] = &[
     "tree",
     "tight",
 ];
-/// Self-made skeletons whose meshes are below the floor today (the quality issue: tight,
-/// branches 25° apart, 0.275).
-const BELOW_FLOOR: &[&str] = &["tight"];
 
 /// Whether the tests run optimized, so that the full pipeline on larger models is affordable.
 fn optimized_build() -> bool {
@@ -469,7 +465,7 @@ async fn api_self_made_skeletons_json_and_multipart() {
         );
         if CLEAN.contains(name) || optimized_build() {
             assert_eq!(q["inverted_count"], 0, "{name}");
-            if let Some(floor) = MIN_SJ_FLOOR.filter(|_| !BELOW_FLOOR.contains(name)) {
+            if let Some(floor) = MIN_SJ_FLOOR {
                 assert!(min >= floor, "{name}: min SJ {min} < {floor}");
             }
         }

@@ -26,15 +26,14 @@ const AT_FLOOR: [&str; 10] = [
     "grid3x3",
     "tree",
 ];
-/// The degree-12 star, split into a cluster: the minimum floor only (measured 0.571 / 0.881;
-/// 0.392 / 0.874 unsplit).
-const AT_MIN_FLOOR: [&str; 1] = ["star12"];
-/// Branches 25° apart: valid and inversion-free, below the floors (measured 0.275 / 0.883).
-const BELOW_FLOOR: [&str; 1] = ["tight"];
+/// The minimum floor only: the degree-12 star, split into a cluster (measured 0.571 / 0.881;
+/// 0.392 / 0.874 unsplit), and branches 25° apart, the close pair moved to its own
+/// sub-centre (0.541 / 0.857; 0.204 / 0.823 unsplit).
+const AT_MIN_FLOOR: [&str; 2] = ["star12", "tight"];
 
 #[test]
 fn default_pipeline_on_self_made_skeletons() {
-    for name in AT_FLOOR.iter().chain(&AT_MIN_FLOOR).chain(&BELOW_FLOOR) {
+    for name in AT_FLOOR.iter().chain(&AT_MIN_FLOOR) {
         let (s, _) = read_skeleton(&data(&format!("{name}.json")), &Default::default()).unwrap();
         let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
         let q = &out.report.quality;

@@ -81,8 +81,6 @@ const ANGLE_MARGIN_DEG: f64 = 2.0;
 /// The offset tried only when none of [`OFFSETS`] gives a valid split (short arms, dense
 /// skeletons): the internal edge is then barely longer than the two spheres it joins.
 const FALLBACK_OFFSET: f64 = 2.0;
-/// Candidate branches per group.
-const GROUP_SIZES: [usize; 2] = [2, 3];
 /// Candidate distances beyond the sub-centre where a branch is re-attached, in radii.
 const REACHES: [f64; 2] = [1.5, 3.0];
 /// A dropped vertex must lie this deep inside the new tube (fraction of its radius).
@@ -302,9 +300,21 @@ fn best_candidate_among(
                 .map(|(a, &i)| skeleton.positions[a.chain[i] as usize])
                 .collect();
             let dirs: Vec<DVec3> = ends.iter().map(|&p| (p - centre).normalize()).collect();
-            for &size in &GROUP_SIZES {
-                let k = d.div_ceil(size).clamp(2, MAX_GROUPS);
+            // Groups of about 2 or 3 branches, or the closest two together and every other
+            // branch alone (a sub-centre on its own branch changes nothing there).
+            let mut counts: Vec<usize> = Vec::new();
+            for k in [d.div_ceil(2), d.div_ceil(3), d - 1] {
+                let k = k.clamp(2, MAX_GROUPS);
+                if !counts.contains(&k) {
+                    counts.push(k);
+                }
+            }
+            for &k in &counts {
                 let (group, means) = balanced_kmeans(&dirs, k);
+                // A group without a branch would leave a stub.
+                if (0..k).any(|j| !group.contains(&j)) {
+                    continue;
+                }
                 let centres: Vec<DVec3> = means.iter().map(|&m| centre + offset * r * m).collect();
                 // Two branches of one group ending at the same vertex would be one edge twice.
                 let mut pairs: Vec<(usize, u32)> = (0..d)
@@ -564,6 +574,22 @@ mod tests {
         // Arms too short for any offset: nothing to split.
         let short = star(&fibonacci(12), 2);
         assert!(split_junctions(&short, &SplitOptions::DEFAULT).1.is_empty());
+    }
+
+    #[test]
+    fn every_sub_centre_carries_branches() {
+        // No split leaves a stub: a sub-centre without branches would be a new extremity
+        // (a balanced grouping can leave a group empty, e.g. 20 branches in 6 groups of at
+        // most 4; such candidates are skipped).
+        for n in 5..=40 {
+            let input = star(&fibonacci(n), 12);
+            let (out, splits) = split_junctions(&input, &SplitOptions::DEFAULT);
+            let leaves = out.degrees().iter().filter(|&&d| d == 1).count();
+            assert_eq!(leaves, n, "star{n}: {splits:?}");
+            for s in &splits {
+                assert!(s.group_sizes.iter().all(|&g| g > 0), "star{n}: {s:?}");
+            }
+        }
     }
 
     #[test]
