@@ -478,6 +478,8 @@ fn balanced_kmeans(dirs: &[DVec3], k: usize) -> (Vec<usize>, Vec<DVec3>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::TestCaseError;
 
     /// A star: `dirs.len()` straight arms of `segments` unit edges from the origin, radius 1.
     fn star(dirs: &[DVec3], segments: usize) -> Skeleton {
@@ -588,6 +590,83 @@ mod tests {
             assert_eq!(leaves, n, "star{n}: {splits:?}");
             for s in &splits {
                 assert!(s.group_sizes.iter().all(|&g| g > 0), "star{n}: {s:?}");
+            }
+        }
+    }
+
+    /// What a split must keep: a valid skeleton (finite, positive radii, edges between
+    /// distinct vertices at distinct places, no duplicate), the same components, cycles and
+    /// extremities.
+    fn assert_still_valid(input: &Skeleton, out: &Skeleton) -> Result<(), TestCaseError> {
+        let n = out.positions.len() as u32;
+        prop_assert!(out.positions.iter().all(|p| p.is_finite()));
+        prop_assert!(out.radii.iter().all(|&r| r.is_finite() && r > 0.0));
+        let mut seen = std::collections::HashSet::new();
+        for &[a, b] in &out.edges {
+            prop_assert!(a < n && b < n && a != b);
+            prop_assert!(seen.insert((a.min(b), a.max(b))), "duplicate edge {a}-{b}");
+            let d = (out.positions[a as usize] - out.positions[b as usize]).length();
+            prop_assert!(d > 1e-9, "edge {a}-{b} of length {d}");
+        }
+        prop_assert_eq!(out.component_count(), input.component_count());
+        prop_assert_eq!(out.cycle_count(), input.cycle_count());
+        let leaves = |s: &Skeleton| s.degrees().iter().filter(|&&d| d == 1).count();
+        prop_assert_eq!(leaves(out), leaves(input));
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 200, .. ProptestConfig::default() })]
+        /// Random stars (3–14 branches in any directions, close ones included, of 1–10
+        /// segments of random length and radius), some with a cycle through two branch ends and
+        /// a second high-degree point: the split skeleton stays valid.
+        #[test]
+        fn random_junctions_split_into_valid_skeletons(
+            arms in prop::collection::vec(
+                (prop::array::uniform3(-1.0f64..1.0), 1usize..10, 0.3f64..3.0, 0.2f64..2.0),
+                3..14,
+            ),
+            cycle in any::<bool>(),
+            second in 0usize..8,
+        ) {
+            let mut s = Skeleton { positions: vec![DVec3::ZERO], radii: vec![1.0], edges: vec![] };
+            let mut ends = Vec::new();
+            for (dir, segments, step, radius) in &arms {
+                let d = DVec3::from_array(*dir);
+                prop_assume!(d.length() > 0.1);
+                let d = d.normalize();
+                let mut prev = 0u32;
+                for k in 1..=*segments {
+                    s.positions.push(d * (*step * k as f64));
+                    s.radii.push(*radius);
+                    let id = s.positions.len() as u32 - 1;
+                    s.edges.push([prev, id]);
+                    prev = id;
+                }
+                ends.push(prev);
+            }
+            // Distinct positions (two branches along the same direction would overlap).
+            for i in 0..s.positions.len() {
+                for j in i + 1..s.positions.len() {
+                    prop_assume!((s.positions[i] - s.positions[j]).length() > 1e-6);
+                }
+            }
+            if cycle {
+                s.edges.push([ends[0], ends[1]]);
+            }
+            // Another junction at the end of one branch: 6 short branches of its own.
+            let hub = ends[second % ends.len()];
+            let base = s.positions[hub as usize];
+            for k in 0..6 {
+                let a = k as f64;
+                s.positions.push(base + DVec3::new(a.cos(), a.sin(), 0.3 * a - 0.7) * 2.0);
+                s.radii.push(0.3);
+                s.edges.push([hub, s.positions.len() as u32 - 1]);
+            }
+            let (out, splits) = split_junctions(&s, &SplitOptions::DEFAULT);
+            assert_still_valid(&s, &out)?;
+            for sp in &splits {
+                prop_assert_eq!(sp.group_sizes.iter().sum::<usize>(), sp.degree);
             }
         }
     }
