@@ -92,7 +92,10 @@ fn high_degree_stars_are_valid() {
         // By default the star becomes a cluster of junctions of degree 7 at most, as valid.
         let split = mesh(&s);
         assert_valid_mesh(&split.mesh, 0, 1);
-        assert_eq!(split.report.junction_splits.len(), 1, "star{n}");
+        // The centre is split in the first pass; a sub-centre still of degree ≥ 5 in a later.
+        let first = &split.report.junction_splits[0];
+        assert_eq!((first.pass, first.degree), (0, n), "star{n}");
+        assert!(split.report.junction_splits[1..].iter().all(|j| j.pass > 0));
         let degrees: Vec<usize> = split
             .report
             .branching_points
@@ -100,13 +103,7 @@ fn high_degree_stars_are_valid() {
             .map(|b| b.degree)
             .collect();
         assert!(degrees.iter().all(|&d| d <= 7), "star{n}: {degrees:?}");
-        assert_eq!(
-            split.report.junction_splits[0]
-                .group_sizes
-                .iter()
-                .sum::<usize>(),
-            n
-        );
+        assert_eq!(first.group_sizes.iter().sum::<usize>(), n);
     }
 }
 

@@ -2,17 +2,23 @@
 //! lower-degree branching points.
 //!
 //! Input: a validated [`Skeleton`]. Output: a skeleton where every branching point with at
-//! least [`SplitOptions::min_degree`] branches (when a valid split exists) is replaced by a
-//! *hub* (the original vertex) joined by short internal edges to 2–6 *sub-centres*, each
-//! carrying a group of neighbouring branches.
+//! least [`SplitOptions::min_degree`] branches, and every tight one of degree 3 or 4 (two
+//! branches closer than [`SplitOptions::tight_angle_deg_degree_3`] or
+//! [`SplitOptions::tight_angle_deg`]), is replaced — when a valid split exists — by a *hub*
+//! (the original vertex) joined by short internal edges to 2–6 *sub-centres*, each carrying a
+//! group of neighbouring branches. A sub-centre that is still tight is split again in the
+//! next pass (at most [`MAX_PASSES`]).
 //!
 //! Why: in the paper's construction all 4·d chunk hexes of a degree-d branching point share
 //! its centre vertex, so their corners' solid angles average 4π/(4d) and the scaled Jacobian is
 //! capped near 0.57 at d = 8 and 0.42 at d = 12 — no optimizer can beat that connectivity.
 //! After the split the hub has degree k ≤ 6 and each sub-centre at most 7 (its group and the
-//! internal edge), and tight branches that leave the same point end up at different points.
+//! internal edge), and tight branches that leave the same point end up at different points:
+//! two branches 12° apart overlap for 9.5 radii, and moved to a sub-centre 5 radii out they
+//! leave it 24° apart.
 //!
-//! The branches are grouped by a balanced spherical k-means of their directions; the
+//! The branches are grouped by a balanced spherical k-means of their directions (groups of
+//! about 2, of about 3, or the closest two together and every other branch alone); the
 //! sub-centre of a group sits `offset × r` from the hub along the group's mean direction,
 //! and each branch is re-attached at its first vertex beyond `(offset + reach) × r` (the
 //! vertices before it are dropped: they must lie inside the new tube, so every input vertex
@@ -34,6 +40,10 @@ pub struct SplitOptions {
     /// Degree-4 branching points are split too when two of their branches are closer than
     /// this angle (degrees). Default value: 30.
     pub tight_angle_deg: f64,
+    /// Degree-3 branching points are split (the two close branches moved out to a
+    /// sub-centre of their own) when two of their branches are closer than this angle
+    /// (degrees). Default value: 18.
+    pub tight_angle_deg_degree_3: f64,
 }
 
 impl SplitOptions {
@@ -41,12 +51,14 @@ impl SplitOptions {
     pub const DEFAULT: SplitOptions = SplitOptions {
         min_degree: 5,
         tight_angle_deg: 30.0,
+        tight_angle_deg_degree_3: 18.0,
     };
 
     /// No splitting.
     pub const OFF: SplitOptions = SplitOptions {
         min_degree: 0,
         tight_angle_deg: 0.0,
+        tight_angle_deg_degree_3: 0.0,
     };
 }
 
@@ -59,8 +71,14 @@ impl Default for SplitOptions {
 /// How one branching point was split.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JunctionSplit {
-    /// The branching point, as a vertex index of the input skeleton.
+    /// The pass that split it: 0 for the input's branching points, 1 or 2 for a sub-centre
+    /// still too tight after the pass before.
+    pub pass: usize,
+    /// The branching point, as a vertex index of the skeleton of its pass (the input for
+    /// pass 0).
     pub vertex: u32,
+    /// Its position.
+    pub position: [f64; 3],
     /// Its number of branches.
     pub degree: usize,
     /// Number of branches of each sub-centre's group.
@@ -85,9 +103,9 @@ const FALLBACK_OFFSET: f64 = 2.0;
 const REACHES: [f64; 2] = [1.5, 3.0];
 /// A dropped vertex must lie this deep inside the new tube (fraction of its radius).
 const INSIDE_MARGIN: f64 = 1.0;
-/// The lowest degree [`SplitOptions::tight_angle_deg`] applies to: at degree 3 the two
-/// close branches would share a sub-centre and stay as close.
-const TIGHT_MIN_DEGREE: usize = 4;
+/// Splitting passes at most: a sub-centre can still be tight (a 12° pair is 24° apart seen
+/// from its sub-centre) and is split again.
+const MAX_PASSES: usize = 3;
 /// Branching points above this degree are left to the sphere partition: the candidate search
 /// grows with the square of the degree, and six sub-centres of more than 11 branches each
 /// would need splitting again.
@@ -114,10 +132,29 @@ struct Candidate {
     score: f64,
 }
 
-/// Splits every branching point of degree ≥ `opts.min_degree` (see the module documentation);
-/// returns the new skeleton and what was split. Vertices that stay keep their order, the
-/// sub-centres come last.
+/// Splits every branching point of degree ≥ `opts.min_degree`, and the tight ones of degree 3
+/// and 4 (see the module documentation), in up to [`MAX_PASSES`] passes; returns the new
+/// skeleton and what was split. Vertices that stay keep their order, the sub-centres come
+/// last.
 pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, Vec<JunctionSplit>) {
+    let (mut out, mut all) = split_pass(skeleton, opts, 0);
+    for pass in 1..MAX_PASSES {
+        let (next, more) = split_pass(&out, opts, pass);
+        if more.is_empty() {
+            break;
+        }
+        out = next;
+        all.extend(more);
+    }
+    (out, all)
+}
+
+/// One pass of [`split_junctions`].
+fn split_pass(
+    skeleton: &Skeleton,
+    opts: &SplitOptions,
+    pass: usize,
+) -> (Skeleton, Vec<JunctionSplit>) {
     if opts.min_degree < 3 {
         return (skeleton.clone(), Vec::new());
     }
@@ -138,7 +175,8 @@ pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, V
             let d = incident[v as usize].len();
             d <= MAX_SPLIT_DEGREE
                 && (d >= opts.min_degree
-                    || (d >= TIGHT_MIN_DEGREE && neighbour_angle(v) < opts.tight_angle_deg))
+                    || (d >= 4 && neighbour_angle(v) < opts.tight_angle_deg)
+                    || (d == 3 && neighbour_angle(v) < opts.tight_angle_deg_degree_3))
         })
         .collect();
     order.sort_by_key(|&v| (std::cmp::Reverse(incident[v as usize].len()), v));
@@ -219,7 +257,9 @@ pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, V
             }
         }
         splits.push(JunctionSplit {
+            pass,
             vertex: c,
+            position: skeleton.positions[c as usize].to_array(),
             degree: arms.len(),
             group_sizes,
             offset: best.offset,
@@ -576,6 +616,34 @@ mod tests {
         // Arms too short for any offset: nothing to split.
         let short = star(&fibonacci(12), 2);
         assert!(split_junctions(&short, &SplitOptions::DEFAULT).1.is_empty());
+    }
+
+    #[test]
+    fn a_very_tight_degree_3_junction_moves_its_pair_out() {
+        // Two branches 12° apart (their tubes overlap for 9.5 radii) and a trunk.
+        let half = 6f64.to_radians();
+        let dirs = [
+            DVec3::new(half.cos(), half.sin(), 0.0),
+            DVec3::new(half.cos(), -half.sin(), 0.0),
+            -DVec3::X,
+        ];
+        let (out, splits) = split_junctions(&star(&dirs, 20), &SplitOptions::DEFAULT);
+        assert!(!splits.is_empty());
+        assert_eq!((splits[0].pass, splits[0].degree), (0, 3));
+        assert!(splits[0].min_angle_after_deg > 20.0, "{splits:?}");
+        assert_eq!(out.degrees().iter().filter(|&&d| d == 1).count(), 3);
+        // At 25° a degree-3 junction is left as it is (splitting lost quality there).
+        let wide = 12.5f64.to_radians();
+        let dirs = [
+            DVec3::new(wide.cos(), wide.sin(), 0.0),
+            DVec3::new(wide.cos(), -wide.sin(), 0.0),
+            -DVec3::X,
+        ];
+        assert!(
+            split_junctions(&star(&dirs, 20), &SplitOptions::DEFAULT)
+                .1
+                .is_empty()
+        );
     }
 
     #[test]
