@@ -319,11 +319,7 @@ fn reroute_overlapping(
     let cos_limit = OVERLAP_ANGLE.cos();
     loop {
         // Indexed by vertex, so that the first overlap found does not depend on hashing.
-        let mut incident: Vec<Vec<usize>> = vec![Vec::new(); scaled.len()];
-        for (i, &([a, b], _)) in kept.iter().enumerate() {
-            incident[a].push(i);
-            incident[b].push(i);
-        }
+        let incident = incidence(scaled.len(), kept);
         let other = |e: &([usize; 2], Source), v: usize| if e.0[0] == v { e.0[1] } else { e.0[0] };
         let mut change = None;
         'search: for (v, edges) in incident.iter().enumerate() {
@@ -374,8 +370,15 @@ fn reroute_overlapping(
 }
 
 /// Drops every terminal branch whose extremity lies inside the ball of the branching point
-/// it leaves (distance < that point's radius), repeating while some do; returns the sources
-/// of the vertices so dropped. `scaled` positions are the input's times `inv`.
+/// it leaves (distance < that point's radius), the lowest-numbered extremity first, again
+/// while some do; returns the sources of the vertices so dropped. `scaled` positions are the
+/// input's times `inv`.
+///
+/// A drop changes nothing for other extremities unless its branching point falls to degree
+/// 2: then the extremities of the two branches left there walk further, and are looked at
+/// again. So each extremity is looked at once plus once per such change, where searching
+/// all extremities again after every drop was quadratic: `tubehex mesh --coarse` on a chain
+/// of 20 000 branching points each with a buried stub took 23 s, now 3.5 s.
 fn drop_buried_branches(
     scaled: &[DVec3],
     inv: f64,
@@ -383,49 +386,46 @@ fn drop_buried_branches(
     kept: &mut Vec<([usize; 2], Source)>,
     warnings: &mut Vec<Warning>,
 ) -> Vec<Source> {
-    let mut dropped = Vec::new();
-    loop {
-        let mut incident: Vec<Vec<usize>> = vec![Vec::new(); scaled.len()];
-        for (i, &([a, b], _)) in kept.iter().enumerate() {
-            incident[a].push(i);
-            incident[b].push(i);
-        }
-        let other = |e: usize, v: usize| {
-            let [a, b] = kept[e].0;
-            if a == v { b } else { a }
-        };
-        let mut found = None;
-        'leaves: for leaf in (0..scaled.len()).filter(|&v| incident[v].len() == 1) {
-            // Walk to the branching point, collecting the branch's edges.
-            let (mut v, mut e) = (leaf, incident[leaf][0]);
-            let mut edges = vec![e];
-            loop {
-                let w = other(e, v);
-                match incident[w].len() {
-                    2 => {
-                        e = if incident[w][0] == e {
-                            incident[w][1]
-                        } else {
-                            incident[w][0]
-                        };
-                        v = w;
-                        edges.push(e);
-                    }
-                    d if d >= 3 => {
-                        let radius = vertices.get(w).map_or(0.0, |x| x.radius);
-                        if scaled[leaf].distance(scaled[w]) / inv < radius {
-                            found = Some((leaf, w, edges));
-                            break 'leaves;
-                        }
-                        break;
-                    }
-                    _ => break, // another extremity: an isolated chain
-                }
+    let mut incident = incidence(scaled.len(), kept);
+    let other = |e: usize, v: usize| {
+        let [a, b] = kept[e].0;
+        if a == v { b } else { a }
+    };
+    // From `v` along `e`, the path's edges up to the first vertex of degree ≠ 2 (or back at
+    // `v`), and that vertex.
+    let walk = |incident: &[Vec<usize>], v: usize, e: usize| -> (Vec<usize>, usize) {
+        let (mut at, mut e) = (v, e);
+        let mut edges = vec![e];
+        loop {
+            let w = other(e, at);
+            if w == v || incident[w].len() != 2 {
+                return (edges, w);
             }
+            e = if incident[w][0] == e {
+                incident[w][1]
+            } else {
+                incident[w][0]
+            };
+            at = w;
+            edges.push(e);
         }
-        let Some((leaf, junction, mut edges)) = found else {
-            return dropped;
+    };
+    let mut alive = vec![true; kept.len()];
+    let mut dropped = Vec::new();
+    let mut to_check: std::collections::BTreeSet<usize> = (0..scaled.len())
+        .filter(|&v| incident[v].len() == 1)
+        .collect();
+    while let Some(leaf) = to_check.pop_first() {
+        let Some(&first) = incident[leaf].first() else {
+            continue;
         };
+        let (mut edges, junction) = walk(&incident, leaf, first);
+        let radius = vertices.get(junction).map_or(0.0, |x| x.radius);
+        let buried =
+            incident[junction].len() >= 3 && scaled[leaf].distance(scaled[junction]) / inv < radius;
+        if !buried {
+            continue; // another extremity (an isolated chain), or a branch that sticks out
+        }
         warnings.push(Warning::BuriedBranch {
             at: source_of(vertices, leaf),
             junction: source_of(vertices, junction),
@@ -438,10 +438,35 @@ fn drop_buried_branches(
                 if x != junction {
                     dropped.push(source_of(vertices, x));
                 }
+                incident[x].retain(|&f| f != e);
             }
-            kept.remove(e);
+            alive[e] = false;
+        }
+        if incident[junction].len() == 2 {
+            for &e in &incident[junction].clone() {
+                let (_, end) = walk(&incident, junction, e);
+                if incident[end].len() == 1 {
+                    to_check.insert(end);
+                }
+            }
         }
     }
+    let mut index = 0;
+    kept.retain(|_| {
+        index += 1;
+        alive[index - 1]
+    });
+    dropped
+}
+
+/// For each vertex, the indices of the `kept` edges at it, in edge order.
+fn incidence(n: usize, kept: &[([usize; 2], Source)]) -> Vec<Vec<usize>> {
+    let mut incident: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (i, &([a, b], _)) in kept.iter().enumerate() {
+        incident[a].push(i);
+        incident[b].push(i);
+    }
+    incident
 }
 
 fn source_of(vertices: &[RawVertex], i: usize) -> Source {
@@ -508,6 +533,100 @@ mod tests {
                 }
             ]
         );
+    }
+
+    /// The definition [`drop_buried_branches`] implements, searched the slow way: find the
+    /// lowest-numbered buried extremity from scratch, drop its branch, start again.
+    fn drop_buried_by_search(
+        scaled: &[DVec3],
+        vertices: &[RawVertex],
+        kept: &mut Vec<([usize; 2], Source)>,
+    ) -> Vec<(usize, usize)> {
+        let mut drops = Vec::new();
+        loop {
+            let incident = incidence(scaled.len(), kept);
+            let other = |e: usize, v: usize| {
+                let [a, b] = kept[e].0;
+                if a == v { b } else { a }
+            };
+            let mut found = None;
+            'leaves: for leaf in (0..scaled.len()).filter(|&v| incident[v].len() == 1) {
+                let (mut v, mut e) = (leaf, incident[leaf][0]);
+                let mut edges = vec![e];
+                loop {
+                    let w = other(e, v);
+                    match incident[w].len() {
+                        2 => {
+                            e = *incident[w].iter().find(|&&f| f != e).unwrap();
+                            v = w;
+                            edges.push(e);
+                        }
+                        d if d >= 3 => {
+                            if scaled[leaf].distance(scaled[w]) < vertices[w].radius {
+                                found = Some((leaf, w, edges));
+                                break 'leaves;
+                            }
+                            break;
+                        }
+                        _ => break,
+                    }
+                }
+            }
+            let Some((leaf, junction, mut edges)) = found else {
+                return drops;
+            };
+            drops.push((leaf, junction));
+            edges.sort_unstable();
+            for &e in edges.iter().rev() {
+                kept.remove(e);
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 300, .. Default::default() })]
+        /// Random trees (with an extra edge making a cycle now and then) whose vertices get
+        /// random radii, so that short branches end inside their junction's ball or not —
+        /// stubs on stubs too: the linear pass drops the same branches, in the same order,
+        /// as the search from scratch after every drop.
+        #[test]
+        fn buried_branches_match_the_search_from_scratch(
+            parents in proptest::collection::vec((0usize..1000, 0.2f64..3.0, proptest::array::uniform3(-1.0f64..1.0)), 1..60),
+            radii in proptest::collection::vec(0.1f64..4.0, 61),
+            extra in proptest::option::of((0usize..1000, 0usize..1000)),
+        ) {
+            let mut pos = vec![DVec3::ZERO];
+            let mut kept = Vec::new();
+            for (i, &(p, len, d)) in parents.iter().enumerate() {
+                let parent = p % pos.len();
+                let d = DVec3::from_array(d).normalize_or(DVec3::X);
+                pos.push(pos[parent] + d * len);
+                kept.push(([parent, i + 1], Source::Index(i)));
+            }
+            if let Some((a, b)) = extra {
+                let (a, b) = (a % pos.len(), b % pos.len());
+                if a != b && !kept.iter().any(|&([p, q], _)| [p.min(q), p.max(q)] == [a.min(b), a.max(b)]) {
+                    kept.push(([a, b], Source::Index(kept.len())));
+                }
+            }
+            let vertices: Vec<RawVertex> = (0..pos.len())
+                .map(|i| RawVertex { radius: radii[i], ..v(i, pos[i].to_array()) })
+                .collect();
+            let mut fast = kept.clone();
+            let mut warnings = Vec::new();
+            drop_buried_branches(&pos, 1.0, &vertices, &mut fast, &mut warnings);
+            let mut slow = kept.clone();
+            let drops = drop_buried_by_search(&pos, &vertices, &mut slow);
+            proptest::prop_assert_eq!(&fast, &slow);
+            let expected: Vec<Warning> = drops
+                .iter()
+                .map(|&(leaf, junction)| Warning::BuriedBranch {
+                    at: Source::Index(leaf),
+                    junction: Source::Index(junction),
+                })
+                .collect();
+            proptest::prop_assert_eq!(warnings, expected);
+        }
     }
 
     #[test]
