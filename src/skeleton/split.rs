@@ -27,7 +27,7 @@
 //! kept. The shape changes within about `(offset + reach) × r` of the junction: the blob where
 //! the branches meet becomes a cluster of smaller junctions.
 
-use super::Skeleton;
+use super::{Skeleton, branches};
 use glam::DVec3;
 
 /// Options of [`split_junctions`].
@@ -116,9 +116,10 @@ const MAX_SEEDS: usize = 16;
 const MAX_GROUPS: usize = 6;
 
 /// A branch leaving the junction: its vertices outward up to the next vertex that is not a
-/// joint (degree ≠ 2), that one included.
+/// joint (degree ≠ 2), that one included, and the edges before each of them.
 struct Arm {
     chain: Vec<u32>,
+    edges: Vec<u32>,
 }
 
 /// One way of splitting a junction.
@@ -137,6 +138,9 @@ struct Candidate {
 /// skeleton and what was split. Vertices that stay keep their order, the sub-centres come
 /// last.
 pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, Vec<JunctionSplit>) {
+    if opts.min_degree < 3 {
+        return (skeleton.clone(), Vec::new());
+    }
     let (mut out, mut all) = split_pass(skeleton, opts, 0);
     for pass in 1..MAX_PASSES {
         let (next, more) = split_pass(&out, opts, pass);
@@ -155,9 +159,6 @@ fn split_pass(
     opts: &SplitOptions,
     pass: usize,
 ) -> (Skeleton, Vec<JunctionSplit>) {
-    if opts.min_degree < 3 {
-        return (skeleton.clone(), Vec::new());
-    }
     let incident = skeleton.incident_edges();
     let n = skeleton.positions.len();
     let other = |e: u32, v: u32| {
@@ -179,7 +180,36 @@ fn split_pass(
                     || (d == 3 && neighbour_angle(v) < opts.tight_angle_deg_degree_3))
         })
         .collect();
+    if order.is_empty() {
+        // Most skeletons: no branch decomposition needed.
+        return (skeleton.clone(), Vec::new());
+    }
     order.sort_by_key(|&v| (std::cmp::Reverse(incident[v as usize].len()), v));
+    // The branches leaving each candidate, outward, in the order of its incident edges.
+    let mut is_candidate = vec![false; n];
+    for &v in &order {
+        is_candidate[v as usize] = true;
+    }
+    let mut arms_of: Vec<Vec<Arm>> = (0..n).map(|_| Vec::new()).collect();
+    for b in branches(skeleton).into_iter().filter(|b| !b.closed) {
+        let (first, last) = (b.vertices[0], b.vertices[b.vertices.len() - 1]);
+        if is_candidate[last as usize] {
+            arms_of[last as usize].push(Arm {
+                chain: b.vertices.iter().rev().skip(1).copied().collect(),
+                edges: b.edges.iter().rev().copied().collect(),
+            });
+        }
+        if is_candidate[first as usize] {
+            arms_of[first as usize].push(Arm {
+                chain: b.vertices[1..].to_vec(),
+                edges: b.edges,
+            });
+        }
+    }
+    for &v in &order {
+        let at = &incident[v as usize];
+        arms_of[v as usize].sort_by_key(|a| at.iter().position(|&e| e == a.edges[0]));
+    }
     // Vertices a split removed or depends on: no other split may touch them.
     let mut locked = vec![false; n];
     let mut dropped = vec![false; n];
@@ -191,29 +221,7 @@ fn split_pass(
         if locked[c as usize] {
             continue;
         }
-        // Walk each branch outward.
-        let mut arms = Vec::new();
-        let mut arm_edges = Vec::new();
-        for &e0 in &incident[c as usize] {
-            let mut chain = Vec::new();
-            let mut edges = vec![e0];
-            let mut cur = other(e0, c);
-            loop {
-                chain.push(cur);
-                if cur == c || incident[cur as usize].len() != 2 {
-                    break;
-                }
-                let next_edge = incident[cur as usize]
-                    .iter()
-                    .copied()
-                    .find(|&e| edges.last() != Some(&e));
-                let Some(e) = next_edge else { break };
-                edges.push(e);
-                cur = other(e, cur);
-            }
-            arms.push(Arm { chain });
-            arm_edges.push(edges);
-        }
+        let arms = &arms_of[c as usize];
         // A branch that comes back to c (a cycle) or runs into another split is left alone.
         if arms
             .iter()
@@ -225,7 +233,7 @@ fn split_pass(
             skeleton.positions[c as usize],
             arms.iter().map(|a| skeleton.positions[a.chain[0] as usize]),
         );
-        let Some(best) = best_candidate(skeleton, c, &arms) else {
+        let Some(best) = best_candidate(skeleton, c, arms) else {
             continue;
         };
         if best.score < before.min(60.0) {
@@ -233,13 +241,13 @@ fn split_pass(
         }
         // Apply it.
         locked[c as usize] = true;
-        for (arm, (&attach, edges)) in arms.iter().zip(best.attach.iter().zip(&arm_edges)) {
+        for (arm, &attach) in arms.iter().zip(&best.attach) {
             for &v in &arm.chain[..attach] {
                 dropped[v as usize] = true;
                 locked[v as usize] = true;
             }
             locked[arm.chain[attach] as usize] = true;
-            for &e in &edges[..=attach] {
+            for &e in &arm.edges[..=attach] {
                 removed_edges[e as usize] = true;
             }
         }
