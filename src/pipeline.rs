@@ -256,8 +256,9 @@ pub struct MeshOutput {
 
 /// Every stage, in the order they run; a run skips some (no extraction for a skeleton, no
 /// optimization when switched off), and reports each one's place in this list.
-const STAGES: [&str; 12] = [
+const STAGES: [&str; 13] = [
     "extract",
+    "junctions",
     "resample",
     "connections",
     "frames",
@@ -271,25 +272,31 @@ const STAGES: [&str; 12] = [
     "retry",
 ];
 
+/// Times the stages of a run and tells the observer where it is.
 struct Clock<'a> {
     observer: &'a dyn Observer,
     timings: Vec<StageTiming>,
     started: Option<(&'static str, Instant)>,
-    index: usize,
 }
 
-impl Clock<'_> {
+impl<'a> Clock<'a> {
+    fn new(observer: &'a dyn Observer) -> Clock<'a> {
+        Clock {
+            observer,
+            timings: Vec::new(),
+            started: None,
+        }
+    }
+
+    /// Ends the running stage and starts `stage` (one of [`STAGES`]), unless the observer
+    /// asks to stop.
     fn start(&mut self, stage: &'static str) -> Result<(), PipelineError> {
         self.stop();
         if self.observer.canceled() {
             return Err(PipelineError::Canceled { stage });
         }
-        let index = STAGES
-            .iter()
-            .position(|s| *s == stage)
-            .unwrap_or(self.index);
+        let index = STAGES.iter().position(|s| *s == stage).unwrap_or(0);
         self.observer.stage(stage, index, STAGES.len());
-        self.index = index + 1;
         self.started = Some((stage, Instant::now()));
         Ok(())
     }
@@ -310,12 +317,7 @@ pub fn mesh_skeleton(
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
-    let clock = Clock {
-        observer,
-        timings: Vec::new(),
-        started: None,
-        index: 1,
-    };
+    let clock = Clock::new(observer);
     mesh_with_retries(input, None, opts, clock)
 }
 
@@ -328,12 +330,7 @@ pub fn mesh_surface(
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
-    let mut clock = Clock {
-        observer,
-        timings: Vec::new(),
-        started: None,
-        index: 0,
-    };
+    let mut clock = Clock::new(observer);
     let target = SurfaceTarget::new(surface)?;
     let (extracted, stats) = match skeleton {
         Some(_) => (None, None),
@@ -392,23 +389,13 @@ fn mesh_with_retries(
         0
     };
     if best.report.quality.inverted_count > 0 && retries > 0 {
-        let mut clock = Clock {
-            observer,
-            timings: Vec::new(),
-            started: None,
-            index: 0,
-        };
+        let mut clock = Clock::new(observer);
         clock.start("retry")?;
         let quiet = CancelOnly(observer);
         for factor in &RETRY_SAMPLING[..retries] {
             let mut o = *opts;
             o.resampling.sampling *= factor;
-            let inner = Clock {
-                observer: &quiet,
-                timings: Vec::new(),
-                started: None,
-                index: 0,
-            };
+            let inner = Clock::new(&quiet);
             let out = mesh_with_target(input, surface, &o, inner)?;
             attempts.push(attempt_of(&out, o.resampling.sampling));
             let key = |m: &MeshOutput| (m.report.quality.inverted_count, -m.report.quality.min);
@@ -448,8 +435,9 @@ fn mesh_with_target(
     if input.edges.is_empty() {
         return Err(PipelineError::EmptySkeleton);
     }
-    clock.start("resample")?;
+    clock.start("junctions")?;
     let (split, junction_splits) = split_junctions(input, &opts.junctions);
+    clock.start("resample")?;
     let skeleton = if opts.resample {
         resample(&split, &opts.resampling)
     } else {
@@ -483,8 +471,8 @@ fn mesh_with_target(
     let (mut mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
     // The scaled Jacobians of the mesh as it is now: every stage that moves or replaces
     // hexes recomputes them for its stage quality, and the last ones are the result's.
-    let mut current = scaled_jacobians(&mesh);
-    let mut stage_quality = vec![stage_quality_from("chunks", &current)];
+    let mut stage_quality = Vec::new();
+    let mut current = measure("chunks", &mesh, &mut stage_quality);
     let (mut fit, mut optimization, mut padding) = (None, None, None);
     let tube =
         (opts.optimize && surface.is_none()).then(|| TubeTarget::new(&skeleton, opts.tube_blend));
@@ -523,8 +511,7 @@ fn mesh_with_target(
         if stats.stopped {
             return Err(PipelineError::Canceled { stage: "untangle" });
         }
-        current = scaled_jacobians(&mesh);
-        stage_quality.push(stage_quality_from("untangle", &current));
+        current = measure("untangle", &mesh, &mut stage_quality);
     }
     if opts.subdivision_levels > 0 {
         clock.start("subdivide")?;
@@ -551,14 +538,12 @@ fn mesh_with_target(
         let (padded, stats) = pad(&mesh, &opts.padding);
         mesh = padded;
         padding = Some(stats);
-        current = scaled_jacobians(&mesh);
-        stage_quality.push(stage_quality_from("pad", &current));
+        current = measure("pad", &mesh, &mut stage_quality);
     }
     if let Some(target) = target {
         clock.start("fit")?;
         fit = Some(fit_boundary(&mut mesh, target, &opts.optimization));
-        current = scaled_jacobians(&mesh);
-        stage_quality.push(stage_quality_from("fit", &current));
+        measure("fit", &mesh, &mut stage_quality);
         clock.start("optimize")?;
         let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
             observer.canceled()
@@ -567,8 +552,7 @@ fn mesh_with_target(
             return Err(PipelineError::Canceled { stage: "optimize" });
         }
         optimization = Some(stats);
-        current = scaled_jacobians(&mesh);
-        stage_quality.push(stage_quality_from("optimize", &current));
+        current = measure("optimize", &mesh, &mut stage_quality);
     }
     clock.start("quality")?;
     let scaled_jacobian = current;
@@ -606,6 +590,13 @@ fn mesh_with_target(
         scaled_jacobian,
         report,
     })
+}
+
+/// The scaled Jacobians of `mesh`, recorded as the quality after `stage`.
+fn measure(stage: &str, mesh: &HexMesh, stage_quality: &mut Vec<StageQuality>) -> Vec<f64> {
+    let q = scaled_jacobians(mesh);
+    stage_quality.push(stage_quality_from(stage, &q));
+    q
 }
 
 fn stage_quality_from(stage: &str, q: &[f64]) -> StageQuality {

@@ -383,7 +383,7 @@ async fn check_result(s: &TestServer, id: &str, doc: &Value) -> Value {
     let first = if doc["input"]["format"].is_null() {
         "extract"
     } else {
-        "resample"
+        "junctions"
     };
     assert_eq!(stages.first(), Some(&first), "{stages:?}");
     assert_eq!(

@@ -346,6 +346,7 @@ fn observers_see_every_stage_in_order_with_its_place() {
     assert_eq!(
         names,
         [
+            "junctions",
             "resample",
             "connections",
             "frames",

@@ -346,9 +346,9 @@ pub struct SkeletonCounts {
 /// Wall-clock time of one stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct StageTiming {
-    /// Stage name (`extract` for surface jobs without a skeleton, `resample`, `connections`,
-    /// `frames`, `chunks`, `untangle`, `subdivide`, `pad`, `fit`, `optimize`, `quality`,
-    /// `write`).
+    /// Stage name (`extract` for surface jobs without a skeleton, `junctions`, `resample`,
+    /// `connections`, `frames`, `chunks`, `untangle`, `subdivide`, `pad`, `fit`, `optimize`,
+    /// `quality`, `retry` when a mesh kept inverted hexes, `write`).
     pub stage: String,
     /// Milliseconds.
     pub ms: f64,
