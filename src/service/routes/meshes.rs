@@ -302,11 +302,12 @@ fn byte_range(value: &str, len: u64) -> ByteRange {
     let Some((first, last)) = spec.trim().split_once('-') else {
         return ByteRange::Whole;
     };
+    // Digits only: `parse` alone would take a leading `+`.
     let number = |s: &str| -> Option<u64> {
-        let s = s.trim();
-        (!s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()))
-            .then(|| s.parse().ok())
-            .flatten()
+        if s.is_empty() || !s.bytes().all(|b| b.is_ascii_digit()) {
+            return None;
+        }
+        s.parse().ok()
     };
     let (first, last) = (first.trim(), last.trim());
     if first.is_empty() {
