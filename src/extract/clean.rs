@@ -9,6 +9,7 @@ use super::query::SurfaceQuery;
 use super::{CleanCounts, ExtractOptions};
 use crate::skeleton::Skeleton;
 use glam::DVec3;
+use rayon::prelude::*;
 
 struct Work {
     pos: Vec<DVec3>,
@@ -102,6 +103,9 @@ pub(crate) fn clean(
     counts.merged_junctions += merge_junctions(&mut g, opts.merge_ratio);
     counts.pruned_branches += prune(&mut g, opts.prune_ratio);
     smooth(&mut g, opts.smoothing_iterations);
+    if opts.recenter {
+        recenter(&mut g, query);
+    }
     for v in 0..n {
         if g.alive[v] {
             g.radius[v] = query.distance(g.pos[v]).max(r_min);
@@ -250,6 +254,72 @@ fn smooth(g: &mut Work, iterations: u32) {
     }
 }
 
+/// Moves every joint (degree-2 node) up the distance field within its normal plane, to the
+/// ridge of the distance to the surface — the medial axis of its section. The contraction
+/// and the smoothing cut the corners of bent limbs (the cactus's elbows): such a node sits
+/// near the inner side of the bend, and its radius, the distance to the surface, is then a
+/// fraction of the limb's. Steps go away from the closest surface point (towards it when
+/// the node is outside), each kept only if the node ends deeper inside.
+fn recenter(g: &mut Work, query: &SurfaceQuery) {
+    // Depth below the surface (negative outside) and the direction it grows in.
+    let depth = |p: DVec3| -> Option<(f64, DVec3)> {
+        let (c, signed) = query.closest(p)?;
+        let away = (p - c).normalize_or_zero();
+        Some(if signed <= 0.0 {
+            (-signed, away)
+        } else {
+            (-signed, -away)
+        })
+    };
+    let moved: Vec<DVec3> = (0..g.pos.len())
+        .into_par_iter()
+        .map(|v| {
+            let p0 = g.pos[v];
+            if !g.alive[v] || g.adj[v].len() != 2 {
+                return p0;
+            }
+            let (a, b) = (g.pos[g.adj[v][0] as usize], g.pos[g.adj[v][1] as usize]);
+            let tangent = (b - a).normalize_or_zero();
+            let Some((start, mut up)) = depth(p0) else {
+                return p0;
+            };
+            let (mut best, mut p) = (start, p0);
+            // Steps grow while they succeed (the centre of a bent limb can be many times the
+            // node's own depth away) and halve when they fail.
+            let mut step = 0.5 * g.radius[v];
+            for _ in 0..RECENTER_STEPS {
+                let dir = (up - tangent * tangent.dot(up)).normalize_or_zero();
+                if dir == DVec3::ZERO || step < 1e-3 * best.abs().max(g.radius[v]) {
+                    break;
+                }
+                let q = p + dir * step;
+                // The node stays inside the ball it moves to: it goes no farther than the
+                // new depth, plus its old distance to the surface.
+                match depth(q) {
+                    Some((d, u))
+                        if d > best && q.distance(p0) <= 2.0 * d.max(0.0) + start.abs() =>
+                    {
+                        (best, up, p) = (d, u, q);
+                        step *= 1.5;
+                    }
+                    _ => step *= 0.5,
+                }
+            }
+            p
+        })
+        .collect();
+    g.pos = moved;
+}
+
+/// Trial steps of [`recenter`] per node.
+const RECENTER_STEPS: usize = 32;
+
+/// Radius (× the extremity's) of the ring of rays that tells a flat end from a rounded one.
+const PROBE_RING: f64 = 0.7;
+
+/// How far inside a flat end (× the radius) an extremity extended to it stays.
+const END_MARGIN: f64 = 0.05;
+
 /// Extends each extremity along its end direction up to the surface. Returns how many.
 fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
     let leaves: Vec<u32> = g.alive_vertices().filter(|&v| g.deg(v) == 1).collect();
@@ -276,14 +346,29 @@ fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
         let Some(t) = query.ray_hit(p, dir) else {
             continue;
         };
-        // A tube ends in a rounded tip about one radius beyond its last centre: the new
-        // extremity goes there, and the mesh's cap then follows the tip (fit_caps).
-        if t - r < 0.25 * r {
+        // The mesh's cap is a disc of the extremity's radius across the end. Its rim cannot
+        // follow the surface down to a flat end (a base: the rim already touches the wall),
+        // so there the new extremity goes to the end itself; a rounded tip the cap follows
+        // (fit_caps), so there it stays at the tip's centre, one radius short. How flat the
+        // end is: rays along the axis from a ring of 0.7 radius meet the surface as far out
+        // as the axis ray on a flat end, √(1 − 0.7²) ≈ 0.71 as far on a hemisphere.
+        let (u, w) = dir.any_orthonormal_pair();
+        let ring_hit = (0..8)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                let q = p + (u * a.cos() + w * a.sin()) * (PROBE_RING * r);
+                query.ray_hit(q, dir).unwrap_or(0.0)
+            })
+            .fold(f64::INFINITY, f64::min);
+        let hemisphere = (1.0 - PROBE_RING * PROBE_RING).sqrt();
+        let flatness = ((ring_hit / t - hemisphere) / (1.0 - hemisphere)).clamp(0.0, 1.0);
+        let reach = (t - r + flatness * r).min(t - END_MARGIN * r);
+        if reach < 0.25 * r {
             continue;
         }
         let v = g.pos.len() as u32;
         // Its radius is copied: the measured one shrinks towards the tip.
-        g.pos.push(p + dir * (t - r));
+        g.pos.push(p + dir * reach);
         g.radius.push(r);
         g.adj.push(Vec::new());
         g.alive.push(true);

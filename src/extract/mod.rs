@@ -76,6 +76,10 @@ pub struct ExtractOptions {
     pub smoothing_iterations: u32,
     /// Extend every extremity along its direction up to the surface. Default value: true.
     pub extend_extremities: bool,
+    /// Move every joint of the cleaned curve, within its normal plane, to the ridge of the
+    /// distance to the surface (the medial axis of its section): the flow and the smoothing
+    /// cut the corners of bent limbs. Default value: true.
+    pub recenter: bool,
 }
 
 impl ExtractOptions {
@@ -96,6 +100,7 @@ impl ExtractOptions {
         merge_ratio: 0.5,
         smoothing_iterations: 3,
         extend_extremities: true,
+        recenter: true,
     };
 
     /// Sets [`ExtractOptions::target_vertices`].

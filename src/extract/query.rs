@@ -2,6 +2,8 @@
 //! vertices and their faces), first ray hit and generalized winding number.
 
 use super::kdtree::KdTree;
+use crate::fit::SurfaceTarget;
+use crate::surface::TriangleSurface;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -10,6 +12,9 @@ pub(crate) struct SurfaceQuery<'a> {
     faces: &'a [[u32; 3]],
     tree: KdTree,
     vf: Vec<Vec<u32>>,
+    /// Exact closest points and signed distances (a BVH over the triangles): on coarse
+    /// surfaces the faces round the nearest vertex miss the closest one by a lot.
+    exact: Option<SurfaceTarget>,
 }
 
 impl<'a> SurfaceQuery<'a> {
@@ -20,11 +25,16 @@ impl<'a> SurfaceQuery<'a> {
                 vf[v as usize].push(f as u32);
             }
         }
+        let surface = TriangleSurface {
+            positions: pos.to_vec(),
+            triangles: faces.to_vec(),
+        };
         SurfaceQuery {
             pos,
             faces,
             tree: KdTree::new(pos),
             vf,
+            exact: SurfaceTarget::new(&surface).ok(),
         }
     }
 
@@ -32,23 +42,46 @@ impl<'a> SurfaceQuery<'a> {
         &self.tree
     }
 
-    /// Distance to the surface, through the faces around the nearest vertex: exact up to
-    /// the local edge length, which is small against the radii it measures.
+    /// Distance to the surface.
     pub fn distance(&self, p: DVec3) -> f64 {
-        let Some((v, d2)) = self.tree.nearest(p, u32::MAX) else {
-            return f64::INFINITY;
-        };
-        self.vf[v as usize]
-            .iter()
-            .map(|&f| {
-                let [a, b, c] = self.faces[f as usize].map(|w| self.pos[w as usize]);
-                closest_on_triangle(p, a, b, c).distance(p)
-            })
-            .fold(d2.sqrt(), f64::min)
+        self.closest(p).map_or(f64::INFINITY, |c| c.1.abs())
+    }
+
+    /// The closest surface point and the signed distance to it (negative inside); `None`
+    /// for an empty surface. Exact through the BVH; without it (a surface the BVH refused),
+    /// through the faces around the nearest vertex — exact up to the local edge length —
+    /// and signed by the normal of the face the point lies on.
+    pub fn closest(&self, p: DVec3) -> Option<(DVec3, f64)> {
+        if let Some(exact) = &self.exact {
+            let q = exact.project(p);
+            return Some((q.point, q.signed_distance));
+        }
+        let (v, _) = self.tree.nearest(p, u32::MAX)?;
+        let mut best = (self.pos[v as usize], DVec3::ZERO, f64::INFINITY);
+        for &f in &self.vf[v as usize] {
+            let [a, b, c] = self.faces[f as usize].map(|w| self.pos[w as usize]);
+            let q = closest_on_triangle(p, a, b, c);
+            let d = q.distance_squared(p);
+            if d < best.2 {
+                best = (q, (b - a).cross(c - a).normalize_or_zero(), d);
+            }
+        }
+        let d = best.0.distance(p);
+        Some((
+            best.0,
+            if (p - best.0).dot(best.1) < 0.0 {
+                -d
+            } else {
+                d
+            },
+        ))
     }
 
     /// The smallest t > 0 with `origin + t·dir` on the surface.
     pub fn ray_hit(&self, origin: DVec3, dir: DVec3) -> Option<f64> {
+        if let Some(exact) = &self.exact {
+            return exact.ray_hit(origin, dir);
+        }
         self.faces
             .par_iter()
             .filter_map(|t| {

@@ -1,5 +1,5 @@
 //! Closed triangle surfaces generated in code for the tests: tubes swept along a centreline
-//! with hemispherical caps, and tori.
+//! with hemispherical or flat ends, and tori.
 
 use crate::surface::TriangleSurface;
 use glam::DVec3;
@@ -52,13 +52,27 @@ pub(crate) fn torus(big: f64, small: f64, n_u: u32, n_v: u32) -> TriangleSurface
 /// A tube of radius `r` around the polyline `centre` (at least two points), closed by
 /// hemispheres, with `n_around` vertices per ring.
 pub(crate) fn tube(centre: &[DVec3], r: f64, n_around: u32) -> TriangleSurface {
+    swept(centre, r, n_around, true)
+}
+
+/// A tube of radius `r` around the polyline `centre`, closed by flat discs (a cylinder's
+/// ends), with `n_around` vertices per ring.
+pub(crate) fn flat_tube(centre: &[DVec3], r: f64, n_around: u32) -> TriangleSurface {
+    swept(centre, r, n_around, false)
+}
+
+fn swept(centre: &[DVec3], r: f64, n_around: u32, hemispheres: bool) -> TriangleSurface {
     let n = centre.len();
     let tangent = |i: usize| (centre[(i + 1).min(n - 1)] - centre[i.saturating_sub(1)]).normalize();
     let t0 = tangent(0);
     let mut u = t0.any_orthonormal_vector();
     // Rings as (centre, u, w, radius).
     let mut rings = Vec::new();
-    let cap = (n_around / 4).max(2);
+    let cap = if hemispheres {
+        (n_around / 4).max(2)
+    } else {
+        0
+    };
     let w0 = t0.cross(u);
     for k in 1..=cap {
         let th = FRAC_PI_2 * k as f64 / (cap + 1) as f64;
@@ -75,14 +89,15 @@ pub(crate) fn tube(centre: &[DVec3], r: f64, n_around: u32) -> TriangleSurface {
         let th = FRAC_PI_2 * k as f64 / (cap + 1) as f64;
         rings.push((centre[n - 1] + tn * r * th.cos(), u, wn, r * th.sin()));
     }
-    let mut positions = vec![centre[0] - t0 * r];
+    let pole = if hemispheres { r } else { 0.0 };
+    let mut positions = vec![centre[0] - t0 * pole];
     for &(c, u, w, rho) in &rings {
         for j in 0..n_around {
             let a = TAU * j as f64 / n_around as f64;
             positions.push(c + (u * a.cos() + w * a.sin()) * rho);
         }
     }
-    positions.push(centre[n - 1] + tn * r);
+    positions.push(centre[n - 1] + tn * pole);
     let last = positions.len() as u32 - 1;
     let id = |ring: u32, j: u32| 1 + ring * n_around + j % n_around;
     let mut triangles = Vec::new();

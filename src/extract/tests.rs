@@ -1,4 +1,4 @@
-use super::shapes::{l_centreline, segment, torus, tube};
+use super::shapes::{flat_tube, l_centreline, segment, torus, tube};
 use super::*;
 use crate::pipeline::{MeshOptions, Silent, mesh_skeleton};
 use glam::DVec3;
@@ -110,6 +110,72 @@ fn bent_tube_gives_one_chain_along_the_bend() {
             "off the centreline: {p}"
         );
     }
+    assert_coarse_mesh(&sk);
+}
+
+/// Smallest radius of the skeleton vertices farther than `margin` from both ends of `line`.
+fn smallest_inner_radius(sk: &Skeleton, line: &[DVec3], margin: f64) -> f64 {
+    let (a, b) = (line[0], line[line.len() - 1]);
+    sk.positions
+        .iter()
+        .zip(&sk.radii)
+        .filter(|(p, _)| p.distance(a) > margin && p.distance(b) > margin)
+        .map(|(_, &r)| r)
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn tight_elbow_keeps_the_radius_through_the_bend() {
+    // A bend of radius 1.3 r: the flow and the smoothing cut its corner, and the recentring
+    // brings the joints back to the middle of the section.
+    let r = 0.3;
+    let line = l_centreline(2.0, 0.4, 0.05);
+    let s = tube(&line, r, 24);
+    let (sk, _) = extract_skeleton(&s, &ExtractOptions::DEFAULT).unwrap();
+    assert_invariants(&sk);
+    let recentred = smallest_inner_radius(&sk, &line, 1.5 * r);
+    assert!(recentred > 0.8 * r, "radius {recentred} in the bend");
+    for p in &sk.positions {
+        let mut ext = line.clone();
+        ext.insert(0, line[0] - DVec3::X * 2.0 * r);
+        ext.push(*line.last().unwrap() + DVec3::Y * 2.0 * r);
+        assert!(
+            dist_to_polyline(*p, &ext) < 0.2 * r,
+            "off the centreline: {p}"
+        );
+    }
+    let plain = ExtractOptions {
+        recenter: false,
+        ..ExtractOptions::DEFAULT
+    };
+    let (sk, _) = extract_skeleton(&s, &plain).unwrap();
+    let cut = smallest_inner_radius(&sk, &line, 1.5 * r);
+    assert!(
+        cut < recentred,
+        "without recentring {cut}, with {recentred}"
+    );
+}
+
+#[test]
+fn flat_ends_are_reached_and_rounded_tips_are_not_overshot() {
+    // A cylinder: its extremities go to (just inside) the flat discs, so the mesh's flat cap
+    // meets them; the capsule test above keeps them at its hemispheres' centres.
+    let r = 0.5;
+    let axis = segment(DVec3::ZERO, DVec3::new(0.0, 0.0, 4.0), 40);
+    let s = flat_tube(&axis, r, 24);
+    let (sk, stats) = extract_skeleton(&s, &ExtractOptions::DEFAULT).unwrap();
+    assert_invariants(&sk);
+    assert_eq!((stats.extremities, stats.junctions), (2, 0), "{stats:?}");
+    let (lo, hi) = sk
+        .positions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            (l.min(p.z), h.max(p.z))
+        });
+    assert!(
+        lo > 0.0 && lo < 0.15 * r && hi < 4.0 && hi > 4.0 - 0.15 * r,
+        "z range {lo}..{hi}"
+    );
     assert_coarse_mesh(&sk);
 }
 
@@ -251,8 +317,9 @@ fn cactus_is_a_tree() {
 }
 
 #[test]
-#[ignore = "fails today: vertices outside (fertility 17, santa 2, vessel 14, cactus 3) and \
-            inverted coarse hexes (fertility 7, horse 3, santa 4)"]
+#[ignore = "fails today: 1 vertex outside on fertility (none elsewhere since the \
+            recentring) and inverted coarse (unoptimized) hexes: fertility 17, horse 6, santa 4, \
+            vessel 4"]
 fn shared_skeletons_lie_inside_and_mesh_without_inversions() {
     let mut failures = Vec::new();
     for name in [

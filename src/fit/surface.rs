@@ -12,7 +12,7 @@
 use super::Target;
 use crate::surface::{Place, SurfaceError, TriangleSurface};
 use glam::DVec3;
-use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
+use parry3d_f64::query::{PointQuery, PointQueryWithLocation, Ray, RayCast};
 use parry3d_f64::shape::{TriMesh, TrianglePointLocation};
 use std::collections::HashMap;
 
@@ -171,6 +171,18 @@ impl SurfaceTarget {
     /// The (unsigned) distance from `p` to the surface; cheaper than [`SurfaceTarget::project`].
     pub fn distance(&self, p: DVec3) -> f64 {
         self.mesh.distance_to_local_point(p, false)
+    }
+
+    /// The distance along the ray from `origin` in direction `dir` (any length, not zero)
+    /// to its first meeting with the surface, in units of `dir`'s length: the smallest t > 0
+    /// with `origin + t·dir` on the surface, `None` when the ray meets nothing.
+    pub fn ray_hit(&self, origin: DVec3, dir: DVec3) -> Option<f64> {
+        if dir == DVec3::ZERO || !dir.is_finite() {
+            return None;
+        }
+        self.mesh
+            .cast_local_ray(&Ray::new(origin, dir), f64::MAX, false)
+            .filter(|t| *t > 0.0)
     }
 
     /// Number of triangles.
