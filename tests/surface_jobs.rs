@@ -53,7 +53,22 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 2.8–7.2 % of the diagonal and min/mean SJ below the paper \
+fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
+    // The cactus's elbows and flat base used to defeat the extraction (radii a tenth of the
+    // arm's at the elbows, the base uncovered): 0.165 / 0.831 and Hausdorff 6.7 %.
+    let Some(out) = mesh("cactus.obj") else {
+        return;
+    };
+    let r = &out.report;
+    let d = r.surface_distance.as_ref().unwrap();
+    // The paper's Table 1 gives cactus 0.635 / 0.930 at 2 400 hexes (from its skeleton).
+    assert!(r.quality.min >= 0.635, "{:?}", r.quality);
+    assert!(r.hex_count <= 2 * 2400, "{}", r.hex_count);
+    assert!(d.hausdorff_relative <= 0.02, "{d:?}");
+}
+
+#[test]
+#[ignore = "not met yet: Hausdorff 3.0–6.4 % of the diagonal and min/mean SJ below the paper \
             (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {

@@ -255,7 +255,8 @@ fn smooth(g: &mut Work, iterations: u32) {
 }
 
 /// Moves every joint (degree-2 node) up the distance field within its normal plane, to the
-/// ridge of the distance to the surface — the medial axis of its section. The contraction
+/// ridge of the distance to the surface — the medial axis of its section —, and every
+/// junction up the distance field freely, within half its shortest edge. The contraction
 /// and the smoothing cut the corners of bent limbs (the cactus's elbows): such a node sits
 /// near the inner side of the bend, and its radius, the distance to the surface, is then a
 /// fraction of the limb's. Steps go away from the closest surface point (towards it when
@@ -275,11 +276,26 @@ fn recenter(g: &mut Work, query: &SurfaceQuery) {
         .into_par_iter()
         .map(|v| {
             let p0 = g.pos[v];
-            if !g.alive[v] || g.adj[v].len() != 2 {
+            if !g.alive[v] || g.adj[v].len() < 2 {
                 return p0;
             }
-            let (a, b) = (g.pos[g.adj[v][0] as usize], g.pos[g.adj[v][1] as usize]);
-            let tangent = (b - a).normalize_or_zero();
+            // A joint moves across its curve; a junction anywhere (to its largest ball).
+            let tangent = if g.adj[v].len() == 2 {
+                let (a, b) = (g.pos[g.adj[v][0] as usize], g.pos[g.adj[v][1] as usize]);
+                (b - a).normalize_or_zero()
+            } else {
+                DVec3::ZERO
+            };
+            // A junction stays within half its shortest edge, so that it crosses none of its
+            // branches nor meets a neighbouring junction.
+            let leash = if g.adj[v].len() == 2 {
+                f64::INFINITY
+            } else {
+                0.5 * g.adj[v]
+                    .iter()
+                    .map(|&w| g.pos[w as usize].distance(p0))
+                    .fold(f64::INFINITY, f64::min)
+            };
             let Some((start, mut up)) = depth(p0) else {
                 return p0;
             };
@@ -297,7 +313,8 @@ fn recenter(g: &mut Work, query: &SurfaceQuery) {
                 // new depth, plus its old distance to the surface.
                 match depth(q) {
                     Some((d, u))
-                        if d > best && q.distance(p0) <= 2.0 * d.max(0.0) + start.abs() =>
+                        if d > best
+                            && q.distance(p0) <= (2.0 * d.max(0.0) + start.abs()).min(leash) =>
                     {
                         (best, up, p) = (d, u, q);
                         step *= 1.5;

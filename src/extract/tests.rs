@@ -316,35 +316,49 @@ fn cactus_is_a_tree() {
     }
 }
 
+const SHARED_SURFACES: [&str; 5] = [
+    "fertility.off",
+    "horse.off",
+    "santa.off",
+    "vessel.off",
+    "cactus.obj",
+];
+
 #[test]
-#[ignore = "fails today: 1 vertex outside on fertility (none elsewhere since the \
-            recentring) and inverted coarse (unoptimized) hexes: fertility 17, horse 6, santa 4, \
-            vessel 4"]
-fn shared_skeletons_lie_inside_and_mesh_without_inversions() {
-    let mut failures = Vec::new();
-    for name in [
-        "fertility.off",
-        "horse.off",
-        "santa.off",
-        "vessel.off",
-        "cactus.obj",
-    ] {
+fn shared_skeletons_lie_inside() {
+    // Before the recentring 17 vertices of fertility's skeleton were outside, 14 of vessel's,
+    // 3 of cactus's and 2 of santa's.
+    for name in SHARED_SURFACES {
         let Some((surface, sk, _)) = extract_shared(name) else {
             continue;
         };
         let q = query::SurfaceQuery::new(&surface.positions, &surface.triangles);
-        let outside = sk
+        let outside: Vec<DVec3> = sk
             .positions
             .iter()
-            .filter(|p| q.winding_number(**p) < 0.5)
-            .count();
+            .copied()
+            .filter(|p| q.winding_number(*p) < 0.5)
+            .collect();
+        assert!(outside.is_empty(), "{name}: outside at {outside:?}");
+    }
+}
+
+#[test]
+#[ignore = "fails today: inverted hexes in the raw coarse mesh (before any optimization) of \
+            fertility 13, horse 5, santa 4"]
+fn shared_skeletons_mesh_without_coarse_inversions() {
+    let mut failures = Vec::new();
+    for name in SHARED_SURFACES {
+        let Some((_, sk, _)) = extract_shared(name) else {
+            continue;
+        };
         let out = mesh_skeleton(&sk, &MeshOptions::COARSE, &Silent).expect("meshing");
         let quality = &out.report.quality;
         eprintln!(
-            "{name}: {outside} outside; coarse mesh {} hexes, min {:.3}, mean {:.3}, {} inverted",
+            "{name}: coarse mesh {} hexes, min {:.3}, mean {:.3}, {} inverted",
             quality.hex_count, quality.min, quality.mean, quality.inverted_count
         );
-        if outside > 0 || quality.inverted_count > 0 {
+        if quality.inverted_count > 0 {
             failures.push(name);
         }
     }
