@@ -256,7 +256,7 @@ fn smooth(g: &mut Work, iterations: u32) {
 
 /// Moves every joint (degree-2 node) up the distance field within its normal plane, to the
 /// ridge of the distance to the surface — the medial axis of its section —, and every
-/// junction up the distance field freely, within half its shortest edge. The contraction
+/// junction up the distance field freely, within 0.3 of its shortest edge. The contraction
 /// and the smoothing cut the corners of bent limbs (the cactus's elbows): such a node sits
 /// near the inner side of the bend, and its radius, the distance to the surface, is then a
 /// fraction of the limb's. Steps go away from the closest surface point (towards it when
@@ -286,15 +286,16 @@ fn recenter(g: &mut Work, query: &SurfaceQuery) {
             } else {
                 DVec3::ZERO
             };
-            // A junction stays within half its shortest edge, so that it crosses none of its
-            // branches nor meets a neighbouring junction.
+            // A junction stays within a third of its shortest edge, so that it crosses none
+            // of its branches and two junctions sharing an edge cannot meet.
             let leash = if g.adj[v].len() == 2 {
                 f64::INFINITY
             } else {
-                0.5 * g.adj[v]
-                    .iter()
-                    .map(|&w| g.pos[w as usize].distance(p0))
-                    .fold(f64::INFINITY, f64::min)
+                LEASH
+                    * g.adj[v]
+                        .iter()
+                        .map(|&w| g.pos[w as usize].distance(p0))
+                        .fold(f64::INFINITY, f64::min)
             };
             let Some((start, mut up)) = depth(p0) else {
                 return p0;
@@ -327,6 +328,9 @@ fn recenter(g: &mut Work, query: &SurfaceQuery) {
         .collect();
     g.pos = moved;
 }
+
+/// How far a junction may move in [`recenter`], × its shortest edge.
+const LEASH: f64 = 0.3;
 
 /// Trial steps of [`recenter`] per node.
 const RECENTER_STEPS: usize = 32;

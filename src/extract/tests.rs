@@ -345,7 +345,7 @@ fn shared_skeletons_lie_inside() {
 
 #[test]
 #[ignore = "fails today: inverted hexes in the raw coarse mesh (before any optimization) of \
-            fertility 13, horse 5, santa 4"]
+            fertility 21, horse 5, santa 4, vessel 2"]
 fn shared_skeletons_mesh_without_coarse_inversions() {
     let mut failures = Vec::new();
     for name in SHARED_SURFACES {
