@@ -67,7 +67,7 @@ struct MeshArgs {
     #[arg(long)]
     cube_angle: Option<f64>,
     /// Split branching points with at least this many branches into clusters of lower degree
-    /// (0: never) [default: 7].
+    /// (0: never) [default: 5].
     #[arg(long, value_name = "DEGREE")]
     split_degree: Option<usize>,
     /// Use the paper's priority (cube, orange slice, sphere partition) instead of keeping the

@@ -292,3 +292,36 @@ fn skeleton_with_a_surface_is_fitted_to_the_surface() {
     let msg = String::from_utf8_lossy(&err.stderr);
     assert!(msg.contains("bad.off") && msg.contains("line 6"), "{msg}");
 }
+
+#[test]
+fn help_states_the_library_defaults() {
+    // The defaults in `mesh --help` are written by hand (the flags are optional so that an
+    // options file can set them): they must be the pipeline's.
+    use tubehex::pipeline::MeshOptions;
+    let out = tubehex().args(["mesh", "--help"]).output().unwrap();
+    assert!(out.status.success());
+    let help = String::from_utf8(out.stdout).unwrap().replace('\n', " ");
+    let help = help.split_whitespace().collect::<Vec<_>>().join(" ");
+    let d = MeshOptions::DEFAULT;
+    for (flag, value) in [
+        ("--sampling", format!("{}", d.resampling.sampling)),
+        (
+            "--flat-threshold",
+            format!("{}", d.connection.flat_threshold),
+        ),
+        ("--cube-angle", format!("{}", d.connection.cube_angle_deg)),
+        ("--split-degree", format!("{}", d.junctions.min_degree)),
+        ("--subdivide", format!("{}", d.subdivision_levels)),
+    ] {
+        let at = help
+            .find(&format!("{flag} <"))
+            .unwrap_or_else(|| panic!("{flag} in {help}"));
+        let rest = &help[at..];
+        let next_flag = rest[2..].find(" --").map_or(rest.len(), |i| i + 2);
+        assert!(
+            rest[..next_flag].contains(&format!("[default: {value}]")),
+            "{flag}: {}",
+            &rest[..next_flag]
+        );
+    }
+}
