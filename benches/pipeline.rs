@@ -7,6 +7,10 @@
 //!   hexes per second.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+
+// The allocator the `tubehex` binary (CLI and service) runs with.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use glam::DVec3;
 use std::hint::black_box;
 use tubehex::Skeleton;
