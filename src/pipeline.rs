@@ -12,7 +12,7 @@ use crate::optimize::{
     FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians, fit_boundary,
     optimize_until,
 };
-use crate::quality::{QualitySummary, scaled_jacobians, summarize};
+use crate::quality::{QualitySummary, scaled_jacobian, scaled_jacobians, summarize};
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
@@ -680,7 +680,8 @@ fn local_min_sj(skeleton: &Skeleton, v: usize, neighbours: &[u32], c: &Connectio
     connections.extend(std::iter::repeat_n(Connection::Cap, neighbours.len()));
     let frames = compute_frames(&star, &branches(&star), &connections, &incident);
     let (mesh, _) = build_hex_mesh(&star, &connections, &frames, &incident);
-    scaled_jacobians(&mesh)
-        .into_iter()
+    // A few dozen hexes, inside a parallel pass over the vertices already: sequentially.
+    (0..mesh.hexes.len())
+        .map(|h| scaled_jacobian(&mesh.hex_points(h)))
         .fold(f64::INFINITY, f64::min)
 }
