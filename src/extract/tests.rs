@@ -99,18 +99,23 @@ fn bent_tube_gives_one_chain_along_the_bend() {
         (0, 0, 2),
         "{stats:?}"
     );
+    assert_along_l(&sk, &line, r);
+    assert_coarse_mesh(&sk);
+}
+
+/// Every vertex of `sk` within 0.2 r of the L centreline `line` (legs along +x then +y).
+fn assert_along_l(sk: &Skeleton, line: &[DVec3], r: f64) {
+    // Extended tips go beyond the centreline's ends, along it, so measure to its extension
+    // by two radii.
+    let mut ext = line.to_vec();
+    ext.insert(0, line[0] - DVec3::X * 2.0 * r);
+    ext.push(line[line.len() - 1] + DVec3::Y * 2.0 * r);
     for p in &sk.positions {
-        // Extended tips go beyond the centreline's ends, along it, so measure to its
-        // extension by one radius.
-        let mut ext = line.clone();
-        ext.insert(0, line[0] - DVec3::X * 2.0 * r);
-        ext.push(*line.last().unwrap() + DVec3::Y * 2.0 * r);
         assert!(
             dist_to_polyline(*p, &ext) < 0.2 * r,
             "off the centreline: {p}"
         );
     }
-    assert_coarse_mesh(&sk);
 }
 
 /// Smallest radius of the skeleton vertices farther than `margin` from both ends of `line`.
@@ -135,15 +140,7 @@ fn tight_elbow_keeps_the_radius_through_the_bend() {
     assert_invariants(&sk);
     let recentred = smallest_inner_radius(&sk, &line, 1.5 * r);
     assert!(recentred > 0.8 * r, "radius {recentred} in the bend");
-    for p in &sk.positions {
-        let mut ext = line.clone();
-        ext.insert(0, line[0] - DVec3::X * 2.0 * r);
-        ext.push(*line.last().unwrap() + DVec3::Y * 2.0 * r);
-        assert!(
-            dist_to_polyline(*p, &ext) < 0.2 * r,
-            "off the centreline: {p}"
-        );
-    }
+    assert_along_l(&sk, &line, r);
     let plain = ExtractOptions {
         recenter: false,
         ..ExtractOptions::DEFAULT
