@@ -4,7 +4,7 @@
 //! Callers follow progress and request cancellation through an [`Observer`].
 
 use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
-use crate::extract::{ExtractError, ExtractOptions, ExtractStats, extract_skeleton_until};
+use crate::extract::{ExtractError, ExtractOptions, ExtractStats, extract_skeleton_with_target};
 use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget, boundary_distance};
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
@@ -337,11 +337,13 @@ pub fn mesh_surface(
         None => {
             clock.start("extract")?;
             let (sk, stats) =
-                extract_skeleton_until(surface, &opts.extraction, &|| observer.canceled())
-                    .map_err(|e| match e {
-                        ExtractError::Canceled => PipelineError::Canceled { stage: "extract" },
-                        other => PipelineError::Extraction(other),
-                    })?;
+                extract_skeleton_with_target(surface, &target, &opts.extraction, &|| {
+                    observer.canceled()
+                })
+                .map_err(|e| match e {
+                    ExtractError::Canceled => PipelineError::Canceled { stage: "extract" },
+                    other => PipelineError::Extraction(other),
+                })?;
             (Some(sk), Some(stats))
         }
     };

@@ -264,7 +264,7 @@ fn smooth(g: &mut Work, iterations: u32) {
 fn recenter(g: &mut Work, query: &SurfaceQuery) {
     // Depth below the surface (negative outside) and the direction it grows in.
     let depth = |p: DVec3| -> Option<(f64, DVec3)> {
-        let (c, signed) = query.closest(p)?;
+        let (c, signed) = query.closest(p);
         let away = (p - c).normalize_or_zero();
         Some(if signed <= 0.0 {
             (-signed, away)

@@ -25,6 +25,7 @@ mod query;
 #[cfg(test)]
 pub(crate) mod shapes;
 
+use crate::fit::SurfaceTarget;
 use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
 use std::time::Instant;
@@ -250,6 +251,26 @@ pub fn extract_skeleton_until(
     opts: &ExtractOptions,
     stop: &dyn Fn() -> bool,
 ) -> Result<(Skeleton, ExtractStats), ExtractError> {
+    extract(surface, None, opts, stop)
+}
+
+/// [`extract_skeleton_until`] with the surface's fit target already built (a surface job
+/// needs it for the fit too): `target` must be [`SurfaceTarget::new`] of `surface`.
+pub fn extract_skeleton_with_target(
+    surface: &TriangleSurface,
+    target: &SurfaceTarget,
+    opts: &ExtractOptions,
+    stop: &dyn Fn() -> bool,
+) -> Result<(Skeleton, ExtractStats), ExtractError> {
+    extract(surface, Some(target), opts, stop)
+}
+
+fn extract(
+    surface: &TriangleSurface,
+    target: Option<&SurfaceTarget>,
+    opts: &ExtractOptions,
+    stop: &dyn Fn() -> bool,
+) -> Result<(Skeleton, ExtractStats), ExtractError> {
     let check = || {
         if stop() {
             Err(ExtractError::Canceled)
@@ -286,7 +307,16 @@ pub fn extract_skeleton_until(
     stats.timings.decimate_ms = lap();
 
     check()?;
-    let query = query::SurfaceQuery::new(&surface.positions, &surface.triangles);
+    let built;
+    let target = match target {
+        Some(t) => t,
+        None => {
+            // `validate` has checked what the target needs (triangles, indices in range).
+            built = SurfaceTarget::new(surface).map_err(|_| ExtractError::Empty)?;
+            &built
+        }
+    };
+    let query = query::SurfaceQuery::new(&surface.positions, target);
     let normals = medial::vertex_normals(&surface.positions, &surface.triangles);
     let medial_points =
         medial::shrinking_ball_points(&surface.positions, &normals, query.tree(), &original, diag);

@@ -329,12 +329,11 @@ fn shared_skeletons_lie_inside() {
         let Some((surface, sk, _)) = extract_shared(name) else {
             continue;
         };
-        let q = query::SurfaceQuery::new(&surface.positions, &surface.triangles);
         let outside: Vec<DVec3> = sk
             .positions
             .iter()
             .copied()
-            .filter(|p| q.winding_number(*p) < 0.5)
+            .filter(|p| query::winding_number(&surface.positions, &surface.triangles, *p) < 0.5)
             .collect();
         assert!(outside.is_empty(), "{name}: outside at {outside:?}");
     }
@@ -365,9 +364,8 @@ fn shared_skeletons_mesh_without_coarse_inversions() {
 #[test]
 fn winding_number_tells_inside_from_outside() {
     let s = torus(1.0, 0.25, 32, 12);
-    let q = query::SurfaceQuery::new(&s.positions, &s.triangles);
-    let inside = q.winding_number(DVec3::new(1.0, 0.0, 0.0));
-    let outside = q.winding_number(DVec3::ZERO);
+    let inside = query::winding_number(&s.positions, &s.triangles, DVec3::new(1.0, 0.0, 0.0));
+    let outside = query::winding_number(&s.positions, &s.triangles, DVec3::ZERO);
     assert!(
         (inside - 1.0).abs() < 1e-6 && outside.abs() < 1e-6,
         "{inside} {outside}"
