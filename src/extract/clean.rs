@@ -262,44 +262,40 @@ fn smooth(g: &mut Work, iterations: u32) {
 /// fraction of the limb's. Steps go away from the closest surface point (towards it when
 /// the node is outside), each kept only if the node ends deeper inside.
 fn recenter(g: &mut Work, query: &SurfaceQuery) {
-    // Depth below the surface (negative outside) and the direction it grows in.
-    let depth = |p: DVec3| -> Option<(f64, DVec3)> {
+    // Depth below the surface (negative outside) and the direction it grows in: away from
+    // the closest surface point inside, towards it outside.
+    let depth = |p: DVec3| -> (f64, DVec3) {
         let (c, signed) = query.closest(p);
         let away = (p - c).normalize_or_zero();
-        Some(if signed <= 0.0 {
-            (-signed, away)
-        } else {
-            (-signed, -away)
-        })
+        (-signed, if signed <= 0.0 { away } else { -away })
     };
     let moved: Vec<DVec3> = (0..g.pos.len())
         .into_par_iter()
         .map(|v| {
             let p0 = g.pos[v];
-            if !g.alive[v] || g.adj[v].len() < 2 {
+            let adj = &g.adj[v];
+            if !g.alive[v] || adj.len() < 2 {
                 return p0;
             }
-            // A joint moves across its curve; a junction anywhere (to its largest ball).
-            let tangent = if g.adj[v].len() == 2 {
-                let (a, b) = (g.pos[g.adj[v][0] as usize], g.pos[g.adj[v][1] as usize]);
-                (b - a).normalize_or_zero()
-            } else {
-                DVec3::ZERO
+            // A joint moves across its curve (in the plane normal to the tangent), freely
+            // along it; a junction moves anywhere, towards its largest ball, but within a
+            // fraction of its shortest edge, so that it crosses none of its branches and two
+            // junctions sharing an edge cannot meet.
+            let (tangent, leash) = match adj[..] {
+                [a, b] => (
+                    (g.pos[b as usize] - g.pos[a as usize]).normalize_or_zero(),
+                    f64::INFINITY,
+                ),
+                _ => (
+                    DVec3::ZERO,
+                    LEASH
+                        * adj
+                            .iter()
+                            .map(|&w| g.pos[w as usize].distance(p0))
+                            .fold(f64::INFINITY, f64::min),
+                ),
             };
-            // A junction stays within a third of its shortest edge, so that it crosses none
-            // of its branches and two junctions sharing an edge cannot meet.
-            let leash = if g.adj[v].len() == 2 {
-                f64::INFINITY
-            } else {
-                LEASH
-                    * g.adj[v]
-                        .iter()
-                        .map(|&w| g.pos[w as usize].distance(p0))
-                        .fold(f64::INFINITY, f64::min)
-            };
-            let Some((start, mut up)) = depth(p0) else {
-                return p0;
-            };
+            let (start, mut up) = depth(p0);
             let (mut best, mut p) = (start, p0);
             // Steps grow while they succeed (the centre of a bent limb can be many times the
             // node's own depth away) and halve when they fail.
@@ -310,17 +306,16 @@ fn recenter(g: &mut Work, query: &SurfaceQuery) {
                     break;
                 }
                 let q = p + dir * step;
-                // The node stays inside the ball it moves to: it goes no farther than the
-                // new depth, plus its old distance to the surface.
-                match depth(q) {
-                    Some((d, u))
-                        if d > best
-                            && q.distance(p0) <= (2.0 * d.max(0.0) + start.abs()).min(leash) =>
-                    {
-                        (best, up, p) = (d, u, q);
-                        step *= 1.5;
-                    }
-                    _ => step *= 0.5,
+                let (d, u) = depth(q);
+                // The node stays near the ball it moves to, which keeps it in its own limb:
+                // no farther than twice the new depth plus its old distance to the surface
+                // (a node outside first crosses that).
+                let reach = (2.0 * d.max(0.0) + start.abs()).min(leash);
+                if d > best && q.distance(p0) <= reach {
+                    (best, up, p) = (d, u, q);
+                    step *= 1.5;
+                } else {
+                    step *= 0.5;
                 }
             }
             p

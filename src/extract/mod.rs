@@ -78,8 +78,9 @@ pub struct ExtractOptions {
     /// Extend every extremity along its direction up to the surface. Default value: true.
     pub extend_extremities: bool,
     /// Move every joint of the cleaned curve, within its normal plane, to the ridge of the
-    /// distance to the surface (the medial axis of its section): the flow and the smoothing
-    /// cut the corners of bent limbs. Default value: true.
+    /// distance to the surface (the medial axis of its section), and every junction up that
+    /// distance within 0.3 of its shortest edge: the flow and the smoothing cut the corners
+    /// of bent limbs. Default value: true.
     pub recenter: bool,
 }
 
