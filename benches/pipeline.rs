@@ -7,15 +7,15 @@
 //!   hexes per second.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-
-// The allocator the `tubehex` binary (CLI and service) runs with.
-#[global_allocator]
-static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use glam::DVec3;
 use std::hint::black_box;
 use tubehex::Skeleton;
 use tubehex::pipeline::{MeshOptions, Silent, mesh_skeleton};
 use tubehex::refine::{PadOptions, pad, subdivide};
+
+// The allocator the `tubehex` binary (CLI and service) runs with.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// A bifurcating tree of `depth` levels whose branches have `edges_per_branch` edges about
 /// one radius long; each level halves the length, shrinks the radius by 0.8 and turns the

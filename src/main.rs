@@ -9,12 +9,12 @@ use std::process::ExitCode;
 use tubehex::io::{MeshFormat, write_mesh_file};
 use tubehex::pipeline::{MeshOptions, MeshOutput, Observer, mesh_skeleton, mesh_surface};
 use tubehex::skeleton::{ReadOptions, Skeleton, read_skeleton};
+use tubehex::surface::{SurfaceFormat, TriangleSurface, read_surface};
 
 /// mimalloc keeps the large flat buffers a job allocates and frees (glibc returns them to
 /// the kernel, and every job pays the page faults again).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
-use tubehex::surface::{SurfaceFormat, TriangleSurface, read_surface};
 
 #[derive(Parser)]
 #[command(

@@ -451,11 +451,8 @@ fn drop_buried_branches(
             }
         }
     }
-    let mut index = 0;
-    kept.retain(|_| {
-        index += 1;
-        alive[index - 1]
-    });
+    let mut alive = alive.into_iter();
+    kept.retain(|_| alive.next().unwrap_or(true));
     dropped
 }
 
