@@ -331,11 +331,15 @@ pub fn mesh_surface(
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
     let mut clock = Clock::new(observer);
+    // The target (BVH and pseudo-normals) serves the extraction and the fit; its building is
+    // timed with the extraction when there is one.
+    if skeleton.is_none() {
+        clock.start("extract")?;
+    }
     let target = SurfaceTarget::new(surface)?;
     let (extracted, stats) = match skeleton {
         Some(_) => (None, None),
         None => {
-            clock.start("extract")?;
             let (sk, stats) =
                 extract_skeleton_with_target(surface, &target, &opts.extraction, &|| {
                     observer.canceled()
