@@ -14,6 +14,7 @@ use crate::connection::Connection;
 use crate::skeleton::{Branch, Incidence, Skeleton};
 use glam::{DQuat, DVec3};
 use rayon::prelude::*;
+use std::borrow::Cow;
 
 /// The frame of a section: `tangent` along the skeleton, `normal` orthogonal to it, pointing to
 /// the section's first ring vertex.
@@ -33,13 +34,15 @@ pub fn compute_frames(
     incident: &Incidence,
 ) -> Vec<Frame> {
     // Degree-2 vertices can be connected by a cube (sharp bends): frames restart there.
-    let pieces: Vec<Branch> = branches
-        .iter()
-        .flat_map(|b| split_at_junctions(b, connections))
-        .collect();
-    let per_branch: Vec<Vec<(u32, Frame)>> = pieces
+    let per_branch: Vec<Vec<(u32, Frame)>> = branches
         .par_iter()
-        .map(|b| branch_frames(skeleton, b, connections, incident))
+        // A star's few branches (the connection stage's local meshes) stay on one thread.
+        .with_min_len(16)
+        .flat_map_iter(|b| {
+            split_at_junctions(b, connections)
+                .into_iter()
+                .map(|piece| branch_frames(skeleton, &piece, connections, incident))
+        })
         .collect();
     let mut frames = vec![Frame::default(); skeleton.positions.len()];
     for list in per_branch {
@@ -51,12 +54,12 @@ pub fn compute_frames(
 }
 
 /// Splits a branch at its inner vertices whose connection is not a dihedron.
-fn split_at_junctions(branch: &Branch, connections: &[Connection]) -> Vec<Branch> {
+fn split_at_junctions<'a>(branch: &'a Branch, connections: &[Connection]) -> Vec<Cow<'a, Branch>> {
     let n = branch.edges.len();
     let inner = |i: usize| is_branching(&connections[branch.vertices[i] as usize]);
     let cuts: Vec<usize> = (1..n).filter(|&i| inner(i)).collect();
     if cuts.is_empty() && !(branch.closed && inner(0)) {
-        return vec![branch.clone()];
+        return vec![Cow::Borrowed(branch)];
     }
     let (mut vertices, mut edges) = (branch.vertices.clone(), branch.edges.clone());
     let mut cuts = cuts;
@@ -74,11 +77,11 @@ fn split_at_junctions(branch: &Branch, connections: &[Connection]) -> Vec<Branch
     let mut out = Vec::new();
     let mut from = 0;
     for cut in cuts.into_iter().chain(std::iter::once(n)) {
-        out.push(Branch {
+        out.push(Cow::Owned(Branch {
             vertices: vertices[from..=cut].to_vec(),
             edges: edges[from..cut].to_vec(),
             closed: false,
-        });
+        }));
         from = cut;
     }
     out
@@ -120,17 +123,22 @@ fn branch_frames(
     connections: &[Connection],
     incident: &Incidence,
 ) -> Vec<(u32, Frame)> {
-    let (mut verts, mut edges) = (branch.vertices.clone(), branch.edges.clone());
-    let first = verts[0];
-    let last = verts[verts.len() - 1];
+    let first = branch.vertices[0];
+    let last = branch.vertices[branch.vertices.len() - 1];
     // Start from a branching end, so that extremities need no correction.
-    if !branch.closed
+    let reversed: (Vec<u32>, Vec<u32>);
+    let (verts, edges): (&[u32], &[u32]) = if !branch.closed
         && !is_branching(&connections[first as usize])
         && is_branching(&connections[last as usize])
     {
-        verts.reverse();
-        edges.reverse();
-    }
+        reversed = (
+            branch.vertices.iter().rev().copied().collect(),
+            branch.edges.iter().rev().copied().collect(),
+        );
+        (&reversed.0, &reversed.1)
+    } else {
+        (&branch.vertices, &branch.edges)
+    };
     let pos: Vec<DVec3> = verts
         .iter()
         .map(|&v| skeleton.positions[v as usize])
@@ -186,7 +194,7 @@ fn branch_frames(
         arc[i + 1] = arc[i] + (pos[i + 1] - pos[i]).length();
     }
     let total = arc[n].max(f64::MIN_POSITIVE);
-    let mut out = Vec::new();
+    let mut out = Vec::with_capacity(n + 1);
     for i in 0..=n {
         let v = verts[i];
         if is_branching(&connections[v as usize]) || (branch.closed && i == n) {

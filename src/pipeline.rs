@@ -12,7 +12,9 @@ use crate::optimize::{
     FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians, fit_boundary,
     optimize_until,
 };
-use crate::quality::{QualitySummary, scaled_jacobian, scaled_jacobians, summarize};
+use crate::quality::{
+    QualitySummary, min_mean_inverted, scaled_jacobian, scaled_jacobians, summarize,
+};
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
@@ -606,12 +608,13 @@ fn measure(stage: &str, mesh: &HexMesh, stage_quality: &mut Vec<StageQuality>) -
 }
 
 fn stage_quality_from(stage: &str, q: &[f64]) -> StageQuality {
+    let (min, mean, inverted_count) = min_mean_inverted(q);
     StageQuality {
         stage: stage.to_string(),
         hex_count: q.len(),
-        min: q.iter().copied().fold(f64::INFINITY, f64::min),
-        mean: q.iter().sum::<f64>() / q.len().max(1) as f64,
-        inverted_count: q.iter().filter(|&&s| s <= 0.0).count(),
+        min,
+        mean: if q.is_empty() { 0.0 } else { mean },
+        inverted_count,
     }
 }
 
@@ -652,10 +655,17 @@ fn choose_connection(
         return (cands.swap_remove(0), kinds, f64::NAN);
     }
     let scored: Vec<f64> = if opts.choose_best || cands.len() == 1 {
-        cands
-            .iter()
-            .map(|c| local_min_sj(skeleton, v, &neighbours, c))
-            .collect()
+        let mut scored: Vec<f64> = Vec::with_capacity(cands.len());
+        for (i, c) in cands.iter().enumerate() {
+            // A candidate that repeats an earlier one gives the same local mesh: its score
+            // ties, and ties keep the earlier one.
+            let twin = (0..i).find(|&j| same_connection(&cands[j], c));
+            scored.push(match twin {
+                Some(j) => scored[j],
+                None => local_min_sj(skeleton, v, &neighbours, c),
+            });
+        }
+        scored
     } else {
         vec![local_min_sj(skeleton, v, &neighbours, &cands[0])]
     };
@@ -668,6 +678,17 @@ fn choose_connection(
     }
     let local = scored[best];
     (cands.swap_remove(best), kinds, local)
+}
+
+/// Whether two candidate connections are the same partition (see
+/// [`ConnectionSurface::same_partition`](crate::connection::ConnectionSurface::same_partition)).
+fn same_connection(a: &Connection, b: &Connection) -> bool {
+    match (a, b) {
+        (Connection::Surface { surface: s, .. }, Connection::Surface { surface: t, .. }) => {
+            s.same_partition(t, 1e-12)
+        }
+        _ => false,
+    }
 }
 
 /// Minimum scaled Jacobian of the chunks around vertex `v` with connection `c`, the neighbours

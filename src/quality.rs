@@ -81,6 +81,7 @@ pub fn scaled_jacobian(p: &[DVec3; 8]) -> f64 {
 pub fn scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
     mesh.hexes
         .par_iter()
+        .with_min_len(1024)
         .map(|h| scaled_jacobian(&h.map(|v| mesh.positions[v as usize])))
         .collect()
 }
@@ -120,42 +121,94 @@ pub struct QualitySummary {
     pub histogram: Histogram,
 }
 
+/// Values per block of the parallel tallies: blocks are fixed, and combined in order, so
+/// sums do not depend on the number of threads.
+const TALLY_BLOCK: usize = 8192;
+
+/// Minimum, sum, inverted count and histogram counts of a run of scaled Jacobians.
+#[derive(Clone)]
+struct Tally {
+    min: f64,
+    sum: f64,
+    inverted: usize,
+    counts: [u64; HISTOGRAM_BINS],
+}
+
+const HISTOGRAM_BINS: usize = 40;
+
+impl Tally {
+    fn of(sj: &[f64]) -> Tally {
+        let mut t = Tally {
+            min: f64::INFINITY,
+            sum: 0.0,
+            inverted: 0,
+            counts: [0; HISTOGRAM_BINS],
+        };
+        for &q in sj {
+            t.min = t.min.min(q);
+            t.sum += q;
+            if q <= 0.0 {
+                t.inverted += 1;
+            }
+            let b = (((q + 1.0) / 0.05).floor() as isize).clamp(0, HISTOGRAM_BINS as isize - 1);
+            t.counts[b as usize] += 1;
+        }
+        t
+    }
+
+    fn of_all(sj: &[f64]) -> Tally {
+        let blocks: Vec<Tally> = sj.par_chunks(TALLY_BLOCK).map(Tally::of).collect();
+        let mut all = Tally::of(&[]);
+        for b in blocks {
+            all.min = all.min.min(b.min);
+            all.sum += b.sum;
+            all.inverted += b.inverted;
+            for (c, n) in all.counts.iter_mut().zip(b.counts) {
+                *c += n;
+            }
+        }
+        all
+    }
+}
+
+/// Minimum, mean and number of inverted (≤ 0) hexes of per-hex scaled Jacobians, with the
+/// same arithmetic as [`summarize`]. An empty input gives infinity, NaN and 0.
+pub fn min_mean_inverted(sj: &[f64]) -> (f64, f64, usize) {
+    let t = Tally::of_all(sj);
+    (t.min, t.sum / sj.len() as f64, t.inverted)
+}
+
 /// Summarizes per-hex scaled Jacobians. An empty input gives NaN statistics and zero counts.
 pub fn summarize(sj: &[f64]) -> QualitySummary {
     let edges = histogram_edges();
-    let bins = edges.len() - 1;
-    let mut counts = vec![0u64; bins];
-    let mut min = f64::INFINITY;
-    let mut sum = 0.0;
-    let mut inverted = 0;
-    for &q in sj {
-        min = min.min(q);
-        sum += q;
-        if q <= 0.0 {
-            inverted += 1;
-        }
-        let b = (((q + 1.0) / 0.05).floor() as isize).clamp(0, bins as isize - 1) as usize;
-        counts[b] += 1;
-    }
-    let p01 = if sj.is_empty() {
-        f64::NAN
-    } else {
-        let mut sorted = sj.to_vec();
-        let k = ((sj.len() - 1) as f64 * 0.01).floor() as usize;
-        let (_, v, _) = sorted.select_nth_unstable_by(k, f64::total_cmp);
-        *v
-    };
+    debug_assert_eq!(edges.len(), HISTOGRAM_BINS + 1);
+    // The percentile's selection runs beside the tally.
+    let (tally, p01) = rayon::join(
+        || Tally::of_all(sj),
+        || {
+            if sj.is_empty() {
+                return f64::NAN;
+            }
+            let mut sorted = sj.to_vec();
+            let k = ((sj.len() - 1) as f64 * 0.01).floor() as usize;
+            let (_, v, _) = sorted.select_nth_unstable_by(k, f64::total_cmp);
+            *v
+        },
+    );
     QualitySummary {
         hex_count: sj.len(),
-        min: if sj.is_empty() { f64::NAN } else { min },
+        min: if sj.is_empty() { f64::NAN } else { tally.min },
         mean: if sj.is_empty() {
             f64::NAN
         } else {
-            sum / sj.len() as f64
+            tally.sum / sj.len() as f64
         },
         p01,
-        inverted_count: inverted,
-        histogram: Histogram { edges, counts },
+        inverted_count: tally.inverted,
+        histogram: Histogram {
+            edges,
+            counts: tally.counts.to_vec(),
+        },
     }
 }
 
@@ -247,5 +300,35 @@ mod tests {
         assert_eq!(s.histogram.counts.iter().sum::<u64>(), 4);
         assert_eq!(s.histogram.counts[39], 1); // 1.0 goes into the last, closed bin
         assert_eq!(s.p01, -0.2);
+    }
+
+    /// Many values (several parallel blocks): the tally matches a plain sequential count,
+    /// and its bits do not depend on the number of threads.
+    #[test]
+    fn blocked_summary_matches_sequential_and_ignores_thread_count() {
+        let sj: Vec<f64> = (0..50_000)
+            .map(|i| ((i as f64 * 0.618_033_988_7).fract() * 2.0 - 1.0) * 0.999)
+            .collect();
+        let in_pool = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map(|pool| pool.install(|| summarize(&sj)))
+        };
+        let (Ok(one), Ok(two)) = (in_pool(1), in_pool(2)) else {
+            panic!("thread pools");
+        };
+        assert_eq!(one, two);
+        assert_eq!(one.mean.to_bits(), two.mean.to_bits());
+        let mean = sj.iter().sum::<f64>() / sj.len() as f64;
+        assert!((one.mean - mean).abs() < 1e-12);
+        assert_eq!(one.min, sj.iter().copied().fold(f64::INFINITY, f64::min));
+        assert_eq!(one.inverted_count, sj.iter().filter(|&&q| q <= 0.0).count());
+        assert_eq!(one.histogram.counts.iter().sum::<u64>(), sj.len() as u64);
+        let (min, m, inverted) = min_mean_inverted(&sj);
+        assert_eq!(
+            (min, m.to_bits(), inverted),
+            (one.min, one.mean.to_bits(), one.inverted_count)
+        );
     }
 }

@@ -193,3 +193,60 @@ pub fn candidates(dirs: &[DVec3], opts: &ConnectionOptions) -> Vec<Connection> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn surfaces(dirs: &[DVec3]) -> Vec<ConnectionSurface> {
+        candidates(dirs, &ConnectionOptions::DEFAULT)
+            .into_iter()
+            .filter_map(|c| match c {
+                Connection::Surface { surface, .. } => Some(*surface),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn y_junction(tilt_deg: f64) -> Vec<DVec3> {
+        // A parent and two children at ±40° in the y-z plane, the children tilted out of it.
+        let child = |a: f64| {
+            let (a, t) = (a.to_radians(), tilt_deg.to_radians());
+            DVec3::new(t.sin(), a.sin() * t.cos(), a.cos() * t.cos())
+        };
+        vec![-DVec3::Z, child(40.0), child(-40.0)]
+    }
+
+    /// Three coplanar branches: the orange slice and the sphere partition are the same
+    /// partition (numbered differently), so the connection stage scores it once.
+    #[test]
+    fn coplanar_degree_three_gives_one_partition_twice() {
+        let s = surfaces(&y_junction(0.0));
+        assert_eq!(s.len(), 2);
+        assert_ne!(s[0].quads, s[1].quads, "numbered differently");
+        assert!(s[0].same_partition(&s[1], 1e-12));
+        assert!(s[1].same_partition(&s[0], 1e-12));
+    }
+
+    /// Out of plane, both kinds still apply but their poles differ.
+    #[test]
+    fn tilted_degree_three_gives_two_partitions() {
+        let s = surfaces(&y_junction(6.0));
+        assert_eq!(s.len(), 2);
+        assert!(!s[0].same_partition(&s[1], 1e-12));
+    }
+
+    /// Where each quad's corner cycle starts does not matter; its direction does.
+    #[test]
+    fn same_partition_ignores_the_start_of_each_cycle() {
+        let s = &surfaces(&y_junction(0.0))[0];
+        let mut turned = s.clone();
+        for (i, q) in turned.quads.iter_mut().enumerate() {
+            q.rotate_left(i % 4);
+        }
+        assert!(s.same_partition(&turned, 1e-12));
+        let mut mirrored = s.clone();
+        mirrored.quads[0].reverse();
+        assert!(!s.same_partition(&mirrored, 1e-12));
+    }
+}

@@ -14,7 +14,8 @@
 
 use super::surface::{ConnectionSurface, tangent_basis};
 use glam::DVec3;
-use std::collections::{HashMap, VecDeque};
+use rustc_hash::FxHashMap as HashMap;
+use std::collections::VecDeque;
 
 /// Builds the generic sphere partition for the unit directions `dirs` (n ≥ 3).
 pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
@@ -150,7 +151,7 @@ impl Graph {
     fn from_triangles(dirs: &[DVec3], faces: &[[u32; 3]]) -> Option<Graph> {
         let n = dirs.len();
         // succ[i][j] = k: around i, k follows j counter-clockwise.
-        let mut succ: Vec<HashMap<u32, u32>> = vec![HashMap::new(); n];
+        let mut succ: Vec<HashMap<u32, u32>> = vec![HashMap::default(); n];
         for f in faces {
             for r in 0..3 {
                 let (i, j, k) = (f[r], f[(r + 1) % 3], f[(r + 2) % 3]);
@@ -159,7 +160,7 @@ impl Graph {
                 }
             }
         }
-        let mut edge_id: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut edge_id: HashMap<(u32, u32), u32> = HashMap::default();
         let mut edges = Vec::new();
         let mut rotation = Vec::with_capacity(n);
         for i in 0..n {
@@ -427,7 +428,7 @@ impl Graph {
             offset[v + 1] = offset[v] + darts[v].len();
         }
         let total = offset[n];
-        let mut position: HashMap<(u32, u32, u8), usize> = HashMap::new();
+        let mut position: HashMap<(u32, u32, u8), usize> = HashMap::default();
         for v in 0..n {
             for (k, &(w, e, c)) in darts[v].iter().enumerate() {
                 let _ = w;
@@ -472,7 +473,7 @@ impl Graph {
             return None;
         }
         // Hull triangles merged across deleted edges.
-        let mut tri_of: HashMap<(u32, u32), usize> = HashMap::new();
+        let mut tri_of: HashMap<(u32, u32), usize> = HashMap::default();
         for (t, f) in triangles.iter().enumerate() {
             for k in 0..3 {
                 tri_of.insert((f[k], f[(k + 1) % 3]), t);

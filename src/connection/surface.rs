@@ -1,7 +1,7 @@
 //! [`ConnectionSurface`]: a quad partition of the unit sphere with one quad per branch.
 
 use glam::DVec3;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 /// A quad mesh on the unit sphere around a skeleton vertex, with exactly one quad per incident
 /// branch: `quads[i]` belongs to the i-th incident edge of the vertex and contains (ideally)
@@ -35,8 +35,8 @@ impl ConnectionSurface {
         if vertices.len() != f + 2 || entry_points.len() != f {
             return None;
         }
-        let mut edge_ids: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut edge_ids: HashMap<(u32, u32), u32> = HashMap::default();
+        let mut directed: HashMap<(u32, u32), u32> = HashMap::default();
         let mut quad_edges = Vec::with_capacity(f);
         let mut ends: Vec<(u32, u32)> = Vec::new();
         for q in &quads {
@@ -100,6 +100,22 @@ impl ConnectionSurface {
             self.vertices[q[(k + 1) % 4] as usize],
         );
         self.entry_points[i].dot(a.cross(b).normalize_or_zero())
+    }
+
+    /// True when `other` is the same partition up to the numbering of its vertices and
+    /// where each quad's corner cycle starts: quad i of both has the same corners (within
+    /// `tol`) in the same cyclic order. Such surfaces give the same mesh. (Three coplanar
+    /// branches get the same surface from the sphere partition and the orange slice.)
+    pub fn same_partition(&self, other: &ConnectionSurface, tol: f64) -> bool {
+        if self.quads.len() != other.quads.len() || self.vertices.len() != other.vertices.len() {
+            return false;
+        }
+        let corner = |s: &ConnectionSurface, q: [u32; 4], k: usize| s.vertices[q[k % 4] as usize];
+        self.quads.iter().zip(&other.quads).all(|(&a, &b)| {
+            (0..4).any(|shift| {
+                (0..4).all(|k| corner(self, a, k).distance(corner(other, b, k + shift)) <= tol)
+            })
+        })
     }
 
     /// The smallest [`margin`](Self::margin) over all quads and edges.

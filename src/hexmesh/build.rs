@@ -101,6 +101,11 @@ const RING_COS_SIN: [(f64, f64); RING_ANGLES] = {
 /// Vertices per work group of the parallel passes: large enough to amortize allocations.
 const GROUP: usize = 2048;
 
+/// Fewest items per task of the element-wise parallel passes: the local meshes the
+/// connection stage builds to score its candidates have a few dozen hexes, and splitting
+/// those across threads costs more than building them.
+const PAR_MIN: usize = 4096;
+
 /// Builds the coarse hex mesh.
 ///
 /// `incident[v]` lists the edges of vertex v in the order its connection's quads follow
@@ -125,9 +130,15 @@ pub fn build_hex_mesh(
         port_offsets.push(port_offsets[port_offsets.len() - 1] + inc.len());
     }
     // Each group of vertices fills its own disjoint ranges of the position and port arrays,
-    // in parallel and in place; only the rare extras (cube hexes, caps) are collected.
-    let mut positions = vec![DVec3::ZERO; offsets[nv] as usize];
-    let mut ports = vec![Port::default(); port_offsets[nv]];
+    // in parallel and in place; only the rare extras (cube hexes, caps) are collected. The
+    // arrays are sized in parallel too: first-touching tens of megabytes on one core costs as
+    // much as the filling.
+    let mut positions = Vec::with_capacity(offsets[nv] as usize);
+    positions
+        .par_extend(rayon::iter::repeat_n(DVec3::ZERO, offsets[nv] as usize).with_min_len(PAR_MIN));
+    let mut ports = Vec::with_capacity(port_offsets[nv]);
+    ports
+        .par_extend(rayon::iter::repeat_n(Port::default(), port_offsets[nv]).with_min_len(PAR_MIN));
     let ngroups = nv.div_ceil(GROUP);
     let mut position_slices = Vec::with_capacity(ngroups);
     let mut port_slices = Vec::with_capacity(ngroups);
@@ -193,42 +204,57 @@ pub fn build_hex_mesh(
     for (cap, (v, _)) in mesh.caps.iter_mut().zip(extremities) {
         *cap = v as u32;
     }
-    // Slot of each edge at both its ends.
+    // The ports at both ends of edge e: its slot at a vertex is its place in the vertex's
+    // incidence list (a few entries).
     let ne = skeleton.edges.len();
-    let mut slots = vec![[0u32; 2]; ne];
-    for (v, inc) in incident.iter().enumerate() {
-        for (s, &e) in inc.iter().enumerate() {
-            let end = usize::from(skeleton.edges[e as usize][0] as usize != v);
-            slots[e as usize][end] = s as u32;
-        }
-    }
-    let mut chunk_hexes = vec![[0u32; 8]; 4 * ne];
-    let mut walls = vec![[0u32; 4]; 8 * ne];
+    let port_at = |v: u32, e: usize| {
+        let inc = &incident[v as usize];
+        let slot = inc.iter().position(|&x| x as usize == e).unwrap_or(0);
+        ports[port_offsets[v as usize] + slot]
+    };
+    let edge_ports = |e: usize| {
+        let [a, b] = skeleton.edges[e];
+        (port_at(a, e), port_at(b, e))
+    };
     let positions = &mesh.positions;
-    chunk_hexes
-        .par_chunks_mut(4)
-        .zip(walls.par_chunks_mut(8))
-        .enumerate()
-        .for_each(|(e, (hexes, walls))| {
-            let [a, b] = skeleton.edges[e];
-            let pa = ports[port_offsets[a as usize] + slots[e][0] as usize];
-            let pb = ports[port_offsets[b as usize] + slots[e][1] as usize];
-            chunk(positions, pa, pb, hexes, walls);
-        });
+    let turns: Vec<usize> = (0..ne)
+        .into_par_iter()
+        .with_min_len(PAR_MIN)
+        .map(|e| {
+            let (a, b) = edge_ports(e);
+            chunk_turn(positions, a, b)
+        })
+        .collect();
+    // Chunk hexes and walls are written straight into the mesh's arrays, in parallel.
+    let mut hexes = Vec::with_capacity(4 * ne + extra_hexes.len());
+    hexes.par_extend((0..4 * ne).into_par_iter().with_min_len(PAR_MIN).map(|i| {
+        let (a, b) = edge_ports(i / 4);
+        chunk_hex(a, b, turns[i / 4], i % 4)
+    }));
+    mesh.boundary_quads.reserve(8 * ne);
+    mesh.boundary_quads
+        .par_extend((0..8 * ne).into_par_iter().with_min_len(PAR_MIN).map(|j| {
+            let h = hexes[j / 2];
+            if j % 2 == 0 {
+                [h[1], h[2], h[6], h[5]]
+            } else {
+                [h[2], h[3], h[7], h[6]]
+            }
+        }));
+    mesh.boundary_tags
+        .par_extend(rayon::iter::repeat_n(BoundaryTag::Wall, 8 * ne).with_min_len(PAR_MIN));
     let stats = BuildStats {
-        chunk_hexes: chunk_hexes.len(),
+        chunk_hexes: hexes.len(),
         cube_hexes: extra_hexes.len(),
     };
-    mesh.hexes = chunk_hexes;
-    mesh.hexes.extend_from_slice(&extra_hexes);
-    mesh.boundary_tags
-        .extend(std::iter::repeat_n(BoundaryTag::Wall, walls.len()));
-    mesh.boundary_quads.extend_from_slice(&walls);
+    hexes.extend_from_slice(&extra_hexes);
+    mesh.hexes = hexes;
     (mesh, stats)
 }
 
-/// The four hexes (and eight wall quads) of the chunk joining ports `a` and `b`.
-fn chunk(positions: &[DVec3], a: Port, b: Port, hexes: &mut [[u32; 8]], walls: &mut [[u32; 4]]) {
+/// The quarter turn (0..4) of the chunk joining ports `a` and `b`: the one that best aligns
+/// their rings round the axis between their centres.
+fn chunk_turn(positions: &[DVec3], a: Port, b: Port) -> usize {
     let p = |v: u32| positions[v as usize];
     let axis = p(b.center) - p(a.center);
     let dir = |c: u32, r: u32| {
@@ -246,24 +272,25 @@ fn chunk(positions: &[DVec3], a: Port, b: Port, hexes: &mut [[u32; 8]], walls: &
             best = (score, s);
         }
     }
-    let s = 2 * best.1;
+    best.1
+}
+
+/// Hex `i` (0..4) of the chunk joining ports `a` and `b` with quarter turn `turn`; its wall
+/// quads are (1, 2, 6, 5) and (2, 3, 7, 6).
+fn chunk_hex(a: Port, b: Port, turn: usize, i: usize) -> [u32; 8] {
+    let s = 2 * turn;
     let rb = |k: usize| b.ring[(s + 16 - k) % RING_ANGLES];
-    for i in 0..4 {
-        let k = 2 * i;
-        let h = [
-            a.center,
-            a.ring[k],
-            a.ring[k + 1],
-            a.ring[(k + 2) % 8],
-            b.center,
-            rb(k),
-            rb(k + 1),
-            rb(k + 2),
-        ];
-        hexes[i] = h;
-        walls[2 * i] = [h[1], h[2], h[6], h[5]];
-        walls[2 * i + 1] = [h[2], h[3], h[7], h[6]];
-    }
+    let k = 2 * i;
+    [
+        a.center,
+        a.ring[k],
+        a.ring[k + 1],
+        a.ring[(k + 2) % 8],
+        b.center,
+        rb(k),
+        rb(k + 1),
+        rb(k + 2),
+    ]
 }
 
 /// Connection-surface vertices move out to the crease of the tubes only when it lies beyond

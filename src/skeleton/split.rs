@@ -29,6 +29,7 @@
 
 use super::{Skeleton, branches};
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// Options of [`split_junctions`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -172,6 +173,8 @@ fn split_pass(
         min_angle_at(skeleton.positions[v as usize], ends)
     };
     let mut order: Vec<u32> = (0..n as u32)
+        .into_par_iter()
+        .with_min_len(4096)
         .filter(|&v| {
             let d = incident[v as usize].len();
             d <= MAX_SPLIT_DEGREE
