@@ -453,27 +453,36 @@ fn mesh_with_target(
     };
     clock.start("connections")?;
     let incident = skeleton.incident_edges();
-    let choices: Vec<(Connection, Vec<ConnectionKind>, f64)> = (0..skeleton.positions.len())
-        .into_par_iter()
-        .map(|v| choose_connection(&skeleton, &incident, v, &opts.connection))
-        .collect();
-    let branching_points = choices
-        .iter()
-        .enumerate()
-        .filter(|(v, (c, _, _))| incident[*v].len() >= 3 || c.kind() == ConnectionKind::Cube)
-        .map(|(v, (c, kinds, local))| BranchingPointReport {
-            vertex: v as u32,
-            position: skeleton.positions[v].to_array(),
-            degree: incident[v].len(),
-            kind: c.kind(),
-            candidates: kinds.clone(),
-            entry_points_outside: c.entry_points_outside(),
-            local_min_scaled_jacobian: *local,
-        })
-        .collect::<Vec<_>>();
-    let connections: Vec<Connection> = choices.into_iter().map(|(c, _, _)| c).collect();
+    // The branches and the cycle count need only the skeleton: they are found on one thread
+    // while the other starts on the connections, and joins them when done.
+    let ((connections, reports), (branch_list, skeleton_cycles)) = rayon::join(
+        || -> (Vec<Connection>, Vec<Option<Box<BranchingPointReport>>>) {
+            (0..skeleton.positions.len())
+                .into_par_iter()
+                .map(|v| {
+                    let (c, kinds, local) =
+                        choose_connection(&skeleton, &incident, v, &opts.connection);
+                    let degree = incident[v].len();
+                    let report = (degree >= 3 || c.kind() == ConnectionKind::Cube).then(|| {
+                        Box::new(BranchingPointReport {
+                            vertex: v as u32,
+                            position: skeleton.positions[v].to_array(),
+                            degree,
+                            kind: c.kind(),
+                            candidates: kinds,
+                            entry_points_outside: c.entry_points_outside(),
+                            local_min_scaled_jacobian: local,
+                        })
+                    });
+                    (c, report)
+                })
+                .unzip()
+        },
+        || (branches(&skeleton), skeleton.cycle_count()),
+    );
+    let branching_points: Vec<BranchingPointReport> =
+        reports.into_iter().flatten().map(|b| *b).collect();
     clock.start("frames")?;
-    let branch_list = branches(&skeleton);
     let frames = compute_frames(&skeleton, &branch_list, &connections, &incident);
     clock.start("chunks")?;
     let (mut mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
@@ -571,7 +580,7 @@ fn mesh_with_target(
         input_edges: input.edges.len(),
         skeleton_vertices: skeleton.positions.len(),
         skeleton_edges: skeleton.edges.len(),
-        skeleton_cycles: skeleton.cycle_count(),
+        skeleton_cycles,
         hex_count: mesh.hexes.len(),
         vertex_count: mesh.positions.len(),
         boundary_quad_count: mesh.boundary_quads.len(),

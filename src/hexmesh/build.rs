@@ -346,16 +346,17 @@ fn vertex_block(input: &Input, v: usize, base: u32, sink: &mut Sink, out: &mut B
             let forward: [u32; 8] = std::array::from_fn(|k| base + 1 + k as u32);
             let backward: [u32; 8] = std::array::from_fn(|k| forward[(8 - k) % 8]);
             let inc = &incident[v];
-            // The slot whose neighbour lies furthest along the tangent gets the forward ring.
-            let along: Vec<f64> = inc
-                .iter()
-                .map(|&e| (neighbour(e) - x).dot(f.tangent))
-                .collect();
-            let fwd = (0..inc.len())
-                .max_by(|&i, &j| along[i].total_cmp(&along[j]))
-                .unwrap_or(0);
+            // The slot whose neighbour lies furthest along the tangent gets the forward ring
+            // (the last of equals).
+            let (mut fwd, mut fwd_along) = (0, f64::NEG_INFINITY);
+            for (slot, &e) in inc.iter().enumerate() {
+                let along = (neighbour(e) - x).dot(f.tangent);
+                if slot == 0 || along.total_cmp(&fwd_along).is_ge() {
+                    (fwd, fwd_along) = (slot, along);
+                }
+            }
             for (slot, _) in inc.iter().enumerate() {
-                let ahead = slot == fwd && (inc.len() == 2 || along[slot] >= 0.0);
+                let ahead = slot == fwd && (inc.len() == 2 || fwd_along >= 0.0);
                 let ring = if ahead { forward } else { backward };
                 sink.port(Port { center: base, ring });
                 if inc.len() == 1 {
