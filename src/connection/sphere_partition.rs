@@ -160,7 +160,8 @@ impl Graph {
                 }
             }
         }
-        let mut edge_id: HashMap<(u32, u32), u32> = HashMap::default();
+        let mut edge_id: HashMap<(u32, u32), u32> =
+            HashMap::with_capacity_and_hasher(3 * faces.len() / 2, Default::default());
         let mut edges = Vec::new();
         let mut rotation = Vec::with_capacity(n);
         for i in 0..n {
@@ -428,7 +429,8 @@ impl Graph {
             offset[v + 1] = offset[v] + darts[v].len();
         }
         let total = offset[n];
-        let mut position: HashMap<(u32, u32, u8), usize> = HashMap::default();
+        let mut position: HashMap<(u32, u32, u8), usize> =
+            HashMap::with_capacity_and_hasher(total, Default::default());
         for v in 0..n {
             for (k, &(w, e, c)) in darts[v].iter().enumerate() {
                 let _ = w;
@@ -473,7 +475,8 @@ impl Graph {
             return None;
         }
         // Hull triangles merged across deleted edges.
-        let mut tri_of: HashMap<(u32, u32), usize> = HashMap::default();
+        let mut tri_of: HashMap<(u32, u32), usize> =
+            HashMap::with_capacity_and_hasher(3 * triangles.len(), Default::default());
         for (t, f) in triangles.iter().enumerate() {
             for k in 0..3 {
                 tri_of.insert((f[k], f[(k + 1) % 3]), t);

@@ -35,8 +35,10 @@ impl ConnectionSurface {
         if vertices.len() != f + 2 || entry_points.len() != f {
             return None;
         }
-        let mut edge_ids: HashMap<(u32, u32), u32> = HashMap::default();
-        let mut directed: HashMap<(u32, u32), u32> = HashMap::default();
+        let mut edge_ids: HashMap<(u32, u32), u32> =
+            HashMap::with_capacity_and_hasher(2 * f, Default::default());
+        let mut directed: HashMap<(u32, u32), u32> =
+            HashMap::with_capacity_and_hasher(4 * f, Default::default());
         let mut quad_edges = Vec::with_capacity(f);
         let mut ends: Vec<(u32, u32)> = Vec::new();
         for q in &quads {
