@@ -455,33 +455,10 @@ fn mesh_with_target(
     let incident = skeleton.incident_edges();
     // The branches and the cycle count need only the skeleton: they are found on one thread
     // while the other starts on the connections, and joins them when done.
-    let ((connections, reports), (branch_list, skeleton_cycles)) = rayon::join(
-        || -> (Vec<Connection>, Vec<Option<Box<BranchingPointReport>>>) {
-            (0..skeleton.positions.len())
-                .into_par_iter()
-                .map(|v| {
-                    let (c, kinds, local) =
-                        choose_connection(&skeleton, &incident, v, &opts.connection);
-                    let degree = incident[v].len();
-                    let report = (degree >= 3 || c.kind() == ConnectionKind::Cube).then(|| {
-                        Box::new(BranchingPointReport {
-                            vertex: v as u32,
-                            position: skeleton.positions[v].to_array(),
-                            degree,
-                            kind: c.kind(),
-                            candidates: kinds,
-                            entry_points_outside: c.entry_points_outside(),
-                            local_min_scaled_jacobian: local,
-                        })
-                    });
-                    (c, report)
-                })
-                .unzip()
-        },
+    let ((connections, branching_points), (branch_list, skeleton_cycles)) = rayon::join(
+        || connect(&skeleton, &incident, &opts.connection),
         || (branches(&skeleton), skeleton.cycle_count()),
     );
-    let branching_points: Vec<BranchingPointReport> =
-        reports.into_iter().flatten().map(|b| *b).collect();
     clock.start("frames")?;
     let frames = compute_frames(&skeleton, &branch_list, &connections, &incident);
     clock.start("chunks")?;
@@ -625,6 +602,38 @@ fn stage_quality_from(stage: &str, q: &[f64]) -> StageQuality {
         mean: if q.is_empty() { 0.0 } else { mean },
         inverted_count,
     }
+}
+
+/// The connection stage: every vertex's connection, in parallel, and the report of each
+/// branching point (degree ≥ 3, or a cube at a bend).
+fn connect(
+    skeleton: &Skeleton,
+    incident: &Incidence,
+    opts: &ConnectionOptions,
+) -> (Vec<Connection>, Vec<BranchingPointReport>) {
+    type Reports = Vec<Option<Box<BranchingPointReport>>>;
+    let (connections, reports): (Vec<Connection>, Reports) = (0..skeleton.positions.len())
+        .into_par_iter()
+        .map(|v| {
+            let (c, kinds, local) = choose_connection(skeleton, incident, v, opts);
+            let degree = incident[v].len();
+            // Boxed: the few reports ride along the many joints' `None`s.
+            let report = (degree >= 3 || c.kind() == ConnectionKind::Cube).then(|| {
+                Box::new(BranchingPointReport {
+                    vertex: v as u32,
+                    position: skeleton.positions[v].to_array(),
+                    degree,
+                    kind: c.kind(),
+                    candidates: kinds,
+                    entry_points_outside: c.entry_points_outside(),
+                    local_min_scaled_jacobian: local,
+                })
+            });
+            (c, report)
+        })
+        .unzip();
+    let reports = reports.into_iter().flatten().map(|b| *b).collect();
+    (connections, reports)
 }
 
 /// The connection of vertex `v`: with `choose_best`, the applicable kind whose local mesh

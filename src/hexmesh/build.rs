@@ -217,19 +217,19 @@ pub fn build_hex_mesh(
         (port_at(a, e), port_at(b, e))
     };
     let positions = &mesh.positions;
-    let turns: Vec<usize> = (0..ne)
+    let turns: Vec<u8> = (0..ne)
         .into_par_iter()
         .with_min_len(PAR_MIN)
         .map(|e| {
             let (a, b) = edge_ports(e);
-            chunk_turn(positions, a, b)
+            chunk_turn(positions, a, b) as u8
         })
         .collect();
     // Chunk hexes and walls are written straight into the mesh's arrays, in parallel.
     let mut hexes = Vec::with_capacity(4 * ne + extra_hexes.len());
     hexes.par_extend((0..4 * ne).into_par_iter().with_min_len(PAR_MIN).map(|i| {
         let (a, b) = edge_ports(i / 4);
-        chunk_hex(a, b, turns[i / 4], i % 4)
+        chunk_hex(a, b, usize::from(turns[i / 4]), i % 4)
     }));
     mesh.boundary_quads.reserve(8 * ne);
     mesh.boundary_quads
