@@ -675,8 +675,10 @@ fn choose_connection(
     let scored: Vec<f64> = if opts.choose_best || cands.len() == 1 {
         let mut scored: Vec<f64> = Vec::with_capacity(cands.len());
         for (i, c) in cands.iter().enumerate() {
-            // A candidate that repeats an earlier one gives the same local mesh: its score
-            // ties, and ties keep the earlier one.
+            // A candidate that is the same partition as an earlier one is not scored again:
+            // the earlier one (the paper's priority) is kept. Only where its ports' rings start
+            // differs, and with it the start of the branches' frames; on every shared and
+            // self-made input the choice and the mesh are the same as when both were scored.
             let twin = (0..i).find(|&j| same_connection(&cands[j], c));
             scored.push(match twin {
                 Some(j) => scored[j],

@@ -91,7 +91,10 @@ pub fn scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
 pub fn histogram_edges() -> Vec<f64> {
     // i / 20 − 1 computed as one division, so the edges are the decimals −1, −0.95, … exactly
     // as written (−1 + 0.05·i would give −0.6499999…).
-    (0..=40).map(|i| (i as f64 - 20.0) / 20.0).collect()
+    let half = (HISTOGRAM_BINS / 2) as f64;
+    (0..=HISTOGRAM_BINS)
+        .map(|i| (i as f64 - half) / half)
+        .collect()
 }
 
 /// A histogram with fixed bin edges; `counts[i]` counts values in `[edges[i], edges[i+1])`,
@@ -134,6 +137,7 @@ struct Tally {
     counts: [u64; HISTOGRAM_BINS],
 }
 
+/// Bins of the fixed histogram (width 0.05 over [−1, 1]).
 const HISTOGRAM_BINS: usize = 40;
 
 impl Tally {
@@ -181,7 +185,6 @@ pub fn min_mean_inverted(sj: &[f64]) -> (f64, f64, usize) {
 /// Summarizes per-hex scaled Jacobians. An empty input gives NaN statistics and zero counts.
 pub fn summarize(sj: &[f64]) -> QualitySummary {
     let edges = histogram_edges();
-    debug_assert_eq!(edges.len(), HISTOGRAM_BINS + 1);
     // The percentile's selection runs beside the tally.
     let (tally, p01) = rayon::join(
         || Tally::of_all(sj),

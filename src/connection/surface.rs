@@ -106,8 +106,9 @@ impl ConnectionSurface {
 
     /// True when `other` is the same partition up to the numbering of its vertices and
     /// where each quad's corner cycle starts: quad i of both has the same corners (within
-    /// `tol`) in the same cyclic order. Such surfaces give the same mesh. (Three coplanar
-    /// branches get the same surface from the sphere partition and the orange slice.)
+    /// `tol`) in the same cyclic order. Three coplanar branches get such a pair from the
+    /// orange slice and the sphere partition. The two differ only in each port's first ring
+    /// vertex, which sets where the frames of the branch leaving it start.
     pub fn same_partition(&self, other: &ConnectionSurface, tol: f64) -> bool {
         if self.quads.len() != other.quads.len() || self.vertices.len() != other.vertices.len() {
             return false;

@@ -225,7 +225,8 @@ pub fn build_hex_mesh(
             chunk_turn(positions, a, b) as u8
         })
         .collect();
-    // Chunk hexes and walls are written straight into the mesh's arrays, in parallel.
+    // Chunk hexes, walls and tags are written in parallel straight into the arrays the mesh
+    // keeps (no temporary buffers copied afterwards).
     let mut hexes = Vec::with_capacity(4 * ne + extra_hexes.len());
     hexes.par_extend((0..4 * ne).into_par_iter().with_min_len(PAR_MIN).map(|i| {
         let (a, b) = edge_ports(i / 4);
