@@ -2,10 +2,16 @@
 
 use glam::DVec3;
 
-/// Points reordered into an implicit balanced tree: the median of each range is its node.
+/// Points reordered into an implicit balanced tree: the median of each range (along one axis)
+/// is its node, down to leaves of at most [`LEAF`] points that are scanned. (A shrinking ball's
+/// centre is nearly equidistant from a whole ring of samples, so queries visit many leaves;
+/// scanning small buckets beats descending to single points.)
 pub(crate) struct KdTree {
     points: Vec<(DVec3, u32)>,
 }
+
+/// Most points of a leaf.
+const LEAF: usize = 8;
 
 impl KdTree {
     pub fn new(points: &[DVec3]) -> KdTree {
@@ -27,7 +33,7 @@ impl KdTree {
 }
 
 fn build(pts: &mut [(DVec3, u32)], depth: usize) {
-    if pts.len() <= 1 {
+    if pts.len() <= LEAF {
         return;
     }
     let axis = depth % 3;
@@ -39,16 +45,22 @@ fn build(pts: &mut [(DVec3, u32)], depth: usize) {
 }
 
 fn search(pts: &[(DVec3, u32)], depth: usize, q: DVec3, skip: u32, best: &mut (u32, f64)) {
-    if pts.is_empty() {
+    if pts.len() <= LEAF {
+        for &(p, i) in pts {
+            let d = p.distance_squared(q);
+            if d < best.1 && i != skip {
+                *best = (i, d);
+            }
+        }
         return;
     }
+    // The median at `mid` is the node's own point: before it no coordinate is above its
+    // own, after it none is below.
     let mid = pts.len() / 2;
     let (p, i) = pts[mid];
-    if i != skip {
-        let d = p.distance_squared(q);
-        if d < best.1 {
-            *best = (i, d);
-        }
+    let d = p.distance_squared(q);
+    if d < best.1 && i != skip {
+        *best = (i, d);
     }
     let axis = depth % 3;
     let delta = q[axis] - p[axis];
@@ -69,18 +81,18 @@ mod tests {
 
     #[test]
     fn nearest_matches_brute_force() {
-        let pts: Vec<DVec3> = (0..500)
+        let pts: Vec<DVec3> = (0..5000)
             .map(|i| {
                 let f = i as f64;
                 DVec3::new(
-                    (f * 0.618).fract(),
-                    (f * 0.414).fract(),
-                    (f * 0.732).fract(),
+                    (f * 0.618_033_988_7).fract(),
+                    (f * 0.414_213_562_3).fract(),
+                    (f * 0.732_050_807_5).fract(),
                 )
             })
             .collect();
         let tree = KdTree::new(&pts);
-        for k in 0..50 {
+        for k in 0..200 {
             let q = DVec3::new(k as f64 * 0.021, 0.5, 1.0 - k as f64 * 0.017);
             let brute = (0..pts.len())
                 .filter(|&i| i != 7)
