@@ -37,29 +37,38 @@ fn name(file: &str) -> &str {
     file.split('.').next().unwrap_or(file)
 }
 
-fn extract(c: &mut Criterion) {
-    let mut group = c.benchmark_group("extract");
+/// The shared surfaces that could be read, each read once for both groups, with their names.
+fn surfaces() -> Vec<(&'static str, TriangleSurface)> {
+    SURFACES
+        .iter()
+        .filter_map(|&file| read(file).map(|s| (name(file), s)))
+        .collect()
+}
+
+/// One criterion group timing `run` on every surface.
+fn bench_each(
+    c: &mut Criterion,
+    group: &str,
+    inputs: &[(&str, TriangleSurface)],
+    run: impl Fn(&TriangleSurface),
+) {
+    let mut group = c.benchmark_group(group);
     group.sample_size(10);
-    for file in SURFACES {
-        let Some(surface) = read(file) else { continue };
-        group.bench_function(name(file), |b| {
-            b.iter(|| extract_skeleton(&surface, &ExtractOptions::DEFAULT))
-        });
+    for (name, surface) in inputs {
+        group.bench_function(*name, |b| b.iter(|| run(surface)));
     }
     group.finish();
 }
 
-fn surface_job(c: &mut Criterion) {
-    let mut group = c.benchmark_group("surface_job");
-    group.sample_size(10);
-    for file in SURFACES {
-        let Some(surface) = read(file) else { continue };
-        group.bench_function(name(file), |b| {
-            b.iter(|| mesh_surface(&surface, None, &MeshOptions::DEFAULT, &Silent))
-        });
-    }
-    group.finish();
+fn benches(c: &mut Criterion) {
+    let inputs = surfaces();
+    bench_each(c, "extract", &inputs, |s| {
+        std::hint::black_box(extract_skeleton(s, &ExtractOptions::DEFAULT)).ok();
+    });
+    bench_each(c, "surface_job", &inputs, |s| {
+        std::hint::black_box(mesh_surface(s, None, &MeshOptions::DEFAULT, &Silent)).ok();
+    });
 }
 
-criterion_group!(benches, extract, surface_job);
-criterion_main!(benches);
+criterion_group!(all, benches);
+criterion_main!(all);
