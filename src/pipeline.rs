@@ -9,8 +9,8 @@ use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget, boundary_di
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::optimize::{
-    FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians, fit_boundary,
-    optimize_until,
+    CornerMeasure, FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians,
+    fit_boundary, optimize_until,
 };
 use crate::quality::{
     QualitySummary, min_mean_inverted, scaled_jacobian, scaled_jacobians, summarize,
@@ -360,9 +360,14 @@ pub fn mesh_surface(
     // The mesh fills the surface: its ends follow the surface's rounded tips too, under a
     // padding layer of their own (a curved cap without one leaves its rim hexes two faces on
     // the boundary).
+    // The finish keeps the mean ratio: the angle-only measure, blind to edge lengths, lets
+    // vertices sliding on a surface round its sharp rims (a closed cylinder's: 0.19 r →
+    // 0.29 r; on the five shared surfaces it raised the means by 0.013–0.032 at the same
+    // Hausdorff distances).
     let mut opts = *opts;
     opts.optimization.fit_caps = true;
     opts.padding.pad_caps = true;
+    opts.optimization.finish_measure = CornerMeasure::MeanRatio;
     let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
     out.report.extraction = stats;
     out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
@@ -476,12 +481,19 @@ fn mesh_with_target(
         (true, None, Some(t)) => Some(t),
         (true, None, None) => None,
     };
+    // The meshes before the last stage are shaped for the stages that build on them:
+    // subdivision and padding want near-isotropic hexes, which the mean ratio keeps and the
+    // inverse scaled Jacobian does not (a leaf of big_tree0.cgr then folds when padded).
+    let intermediate = OptimizeOptions {
+        finish_measure: CornerMeasure::MeanRatio,
+        ..opts.optimization
+    };
     if let Some(target) = target {
         // Untangle and improve the coarse mesh first: subdivision and padding need valid
         // hexes, and moving few vertices is cheap.
         clock.start("untangle")?;
-        fit_boundary(&mut mesh, target, &opts.optimization);
-        let mut stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
+        fit_boundary(&mut mesh, target, &intermediate);
+        let mut stats = optimize_until(&mut mesh, Some(target), &intermediate, &|| {
             observer.canceled()
         });
         // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
@@ -492,7 +504,7 @@ fn mesh_with_target(
             && !stats.stopped
             && children_scaled_jacobians(&mesh).iter().any(|&s| s <= 0.0)
         {
-            let o = &opts.optimization;
+            let o = &intermediate;
             let coarse = OptimizeOptions {
                 judge_children: true,
                 untangle_sweeps: o.untangle_sweeps / 2,
@@ -516,7 +528,7 @@ fn mesh_with_target(
         if let Some(target) = target
             && q.iter().any(|&s| s <= 0.0)
         {
-            let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
+            let stats = optimize_until(&mut mesh, Some(target), &intermediate, &|| {
                 observer.canceled()
             });
             if stats.stopped {

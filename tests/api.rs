@@ -15,12 +15,13 @@ use tubehex::service::{AppState, Config, Server};
 /// [`CLEAN`] skeletons meshed with the default pipeline (with the optimizer). `None` switches
 /// it off.
 const MIN_SJ_FLOOR: Option<f64> = Some(0.5);
-/// The paper's Table-1 minima, asserted on `/quality` for the shared Table-1 skeletons
-/// (default pipeline, release builds only). Their means are not reached yet (README).
-const TABLE_1_MIN_SJ: &[(&str, f64)] = &[
-    ("cactus.skel", 0.635),
-    ("dinopet.skel", 0.540),
-    ("santa_edited.skel", 0.514),
+/// The paper's Table-1 minima and means, asserted on `/quality` for the shared Table-1
+/// skeletons (default pipeline, release builds only); `None` where the mean is not reached
+/// yet (santa's .965, README).
+const TABLE_1_SJ: &[(&str, f64, Option<f64>)] = &[
+    ("cactus.skel", 0.635, Some(0.930)),
+    ("dinopet.skel", 0.540, Some(0.919)),
+    ("santa_edited.skel", 0.514, None),
 ];
 
 /// Self-made skeletons meshed with the default pipeline, no inverted hex, [`MIN_SJ_FLOOR`].
@@ -511,9 +512,17 @@ async fn api_shared_skeletons() {
             continue;
         }
         assert_eq!(q["inverted_count"], 0, "{name}: {q}");
-        if let Some((_, floor)) = TABLE_1_MIN_SJ.iter().find(|(model, _)| model == name) {
+        if let Some((_, floor, mean_floor)) = TABLE_1_SJ.iter().find(|(model, _, _)| model == name)
+        {
             let min = q["scaled_jacobian"]["min"].as_f64().unwrap();
             assert!(min >= *floor, "{name}: min SJ {min} < the paper's {floor}");
+            if let Some(mean_floor) = mean_floor {
+                let mean = q["scaled_jacobian"]["mean"].as_f64().unwrap();
+                assert!(
+                    mean >= *mean_floor,
+                    "{name}: mean SJ {mean} < the paper's {mean_floor}"
+                );
+            }
         }
     }
     s.stop().await;

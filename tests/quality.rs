@@ -13,8 +13,11 @@ fn data(name: &str) -> std::path::PathBuf {
         .join(name)
 }
 
-/// Skeletons whose meshes reach the quality issue's floors (min ≥ 0.5, mean ≥ 0.90).
-const AT_FLOOR: [&str; 10] = [
+/// Skeletons whose meshes reach the quality issue's floors (min ≥ 0.5, mean ≥ 0.90) — all of
+/// the self-made ones. The closest: the degree-12 star, split into a cluster (measured 0.637 /
+/// 0.916; 0.392 / 0.874 unsplit), and branches 25° apart, the close pair moved to its own
+/// sub-centre (0.593 / 0.913; 0.204 / 0.823 unsplit).
+const AT_FLOOR: [&str; 12] = [
     "straight_tube",
     "arc",
     "y",
@@ -25,15 +28,13 @@ const AT_FLOOR: [&str; 10] = [
     "ring_arms",
     "grid3x3",
     "tree",
+    "star12",
+    "tight",
 ];
-/// The minimum floor only: the degree-12 star, split into a cluster (measured 0.571 / 0.881;
-/// 0.392 / 0.874 unsplit), and branches 25° apart, the close pair moved to its own
-/// sub-centre (0.541 / 0.857; 0.204 / 0.823 unsplit).
-const AT_MIN_FLOOR: [&str; 2] = ["star12", "tight"];
 
 #[test]
 fn default_pipeline_on_self_made_skeletons() {
-    for name in AT_FLOOR.iter().chain(&AT_MIN_FLOOR) {
+    for name in AT_FLOOR {
         let (s, _) = read_skeleton(&data(&format!("{name}.json")), &Default::default()).unwrap();
         let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
         let q = &out.report.quality;
@@ -45,17 +46,12 @@ fn default_pipeline_on_self_made_skeletons() {
             }
         }
         assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
-        if AT_FLOOR.contains(name) {
-            assert!(
-                q.min >= 0.5 && q.mean >= 0.90,
-                "{name}: min {} mean {}",
-                q.min,
-                q.mean
-            );
-        }
-        if AT_MIN_FLOOR.contains(name) {
-            assert!(q.min >= 0.5, "{name}: min {}", q.min);
-        }
+        assert!(
+            q.min >= 0.5 && q.mean >= 0.90,
+            "{name}: min {} mean {}",
+            q.min,
+            q.mean
+        );
         // Every input skeleton vertex lies inside the mesh (also where a junction was split
         // and its nearest vertices dropped).
         for (v, &p) in s.positions.iter().enumerate() {
@@ -132,7 +128,7 @@ fn tight_junctions_are_inversion_free() {
 
 /// Shared inputs whose meshes reach the minimum floor (min SJ ≥ 0.5) today — the degree 5–12
 /// branching points among them since they are split into clusters (test13: 0.187 → 0.704).
-const SHARED_AT_MIN_FLOOR: [&str; 27] = [
+const SHARED_AT_MIN_FLOOR: [&str; 28] = [
     "cactus.skel",
     "dino.skel",
     "dinopet.skel",
@@ -160,18 +156,25 @@ const SHARED_AT_MIN_FLOOR: [&str; 27] = [
     "tree00.cgr",
     "tree01.cgr",
     "truncated_oct.cgr",
+    "moebius.cg",
 ];
+
+/// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: inter4's
+/// degree-4 cube junction fills most of its small mesh (0.875), tree1's leaves lie inside
+/// their neighbours' tubes (0.894).
+const SHARED_BELOW_MEAN_FLOOR: [&str; 2] = ["inter4.cgr", "tree1.cgr"];
 
 /// The default pipeline on every file of `../shared/data/skeletons` and `../shared/data/graphs`
 /// (`--radius 0.05` where a file gives none): a valid mesh without a single inverted hex, and
-/// the minimum floor on [`SHARED_AT_MIN_FLOOR`]. The other floors are not reached everywhere
-/// yet (README, Status).
+/// the minimum floor on [`SHARED_AT_MIN_FLOOR`], the mean floor on all but
+/// [`SHARED_BELOW_MEAN_FLOOR`]. The other floors are not reached everywhere yet (README,
+/// Status).
 #[test]
 fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
     let opts = tubehex::skeleton::ReadOptions {
         default_radius: Some(0.05),
     };
-    let (mut seen, mut floors) = (0, 0);
+    let (mut seen, mut floors, mut mean_floors) = (0, 0, 0);
     for sub in ["skeletons", "graphs"] {
         let Some(dir) = crate::util::shared_data(sub) else {
             return;
@@ -201,12 +204,17 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
                 assert!(q.min >= 0.5, "{name}: min {}", q.min);
                 floors += 1;
             }
+            if !SHARED_BELOW_MEAN_FLOOR.contains(&file) {
+                assert!(q.mean >= 0.90, "{name}: mean {}", q.mean);
+                mean_floors += 1;
+            }
             assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
             seen += 1;
         }
     }
     assert!(seen >= 40, "only {seen} shared skeletons");
     assert_eq!(floors, SHARED_AT_MIN_FLOOR.len());
+    assert_eq!(mean_floors, seen - SHARED_BELOW_MEAN_FLOOR.len());
 }
 
 /// The floors survive rigid motions and uniform scalings (the quality issue asks for them

@@ -83,6 +83,22 @@ pub struct OptimizeOptions {
     /// then some children are inverted. For a mesh that will be subdivided. Default value:
     /// false.
     pub judge_children: bool,
+    /// The corner measure of the last phase, which raises the mean scaled Jacobian without
+    /// letting any hex fall below the minimum reached. Default value:
+    /// `inverse_scaled_jacobian`; surface jobs use `mean_ratio` (the pipeline sets it).
+    pub finish_measure: CornerMeasure,
+}
+
+/// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CornerMeasure {
+    /// The mean ratio (module documentation): skewed angles and unequal edge lengths both
+    /// cost. It untangles and, first, shapes the hexes.
+    MeanRatio,
+    /// The inverse of the corner's scaled Jacobian: angles only, what the scaled Jacobian
+    /// judges, so hexes as long as a tube section is wide cost nothing.
+    InverseScaledJacobian,
 }
 
 impl OptimizeOptions {
@@ -96,6 +112,7 @@ impl OptimizeOptions {
         fit_caps: false,
         polish_sweeps: 20,
         judge_children: false,
+        finish_measure: CornerMeasure::InverseScaledJacobian,
     };
 }
 
@@ -129,11 +146,35 @@ pub struct OptimizeStats {
 }
 
 /// How a vertex may move.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Freedom {
     Free,
+    /// On the target surface.
     Slide,
+    /// In the plane through the vertex with this unit normal: the inside of a flat cap, which
+    /// stays flat while its vertices spread.
+    InPlane(DVec3),
     Fixed,
+}
+
+impl Freedom {
+    /// The normal of the plane the vertex at `x` moves in (to first order, when sliding), if
+    /// it is held to one.
+    fn normal(self, target: Option<&dyn Target>, x: DVec3) -> Option<DVec3> {
+        match (self, target) {
+            (Freedom::Slide, Some(t)) => Some(t.normal(x)),
+            (Freedom::InPlane(n), _) => Some(n),
+            _ => None,
+        }
+    }
+
+    /// The trial point `y` brought back onto the target (a sliding vertex).
+    fn place(self, target: Option<&dyn Target>, y: DVec3) -> DVec3 {
+        match (self, target) {
+            (Freedom::Slide, Some(t)) => t.closest(y).0,
+            _ => y,
+        }
+    }
 }
 
 /// How the optimizer judges a hex ([`OptimizeOptions::judge_children`]).
@@ -243,8 +284,52 @@ fn colour(mesh: &HexMesh, adj: &Adjacency, movable: &[bool]) -> Vec<Vec<u32>> {
     classes
 }
 
+/// What a vertex's energy sums over the corners around it: `measure` to the `power`, with
+/// the determinant regularized by `eps_rel`.
+#[derive(Debug, Clone, Copy)]
+struct Energy {
+    measure: CornerMeasure,
+    power: i32,
+    eps_rel: f64,
+}
+
+impl Energy {
+    /// The untangling's energy: mean ratio, linear, barrier softened by `eps_rel`.
+    fn untangling(eps_rel: f64) -> Energy {
+        Energy {
+            measure: CornerMeasure::MeanRatio,
+            power: 1,
+            eps_rel,
+        }
+    }
+
+    /// The quality phases' energy for `measure`: the squared mean ratio, or the inverse scaled
+    /// Jacobian to the 8th power (so that the worst corners dominate: against the 4th power
+    /// it raised the minimum on 11 of the 54 shared and self-made skeletons, tree00.cgr
+    /// 0.470 → 0.521, at the same means to ±0.003).
+    fn quality(measure: CornerMeasure) -> Energy {
+        let power = match measure {
+            CornerMeasure::MeanRatio => 2,
+            CornerMeasure::InverseScaledJacobian => 8,
+        };
+        Energy {
+            measure,
+            power,
+            eps_rel: 1e-9,
+        }
+    }
+}
+
 /// Energy of one corner and its gradient with respect to the corner's 4 nodes (c, a, b, d).
-fn corner_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
+fn corner_energy(p: [DVec3; 4], energy: Energy) -> (f64, [DVec3; 4]) {
+    match energy.measure {
+        CornerMeasure::MeanRatio => mean_ratio_energy(p, energy.eps_rel, energy.power),
+        CornerMeasure::InverseScaledJacobian => inverse_sj_energy(p, energy.eps_rel, energy.power),
+    }
+}
+
+/// The mean-ratio corner energy (module documentation) and its gradient.
+fn mean_ratio_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
     let Some(CornerTerms {
         edges: [e1, e2, e3],
         j,
@@ -276,6 +361,37 @@ fn corner_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
     (fp, g.map(|x| x * scale))
 }
 
+/// The inverse of the corner's scaled Jacobian, regularized — f = |e₁||e₂||e₃| / χ(J, ε),
+/// ε = ε_rel |e₁||e₂||e₃| — to the `power`, and its gradient. Blind to edge lengths, as the
+/// scaled Jacobian is.
+fn inverse_sj_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
+    let e = [p[1] - p[0], p[2] - p[0], p[3] - p[0]];
+    let l2 = e.map(|x| x.length_squared());
+    // One root, and the same bits as `corner_value`'s.
+    let lp = (l2[0] * l2[1] * l2[2]).sqrt();
+    let j = e[0].dot(e[1].cross(e[2]));
+    let eps = eps_rel * lp;
+    let root = (j * j + eps * eps).sqrt();
+    let chi = 0.5 * (j + root);
+    if !(chi > 0.0 && chi.is_finite() && lp > 0.0) {
+        return (f64::INFINITY, [DVec3::ZERO; 4]);
+    }
+    let f = lp / chi;
+    let dchi = 0.5 * (1.0 + j / root);
+    let dchi_deps = if root > 0.0 { 0.5 * eps / root } else { 0.0 };
+    let gj = [e[1].cross(e[2]), e[2].cross(e[0]), e[0].cross(e[1])];
+    let mut g = [DVec3::ZERO; 4];
+    for i in 0..3 {
+        let dl = e[i] * (lp / l2[i]);
+        let dchi_de = gj[i] * dchi + dl * (dchi_deps * eps_rel);
+        g[i + 1] = dl / chi - dchi_de * (lp / (chi * chi));
+    }
+    g[0] = -(g[1] + g[2] + g[3]);
+    let fp = small_power(f, power);
+    let scale = power as f64 * small_power(f, power - 1);
+    (fp, g.map(|x| x * scale))
+}
+
 /// `f^power` for the small powers used here; `powi` is a libm call, and `f * f` is what it
 /// computes for 2, bit for bit.
 #[inline]
@@ -284,6 +400,11 @@ fn small_power(f: f64, power: i32) -> f64 {
         0 => 1.0,
         1 => f,
         2 => f * f,
+        4 => (f * f) * (f * f),
+        8 => {
+            let f4 = (f * f) * (f * f);
+            f4 * f4
+        }
         _ => f.powi(power),
     }
 }
@@ -333,10 +454,24 @@ fn corner_terms(p: [DVec3; 4], eps_rel: f64) -> Option<CornerTerms> {
 /// The value of [`corner_energy`] alone, from the same terms (so that a line search comparing
 /// it with [`corner_energy`]'s value decides the same way), without the gradient.
 #[inline]
-fn corner_value(p: [DVec3; 4], eps_rel: f64, power: i32) -> f64 {
-    match corner_terms(p, eps_rel) {
-        Some(t) => small_power(t.c * t.s15 / t.chi, power),
-        None => f64::INFINITY,
+fn corner_value(p: [DVec3; 4], energy: Energy) -> f64 {
+    match energy.measure {
+        CornerMeasure::MeanRatio => match corner_terms(p, energy.eps_rel) {
+            Some(t) => small_power(t.c * t.s15 / t.chi, energy.power),
+            None => f64::INFINITY,
+        },
+        CornerMeasure::InverseScaledJacobian => {
+            let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
+            let lp = (e1.length_squared() * e2.length_squared() * e3.length_squared()).sqrt();
+            let j = e1.dot(e2.cross(e3));
+            let eps = energy.eps_rel * lp;
+            let chi = 0.5 * (j + (j * j + eps * eps).sqrt());
+            if chi > 0.0 && chi.is_finite() && lp > 0.0 {
+                small_power(lp / chi, energy.power)
+            } else {
+                f64::INFINITY
+            }
+        }
     }
 }
 
@@ -485,16 +620,9 @@ fn for_each_triad(
 }
 
 /// [`vertex_energy`] without the gradient: the line search's trial positions.
-fn vertex_value(
-    mesh: &HexMesh,
-    adj: &Adjacency,
-    v: usize,
-    x: DVec3,
-    eps_rel: f64,
-    power: i32,
-) -> f64 {
+fn vertex_value(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3, energy: Energy) -> f64 {
     let mut e = 0.0;
-    for_each_triad(mesh, adj, v, x, |p, _| e += corner_value(p, eps_rel, power));
+    for_each_triad(mesh, adj, v, x, |p, _| e += corner_value(p, energy));
     e
 }
 
@@ -504,13 +632,12 @@ fn vertex_energy(
     adj: &Adjacency,
     v: usize,
     x: DVec3,
-    eps_rel: f64,
-    power: i32,
+    energy: Energy,
 ) -> (f64, DVec3) {
     let mut e = 0.0;
     let mut g = DVec3::ZERO;
     for_each_triad(mesh, adj, v, x, |p, role| {
-        let (f, grad) = corner_energy(p, eps_rel, power);
+        let (f, grad) = corner_energy(p, energy);
         e += f;
         g += match role {
             Role::Node(slot) => grad[slot],
@@ -579,6 +706,14 @@ fn mean_edge(mesh: &HexMesh, adj: &Adjacency, v: usize) -> f64 {
     if n == 0 { 0.0 } else { sum / n as f64 }
 }
 
+/// `dir` without its component along `normal`.
+fn tangent(dir: DVec3, normal: Option<DVec3>) -> DVec3 {
+    match normal {
+        Some(n) => dir - n * n.dot(dir),
+        None => dir,
+    }
+}
+
 /// One trial move of vertex `v`; returns the accepted new position.
 #[allow(clippy::too_many_arguments)]
 fn try_move(
@@ -587,27 +722,17 @@ fn try_move(
     v: usize,
     freedom: Freedom,
     target: Option<&dyn Target>,
-    eps_rel: f64,
+    energy: Energy,
     untangling: bool,
     keep: f64,
 ) -> Option<DVec3> {
     let x = mesh.positions[v];
-    let power = if untangling { 1 } else { 2 };
-    let (e0, g) = vertex_energy(mesh, adj, v, x, eps_rel, power);
+    let (e0, g) = vertex_energy(mesh, adj, v, x, energy);
     let len = mean_edge(mesh, adj, v);
     if !g.is_finite() || g.length_squared() == 0.0 || len == 0.0 {
         return None;
     }
-    let mut dir = -g;
-    let normal = if freedom == Freedom::Slide {
-        target.map(|t| t.normal(x))
-    } else {
-        None
-    };
-    if let Some(n) = normal {
-        dir -= n * n.dot(dir);
-    }
-    let dir = dir.normalize_or_zero();
+    let dir = tangent(-g, freedom.normal(target, x)).normalize_or_zero();
     if dir == DVec3::ZERO {
         return None;
     }
@@ -618,11 +743,8 @@ fn try_move(
     };
     let mut step = 0.25 * len;
     for _ in 0..5 {
-        let mut y = x + dir * step;
-        if let (Some(t), Freedom::Slide) = (target, freedom) {
-            y = t.closest(y).0;
-        }
-        let e1 = vertex_value(mesh, adj, v, y, eps_rel, power);
+        let y = freedom.place(target, x + dir * step);
+        let e1 = vertex_value(mesh, adj, v, y, energy);
         if e1 < e0 && e1.is_finite() {
             if untangling {
                 // Any decrease is taken, except one that inverts a hex that was valid: the
@@ -647,23 +769,73 @@ fn try_move(
 }
 
 fn freedoms(mesh: &HexMesh, target: Option<&dyn Target>, opts: &OptimizeOptions) -> Vec<Freedom> {
-    let mut freedom = vec![Freedom::Free; mesh.positions.len()];
+    const NO_CAP: u32 = u32::MAX;
+    const SEVERAL_CAPS: u32 = u32::MAX - 1;
+    let n = mesh.positions.len();
+    let (mut on_wall, mut cap_of) = (vec![false; n], vec![NO_CAP; n]);
     for (q, tag) in mesh.boundary_quads.iter().zip(&mesh.boundary_tags) {
         for &v in q {
-            let f = &mut freedom[v as usize];
-            *f = match (tag, *f) {
-                // Surface jobs: the whole boundary follows the surface.
-                (_, _) if opts.fit_caps && target.is_some() && opts.slide_boundary => {
-                    Freedom::Slide
-                }
-                // Caps stay where they are (flat inlets and outlets), and so do their rims.
-                (BoundaryTag::Cap(_), _) | (_, Freedom::Fixed) => Freedom::Fixed,
-                (BoundaryTag::Wall, _) if target.is_some() && opts.slide_boundary => Freedom::Slide,
-                (BoundaryTag::Wall, _) => Freedom::Fixed,
-            };
+            let v = v as usize;
+            match *tag {
+                BoundaryTag::Wall => on_wall[v] = true,
+                BoundaryTag::Cap(c) if cap_of[v] == NO_CAP || cap_of[v] == c => cap_of[v] = c,
+                BoundaryTag::Cap(_) => cap_of[v] = SEVERAL_CAPS,
+            }
         }
     }
-    freedom
+    let slides = target.is_some() && opts.slide_boundary;
+    let planes = cap_planes(mesh);
+    (0..n)
+        .map(|v| match (on_wall[v], cap_of[v]) {
+            (false, NO_CAP) => Freedom::Free,
+            // Surface jobs: the whole boundary follows the surface.
+            _ if opts.fit_caps && slides => Freedom::Slide,
+            (true, NO_CAP) if slides => Freedom::Slide,
+            (true, NO_CAP) => Freedom::Fixed,
+            // The inside of a flat cap spreads in its plane; its rim stays where it is (flat
+            // inlets and outlets of the tube's own section).
+            (false, c) if c != SEVERAL_CAPS => match planes.get(c as usize) {
+                Some(Some(normal)) => Freedom::InPlane(*normal),
+                _ => Freedom::Fixed,
+            },
+            _ => Freedom::Fixed,
+        })
+        .collect()
+}
+
+/// Per cap, the unit normal of its plane, or None when its vertices are not coplanar (to
+/// 1e-9 of its size) — such a cap's vertices stay where they are.
+fn cap_planes(mesh: &HexMesh) -> Vec<Option<DVec3>> {
+    let mut quads: Vec<Vec<[u32; 4]>> = vec![Vec::new(); mesh.caps.len()];
+    for (q, tag) in mesh.boundary_quads.iter().zip(&mesh.boundary_tags) {
+        if let BoundaryTag::Cap(c) = *tag
+            && let Some(list) = quads.get_mut(c as usize)
+        {
+            list.push(*q);
+        }
+    }
+    quads
+        .iter()
+        .map(|quads| {
+            let p = |v: u32| mesh.positions[v as usize];
+            let normal = quads
+                .iter()
+                .map(|q| (p(q[2]) - p(q[0])).cross(p(q[3]) - p(q[1])))
+                .sum::<DVec3>()
+                .try_normalize()?;
+            let first = p(quads.first()?[0]);
+            let size = quads
+                .iter()
+                .flatten()
+                .map(|&v| (p(v) - first).length())
+                .fold(0.0, f64::max);
+            let flat = quads
+                .iter()
+                .flatten()
+                .all(|&v| normal.dot(p(v) - first).abs() <= 1e-9 * size);
+            flat.then_some(normal)
+        })
+        .collect()
 }
 
 /// Optimizes `mesh` in place (see the module documentation).
@@ -686,7 +858,26 @@ pub fn optimize_until(
     let adj = Adjacency::new(mesh, Judge::of(opts));
     let freedom = freedoms(mesh, target, opts);
     let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
-    let classes = colour(mesh, &adj, &movable);
+    // Wall vertices leave the surface while untangling (tubes that meet at a tight junction
+    // may need it); the fit afterwards brings them back under the acceptance test. Caps stay
+    // put: a cap that spreads while its hexes are still folded can trap the untangling (a
+    // leaf inside its neighbour's tube).
+    let loose: Vec<Freedom> = freedom
+        .iter()
+        .map(|&f| match f {
+            Freedom::Slide => Freedom::Free,
+            Freedom::InPlane(_) => Freedom::Fixed,
+            f => f,
+        })
+        .collect();
+    // The untangling has its own colours, over the vertices it moves.
+    let loose_movable: Vec<bool> = loose.iter().map(|f| *f != Freedom::Fixed).collect();
+    let untangle_classes = colour(mesh, &adj, &loose_movable);
+    let classes = if loose_movable == movable {
+        untangle_classes.clone()
+    } else {
+        colour(mesh, &adj, &movable)
+    };
     let sj = |m: &HexMesh| -> Vec<f64> {
         m.hexes
             .par_iter()
@@ -701,18 +892,7 @@ pub fn optimize_until(
     };
     // Untangle: every vertex of a hex that is inverted (or nearly flat), ε shrinking.
     let mut eps_rel = 0.1;
-    // Wall vertices leave the surface while untangling (tubes that meet at a tight junction
-    // may need it); the fit afterwards brings them back under the acceptance test.
-    let loose: Vec<Freedom> = freedom
-        .iter()
-        .map(|&f| {
-            if f == Freedom::Slide {
-                Freedom::Free
-            } else {
-                f
-            }
-        })
-        .collect();
+
     while stats.untangle_sweeps < opts.untangle_sweeps && q.iter().any(|&s| s <= 1e-3) {
         if stop() {
             stats.stopped = true;
@@ -722,11 +902,11 @@ pub fn optimize_until(
         sweep(
             mesh,
             &adj,
-            &classes,
+            &untangle_classes,
             &active,
             &loose,
             target,
-            eps_rel,
+            Energy::untangling(eps_rel),
             true,
             opts.keep_threshold,
         );
@@ -755,7 +935,7 @@ pub fn optimize_until(
                 &active,
                 &freedom,
                 target,
-                1e-9,
+                Energy::quality(CornerMeasure::MeanRatio),
                 false,
                 opts.keep_threshold,
             );
@@ -786,8 +966,8 @@ pub fn optimize_until(
                 break;
             }
         }
-        // The polish trades some mean for the minimum: recover the mean without letting any
-        // hex fall below the minimum reached.
+        // Finish: raise the mean with `finish_measure` (the polish traded some of it for the
+        // minimum) without letting any hex fall below the minimum reached.
         let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
         let mut changed = vec![true; mesh.hexes.len()];
         for _ in 0..opts.quality_sweeps / 2 {
@@ -798,7 +978,15 @@ pub fn optimize_until(
             let active = active_changed(mesh, &adj, &q, &changed, opts.active_below);
             let keep = floor.max(opts.keep_threshold.min(floor + 0.05));
             let moved = sweep(
-                mesh, &adj, &classes, &active, &freedom, target, 1e-9, false, keep,
+                mesh,
+                &adj,
+                &classes,
+                &active,
+                &freedom,
+                target,
+                Energy::quality(opts.finish_measure),
+                false,
+                keep,
             );
             changed = hexes_touching(mesh, &moved);
             stats.quality_sweeps += 1;
@@ -851,7 +1039,7 @@ fn sweep(
     active: &[bool],
     freedom: &[Freedom],
     target: Option<&dyn Target>,
-    eps_rel: f64,
+    energy: Energy,
     untangling: bool,
     keep: f64,
 ) -> Vec<u32> {
@@ -862,8 +1050,7 @@ fn sweep(
             .filter(|&&v| active[v as usize])
             .filter_map(|&v| {
                 let f = freedom[v as usize];
-                try_move(mesh, adj, v as usize, f, target, eps_rel, untangling, keep)
-                    .map(|y| (v, y))
+                try_move(mesh, adj, v as usize, f, target, energy, untangling, keep).map(|y| (v, y))
             })
             .collect();
         for (v, y) in updates {
@@ -940,14 +1127,13 @@ fn polish_vertex(
     let x = mesh.positions[v];
     let current = local_min_sj(mesh, adj, v, x);
     let len = mean_edge(mesh, adj, v);
-    let slide = freedom == Freedom::Slide;
-    let normal = if slide {
-        target.map(|t| t.normal(x))
-    } else {
-        None
-    };
+    let normal = freedom.normal(target, x);
     // The axes, and the descent direction of a high power of the energy (close to max-min).
-    let (_, g) = vertex_energy(mesh, adj, v, x, 1e-9, 8);
+    let max_min = Energy {
+        power: 8,
+        ..Energy::quality(CornerMeasure::MeanRatio)
+    };
+    let (_, g) = vertex_energy(mesh, adj, v, x, max_min);
     let dirs = [
         DVec3::X,
         -DVec3::X,
@@ -960,17 +1146,11 @@ fn polish_vertex(
     let mut best = (current, x);
     for h in [0.1, 0.03, 0.01] {
         for d in dirs {
-            let d = match normal {
-                Some(n) => d - n * n.dot(d),
-                None => d,
-            };
+            let d = tangent(d, normal);
             if d.length_squared() < 1e-12 {
                 continue;
             }
-            let mut y = x + d.normalize() * (h * len);
-            if let (true, Some(t)) = (slide, target) {
-                y = t.closest(y).0;
-            }
+            let y = freedom.place(target, x + d.normalize() * (h * len));
             let m = local_min_sj(mesh, adj, v, y);
             if m > best.0 + 1e-6 && (current > 0.0 || keeps_valid_hexes(mesh, adj, v, x, y)) {
                 best = (m, y);
@@ -1088,7 +1268,7 @@ mod tests {
     #[test]
     fn corner_energy_is_one_for_a_cube_corner_and_gradient_matches() {
         let p = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z];
-        let (f, g) = corner_energy(p, 1e-12, 1);
+        let (f, g) = corner_energy(p, Energy::untangling(1e-12));
         assert!((f - 1.0).abs() < 1e-9);
         assert!(
             g.iter().all(|v| v.length() < 1e-6),
@@ -1100,21 +1280,62 @@ mod tests {
             DVec3::new(-0.3, 0.8, 0.4),
             DVec3::new(0.2, 0.1, 1.3),
         ];
-        let (_, g) = corner_energy(q, 0.05, 2);
-        for node in 0..4 {
-            for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
-                let h = 1e-6;
-                let (mut a, mut b) = (q, q);
-                a[node] += axis * h;
-                b[node] -= axis * h;
-                let fd = (corner_energy(a, 0.05, 2).0 - corner_energy(b, 0.05, 2).0) / (2.0 * h);
-                assert!(
-                    (fd - g[node].dot(axis)).abs() < 1e-5 * fd.abs().max(1.0),
-                    "{fd} vs {}",
-                    g[node].dot(axis)
-                );
+        for measure in [
+            CornerMeasure::MeanRatio,
+            CornerMeasure::InverseScaledJacobian,
+        ] {
+            let energy = Energy {
+                measure,
+                power: 2,
+                eps_rel: 0.05,
+            };
+            let (f, g) = corner_energy(q, energy);
+            assert_eq!(f, corner_value(q, energy), "{measure:?}: same bits");
+            for node in 0..4 {
+                for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
+                    let h = 1e-6;
+                    let (mut a, mut b) = (q, q);
+                    a[node] += axis * h;
+                    b[node] -= axis * h;
+                    let fd = (corner_energy(a, energy).0 - corner_energy(b, energy).0) / (2.0 * h);
+                    assert!(
+                        (fd - g[node].dot(axis)).abs() < 1e-5 * fd.abs().max(1.0),
+                        "{measure:?}: {fd} vs {}",
+                        g[node].dot(axis)
+                    );
+                }
             }
         }
+    }
+
+    /// The inverse scaled Jacobian measures angles only: 1 at any right-angled corner
+    /// however long its edges, the inverse of the corner's scaled Jacobian otherwise; the
+    /// mean ratio charges the long edge.
+    #[test]
+    fn inverse_sj_energy_is_blind_to_edge_lengths() {
+        let energy = |measure| Energy {
+            measure,
+            power: 1,
+            eps_rel: 1e-12,
+        };
+        let brick = [DVec3::ZERO, DVec3::X * 3.0, DVec3::Y, DVec3::Z * 0.5];
+        let inverse = corner_value(brick, energy(CornerMeasure::InverseScaledJacobian));
+        assert!((inverse - 1.0).abs() < 1e-9, "{inverse}");
+        assert!(corner_value(brick, energy(CornerMeasure::MeanRatio)) > 1.5);
+        // 60° between the first two edges: scaled Jacobian sin 60°.
+        let skew = [
+            DVec3::ZERO,
+            DVec3::X * 2.0,
+            DVec3::new(0.5, 3f64.sqrt() / 2.0, 0.0),
+            DVec3::Z * 4.0,
+        ];
+        let inverse = corner_value(skew, energy(CornerMeasure::InverseScaledJacobian));
+        assert!(
+            (inverse - 1.0 / 60f64.to_radians().sin()).abs() < 1e-9,
+            "{inverse}"
+        );
+        let flat = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::X + DVec3::Y];
+        assert!(corner_value(flat, energy(CornerMeasure::InverseScaledJacobian)) > 1e6);
     }
 
     /// A 2×2×2 block whose vertices are moved by up to ±0.15 (still valid).
@@ -1156,11 +1377,15 @@ mod tests {
         let adj = Adjacency::new(&m, Judge::Children);
         let v = 13; // the block's centre vertex: 8 hexes around it
         let x = m.positions[v];
-        let (_, g) = vertex_energy(&m, &adj, v, x, 0.05, 2);
+        let energy = Energy {
+            eps_rel: 0.05,
+            ..Energy::quality(CornerMeasure::MeanRatio)
+        };
+        let (_, g) = vertex_energy(&m, &adj, v, x, energy);
         for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
             let h = 1e-6;
-            let fd = (vertex_value(&m, &adj, v, x + axis * h, 0.05, 2)
-                - vertex_value(&m, &adj, v, x - axis * h, 0.05, 2))
+            let fd = (vertex_value(&m, &adj, v, x + axis * h, energy)
+                - vertex_value(&m, &adj, v, x - axis * h, energy))
                 / (2.0 * h);
             assert!(
                 (fd - g.dot(axis)).abs() < 1e-5 * fd.abs().max(1.0),
@@ -1168,6 +1393,53 @@ mod tests {
                 g.dot(axis)
             );
         }
+    }
+
+    /// A 3×3×3 block whose bottom and top faces are caps: the inside of each cap spreads in
+    /// its plane, the rims and the wall stay, and the skewed first layer straightens.
+    #[test]
+    fn cap_vertices_move_in_their_plane_and_rims_stay() {
+        let mut m = block(3);
+        m.caps = vec![0, 1];
+        for (q, tag) in m.boundary_quads.iter().zip(m.boundary_tags.iter_mut()) {
+            let z = q.map(|v| m.positions[v as usize].z);
+            if z.iter().all(|&z| z == 0.0) {
+                *tag = BoundaryTag::Cap(0);
+            } else if z.iter().all(|&z| z == 3.0) {
+                *tag = BoundaryTag::Cap(1);
+            }
+        }
+        let grid = m.positions.clone();
+        let inside_cap = |p: DVec3| {
+            (p.z == 0.0 || p.z == 3.0) && p.x > 0.0 && p.x < 3.0 && p.y > 0.0 && p.y < 3.0
+        };
+        let shifts = [DVec3::new(0.3, -0.25, 0.0), DVec3::new(-0.2, 0.35, 0.0)];
+        let mut k = 0;
+        for p in &mut m.positions {
+            if inside_cap(*p) {
+                *p += shifts[k % 2];
+                k += 1;
+            }
+        }
+        assert_eq!(k, 8);
+        let before = min_sj(&m);
+        optimize(&mut m, None, &OptimizeOptions::DEFAULT);
+        for (v, (&p, &g)) in m.positions.iter().zip(&grid).enumerate() {
+            if inside_cap(g) {
+                assert_eq!(p.z, g.z, "vertex {v} left its cap's plane");
+                let shifted = shifts[0].length().min(shifts[1].length());
+                assert!((p - g).length() < 0.5 * shifted, "vertex {v}: {p} for {g}");
+            } else if g.z == 0.0
+                || g.z == 3.0
+                || g.x == 0.0
+                || g.x == 3.0
+                || g.y == 0.0
+                || g.y == 3.0
+            {
+                assert_eq!(p, g, "boundary vertex {v} moved");
+            }
+        }
+        assert!(min_sj(&m) > before.max(0.9), "{before} → {}", min_sj(&m));
     }
 
     #[test]

@@ -103,7 +103,7 @@ const FALLBACK_OFFSET: f64 = 2.0;
 /// Candidate distances beyond the sub-centre where a branch is re-attached, in radii.
 const REACHES: [f64; 2] = [1.5, 3.0];
 /// A dropped vertex must lie this deep inside the new tube (fraction of its radius).
-const INSIDE_MARGIN: f64 = 1.0;
+const INSIDE_MARGIN: f64 = 0.9;
 /// Splitting passes at most: a sub-centre can still be tight (a 12° pair is 24° apart seen
 /// from its sub-centre) and is split again.
 const MAX_PASSES: usize = 3;
