@@ -360,14 +360,12 @@ pub fn mesh_surface(
     // The mesh fills the surface: its ends follow the surface's rounded tips too, under a
     // padding layer of their own (a curved cap without one leaves its rim hexes two faces on
     // the boundary).
-    // The finish keeps the mean ratio: the angle-only measure, blind to edge lengths, lets
-    // vertices sliding on a surface round its sharp rims (a closed cylinder's: 0.19 r →
-    // 0.29 r; on the five shared surfaces it raised the means by 0.013–0.032 at the same
-    // Hausdorff distances).
+    // The finish holds the vertices on the surface's creases: the angle-only measure would
+    // round its sharp rims (a closed cylinder's: 0.19 r → 0.29 r).
     let mut opts = *opts;
     opts.optimization.fit_caps = true;
     opts.padding.pad_caps = true;
-    opts.optimization.finish_measure = CornerMeasure::MeanRatio;
+    opts.optimization.hold_creases = true;
     let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
     out.report.extraction = stats;
     out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
@@ -486,6 +484,7 @@ fn mesh_with_target(
     // inverse scaled Jacobian does not (a leaf of big_tree0.cgr then folds when padded).
     let intermediate = OptimizeOptions {
         finish_measure: CornerMeasure::MeanRatio,
+        hold_creases: false,
         ..opts.optimization
     };
     if let Some(target) = target {

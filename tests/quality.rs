@@ -218,11 +218,11 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
 }
 
 /// The floors survive rigid motions and uniform scalings (the quality issue asks for them
-/// under any): three fixed motions of the Y, the jack and the split degree-7 star keep
-/// min ≥ 0.5 and mean ≥ 0.90 and the same hex count. The optimizer is not exactly
-/// invariant (last-bit differences change its path): the minima moved by up to 0.016 here
-/// when measured. star12 is left out: its minimum moves between 0.41 and 0.59 under motions
-/// (README, Status).
+/// under any): three fixed motions of the Y, the jack, the split degree-7 star and the
+/// 25° pair keep min ≥ 0.5 and mean ≥ 0.90 and the same hex count. The optimizer is not
+/// exactly invariant (last-bit differences change its path): tight's minimum is 0.622–0.691
+/// under these motions (0.652 unmoved). star12 is left out: its minimum is 0.489–0.633
+/// under them (README, Status).
 #[test]
 fn floors_hold_under_rigid_motions_and_scaling() {
     use glam::{DQuat, DVec3};
@@ -243,7 +243,7 @@ fn floors_hold_under_rigid_motions_and_scaling() {
             DVec3::ZERO,
         ),
     ];
-    for name in ["y", "jack", "star7"] {
+    for name in ["y", "jack", "star7", "tight"] {
         let (s, _) = read_skeleton(&data(&format!("{name}.json")), &Default::default()).unwrap();
         let base = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
         for (k, &(rotation, scale, shift)) in motions.iter().enumerate() {

@@ -85,8 +85,12 @@ pub struct OptimizeOptions {
     pub judge_children: bool,
     /// The corner measure of the last phase, which raises the mean scaled Jacobian without
     /// letting any hex fall below the minimum reached. Default value:
-    /// `inverse_scaled_jacobian`; surface jobs use `mean_ratio` (the pipeline sets it).
+    /// `inverse_scaled_jacobian`.
     pub finish_measure: CornerMeasure,
+    /// In the finish, hold the sliding vertices that lie on a crease of the target (their
+    /// normal and a boundary neighbour's more than 40° apart). Default value: false; surface
+    /// jobs turn it on (the pipeline sets it).
+    pub hold_creases: bool,
 }
 
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
@@ -113,6 +117,7 @@ impl OptimizeOptions {
         polish_sweeps: 20,
         judge_children: false,
         finish_measure: CornerMeasure::InverseScaledJacobian,
+        hold_creases: false,
     };
 }
 
@@ -726,6 +731,9 @@ fn try_move(
     untangling: bool,
     keep: f64,
 ) -> Option<DVec3> {
+    if freedom == Freedom::Fixed {
+        return None;
+    }
     let x = mesh.positions[v];
     let (e0, g) = vertex_energy(mesh, adj, v, x, energy);
     let len = mean_edge(mesh, adj, v);
@@ -969,6 +977,10 @@ pub fn optimize_until(
         // Finish: raise the mean with `finish_measure` (the polish traded some of it for the
         // minimum) without letting any hex fall below the minimum reached.
         let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
+        let freedom = match target {
+            Some(t) if opts.hold_creases => hold_creases(mesh, t, &freedom),
+            _ => freedom,
+        };
         let mut changed = vec![true; mesh.hexes.len()];
         for _ in 0..opts.quality_sweeps / 2 {
             if stats.stopped || stop() {
@@ -1006,6 +1018,30 @@ fn mean(q: &[f64]) -> f64 {
     } else {
         q.iter().sum::<f64>() / q.len() as f64
     }
+}
+
+/// `freedom` with the sliding vertices on a crease of the target held
+/// ([`OptimizeOptions::hold_creases`]). Blind to edge lengths, the inverse scaled Jacobian
+/// would slide them off a sharp rim and round it (a closed cylinder's, 0.19 r → 0.29 r).
+fn hold_creases(mesh: &HexMesh, target: &dyn Target, freedom: &[Freedom]) -> Vec<Freedom> {
+    let normals: Vec<Option<DVec3>> = (0..mesh.positions.len())
+        .into_par_iter()
+        .map(|v| (freedom[v] == Freedom::Slide).then(|| target.normal(mesh.positions[v])))
+        .collect();
+    let cos_max = 40f64.to_radians().cos();
+    let mut held = freedom.to_vec();
+    for q in &mesh.boundary_quads {
+        for i in 0..4 {
+            let (a, b) = (q[i] as usize, q[(i + 1) % 4] as usize);
+            if let (Some(na), Some(nb)) = (normals[a], normals[b])
+                && na.dot(nb) < cos_max
+            {
+                held[a] = Freedom::Fixed;
+                held[b] = Freedom::Fixed;
+            }
+        }
+    }
+    held
 }
 
 /// Vertices of hexes whose scaled Jacobian is below `below`, grown by `rings` hex rings.
@@ -1124,6 +1160,9 @@ fn polish_vertex(
     freedom: Freedom,
     target: Option<&dyn Target>,
 ) -> Option<DVec3> {
+    if freedom == Freedom::Fixed {
+        return None;
+    }
     let x = mesh.positions[v];
     let current = local_min_sj(mesh, adj, v, x);
     let len = mean_edge(mesh, adj, v);
@@ -1440,6 +1479,67 @@ mod tests {
             }
         }
         assert!(min_sj(&m) > before.max(0.9), "{before} → {}", min_sj(&m));
+    }
+
+    /// The surface of the box [0, n]³, faces chosen by the smallest distance.
+    struct BoxSurface(f64);
+
+    impl Target for BoxSurface {
+        fn closest(&self, p: DVec3) -> (DVec3, DVec3) {
+            let n = self.0;
+            let faces = [
+                (p.x, -DVec3::X),
+                (n - p.x, DVec3::X),
+                (p.y, -DVec3::Y),
+                (n - p.y, DVec3::Y),
+                (p.z, -DVec3::Z),
+                (n - p.z, DVec3::Z),
+            ];
+            let (d, normal) = faces
+                .into_iter()
+                .min_by(|a, b| a.0.abs().total_cmp(&b.0.abs()))
+                .unwrap_or((0.0, DVec3::Z));
+            (p - normal * -d, normal)
+        }
+    }
+
+    /// On a box's surface the vertices along its edges are held in the finish, those in the
+    /// middle of a face slide.
+    #[test]
+    fn creases_of_the_target_are_held() {
+        let m = block(4);
+        let target = BoxSurface(4.0);
+        let opts = OptimizeOptions {
+            fit_caps: true,
+            ..OptimizeOptions::DEFAULT
+        };
+        let freedom = freedoms(&m, Some(&target), &opts);
+        let held = hold_creases(&m, &target, &freedom);
+        let on_edge = |p: DVec3| {
+            p.to_array()
+                .iter()
+                .filter(|&&c| c == 0.0 || c == 4.0)
+                .count()
+                >= 2
+        };
+        for (v, &p) in m.positions.iter().enumerate() {
+            if on_edge(p) {
+                assert_eq!(freedom[v], Freedom::Slide, "{p}");
+                assert_eq!(held[v], Freedom::Fixed, "{p}");
+            }
+        }
+        let face_centre = m
+            .positions
+            .iter()
+            .position(|&p| p == DVec3::new(2.0, 2.0, 0.0))
+            .unwrap();
+        assert_eq!(held[face_centre], Freedom::Slide);
+        let interior = m
+            .positions
+            .iter()
+            .position(|&p| p == DVec3::splat(2.0))
+            .unwrap();
+        assert_eq!(held[interior], Freedom::Free);
     }
 
     #[test]
