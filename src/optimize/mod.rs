@@ -1,15 +1,23 @@
 //! The optimize stage: moves vertices to untangle inverted hexes, then to raise the scaled
 //! Jacobian, with boundary vertices sliding on a [`Target`] surface.
 //!
-//! One energy serves both phases. Per hex corner with edge vectors e₁, e₂, e₃ (Verdict's
-//! triads), f = (|e₁|² + |e₂|² + |e₃|²)^{3/2} / (3√3 · χ(J, ε)), J = det(e₁, e₂, e₃), where
+//! Phases: untangle, quality, a max-min polish of the worst hexes, and a finish that raises
+//! the mean. The first two minimize the mean ratio: per hex corner with edge vectors e₁, e₂,
+//! e₃ (Verdict's triads), f = (|e₁|² + |e₂|² + |e₃|²)^{3/2} / (3√3 · χ(J, ε)), J = det(e₁,
+//! e₂, e₃), where
 //! χ(J, ε) = (J + √(J² + ε²)) / 2 is Garanzha et al.'s regularized determinant: f is 1 for a
 //! cube corner, scale-free, finite for inverted corners while ε > 0 and a barrier as ε → 0.
 //! A vertex minimizes the sum of fᵖ over the corners it takes part in by a gradient step with
 //! backtracking. While untangling, ε shrinks each sweep and any energy decrease is taken; for
 //! quality, a step is kept only if it lowers the energy *and* the smallest scaled Jacobian of
 //! the hexes around the vertex stays ≥ min(its old value, `keep_threshold`): from an
-//! untangled mesh the global minimum never decreases and no hex inverts.
+//! untangled mesh the global minimum never decreases and no hex inverts. The finish minimizes
+//! (by default) the inverse of each corner's scaled Jacobian, |e₁||e₂||e₃| / χ(J, ε), which
+//! like the scaled Jacobian ignores edge lengths ([`CornerMeasure`]), under the same test
+//! with the minimum reached as its floor.
+//!
+//! Wall vertices slide on the target; the inside of a flat cap moves in its plane; rims and,
+//! without a target, the wall stay.
 //!
 //! Vertices are greedily coloured so that no two of a colour share a hex; colours run in a
 //! fixed order and the vertices of one colour move in parallel, so results do not depend on
