@@ -359,9 +359,8 @@ pub fn mesh_surface(
     };
     // The mesh fills the surface: its ends follow the surface's rounded tips too, under a
     // padding layer of their own (a curved cap without one leaves its rim hexes two faces on
-    // the boundary).
-    // The finish holds the vertices on the surface's creases: the angle-only measure would
-    // round its sharp rims (a closed cylinder's: 0.19 r → 0.29 r).
+    // the boundary), and the finish holds the vertices on the surface's creases (the
+    // angle-only measure would round a closed cylinder's sharp rims: 0.19 r → 0.29 r).
     let mut opts = *opts;
     opts.optimization.fit_caps = true;
     opts.padding.pad_caps = true;

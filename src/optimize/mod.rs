@@ -374,21 +374,59 @@ fn mean_ratio_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4
     (fp, g.map(|x| x * scale))
 }
 
+/// The quantities of a corner's inverse scaled Jacobian that its value and its gradient
+/// share.
+struct InverseTerms {
+    edges: [DVec3; 3],
+    /// The squared edge lengths.
+    l2: [f64; 3],
+    /// |e₁||e₂||e₃|, from one root.
+    lp: f64,
+    j: f64,
+    eps: f64,
+    /// √(j² + ε²).
+    root: f64,
+    chi: f64,
+}
+
+/// The shared terms, or None when χ is not positive and finite or an edge is degenerate
+/// (infinite energy).
+#[inline]
+fn inverse_terms(p: [DVec3; 4], eps_rel: f64) -> Option<InverseTerms> {
+    let edges = [p[1] - p[0], p[2] - p[0], p[3] - p[0]];
+    let l2 = edges.map(|x| x.length_squared());
+    let lp = (l2[0] * l2[1] * l2[2]).sqrt();
+    let j = edges[0].dot(edges[1].cross(edges[2]));
+    let eps = eps_rel * lp;
+    let root = (j * j + eps * eps).sqrt();
+    let chi = 0.5 * (j + root);
+    (chi > 0.0 && chi.is_finite() && lp > 0.0).then_some(InverseTerms {
+        edges,
+        l2,
+        lp,
+        j,
+        eps,
+        root,
+        chi,
+    })
+}
+
 /// The inverse of the corner's scaled Jacobian, regularized — f = |e₁||e₂||e₃| / χ(J, ε),
 /// ε = ε_rel |e₁||e₂||e₃| — to the `power`, and its gradient. Blind to edge lengths, as the
 /// scaled Jacobian is.
 fn inverse_sj_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
-    let e = [p[1] - p[0], p[2] - p[0], p[3] - p[0]];
-    let l2 = e.map(|x| x.length_squared());
-    // One root, and the same bits as `corner_value`'s.
-    let lp = (l2[0] * l2[1] * l2[2]).sqrt();
-    let j = e[0].dot(e[1].cross(e[2]));
-    let eps = eps_rel * lp;
-    let root = (j * j + eps * eps).sqrt();
-    let chi = 0.5 * (j + root);
-    if !(chi > 0.0 && chi.is_finite() && lp > 0.0) {
+    let Some(InverseTerms {
+        edges: e,
+        l2,
+        lp,
+        j,
+        eps,
+        root,
+        chi,
+    }) = inverse_terms(p, eps_rel)
+    else {
         return (f64::INFINITY, [DVec3::ZERO; 4]);
-    }
+    };
     let f = lp / chi;
     let dchi = 0.5 * (1.0 + j / root);
     let dchi_deps = if root > 0.0 { 0.5 * eps / root } else { 0.0 };
@@ -473,18 +511,10 @@ fn corner_value(p: [DVec3; 4], energy: Energy) -> f64 {
             Some(t) => small_power(t.c * t.s15 / t.chi, energy.power),
             None => f64::INFINITY,
         },
-        CornerMeasure::InverseScaledJacobian => {
-            let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
-            let lp = (e1.length_squared() * e2.length_squared() * e3.length_squared()).sqrt();
-            let j = e1.dot(e2.cross(e3));
-            let eps = energy.eps_rel * lp;
-            let chi = 0.5 * (j + (j * j + eps * eps).sqrt());
-            if chi > 0.0 && chi.is_finite() && lp > 0.0 {
-                small_power(lp / chi, energy.power)
-            } else {
-                f64::INFINITY
-            }
-        }
+        CornerMeasure::InverseScaledJacobian => match inverse_terms(p, energy.eps_rel) {
+            Some(t) => small_power(t.lp / t.chi, energy.power),
+            None => f64::INFINITY,
+        },
     }
 }
 
@@ -908,7 +938,6 @@ pub fn optimize_until(
     };
     // Untangle: every vertex of a hex that is inverted (or nearly flat), ε shrinking.
     let mut eps_rel = 0.1;
-
     while stats.untangle_sweeps < opts.untangle_sweeps && q.iter().any(|&s| s <= 1e-3) {
         if stop() {
             stats.stopped = true;
@@ -931,89 +960,84 @@ pub fn optimize_until(
         stats.untangle_sweeps += 1;
     }
     stats.untangled = q.iter().all(|&s| s > 0.0);
-    // Quality: only from an untangled mesh, so that the acceptance test keeps it valid. A
-    // vertex is tried again only if a hex around it changed in the previous sweep.
+    // A sweep of the quality phase and of the finish: a vertex is tried again only if a hex
+    // around it changed in the previous sweep and is below `active_below`.
+    let sweep_changed = |mesh: &mut HexMesh,
+                         q: &[f64],
+                         changed: &[bool],
+                         freedom: &[Freedom],
+                         energy: Energy,
+                         keep: f64| {
+        let active = active_changed(mesh, &adj, q, changed, opts.active_below);
+        sweep(
+            mesh, &adj, &classes, &active, freedom, target, energy, false, keep,
+        )
+    };
     // Quality: the acceptance test never lets a vertex's worst hex get worse below
     // `keep_threshold`, so it runs on partly tangled meshes too.
-    {
-        let mut last = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
-        let mut changed = vec![true; mesh.hexes.len()];
-        while stats.quality_sweeps < opts.quality_sweeps && !stats.stopped {
-            if stop() {
-                stats.stopped = true;
-                break;
-            }
-            let active = active_changed(mesh, &adj, &q, &changed, opts.active_below);
-            let moved = sweep(
-                mesh,
-                &adj,
-                &classes,
-                &active,
-                &freedom,
-                target,
-                Energy::quality(CornerMeasure::MeanRatio),
-                false,
-                opts.keep_threshold,
-            );
-            changed = hexes_touching(mesh, &moved);
-            q = sj(mesh);
-            stats.quality_sweeps += 1;
-            let now = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
-            if moved.is_empty() || (now.0 - last.0 < 1e-4 && now.1 - last.1 < 1e-5) {
-                stats.converged = true;
-                break;
-            }
-            last = now;
+    let mut last = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
+    let mut changed = vec![true; mesh.hexes.len()];
+    while stats.quality_sweeps < opts.quality_sweeps && !stats.stopped {
+        if stop() {
+            stats.stopped = true;
+            break;
         }
-        // Max-min polish of the worst hexes: a pattern search on the smallest scaled
-        // Jacobian around each of their vertices, kept only when it rises.
-        for _ in 0..opts.polish_sweeps {
-            if stats.stopped || stop() {
-                stats.stopped = true;
-                break;
-            }
-            let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
-            let active = active_vertices(mesh, &q, worst + 0.02, 1);
-            let moved = polish(mesh, &adj, &classes, &active, &freedom, target);
-            stats.polish_sweeps += 1;
-            q = sj(mesh);
-            let now = q.iter().copied().fold(f64::INFINITY, f64::min);
-            if moved == 0 || now < worst + 1e-4 {
-                break;
-            }
+        let moved = sweep_changed(
+            mesh,
+            &q,
+            &changed,
+            &freedom,
+            Energy::quality(CornerMeasure::MeanRatio),
+            opts.keep_threshold,
+        );
+        changed = hexes_touching(mesh, &moved);
+        q = sj(mesh);
+        stats.quality_sweeps += 1;
+        let now = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
+        if moved.is_empty() || (now.0 - last.0 < 1e-4 && now.1 - last.1 < 1e-5) {
+            stats.converged = true;
+            break;
         }
-        // Finish: raise the mean with `finish_measure` (the polish traded some of it for the
-        // minimum) without letting any hex fall below the minimum reached.
-        let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
-        let freedom = match target {
-            Some(t) if opts.hold_creases => hold_creases(mesh, t, &freedom),
-            _ => freedom,
-        };
-        let mut changed = vec![true; mesh.hexes.len()];
-        for _ in 0..opts.quality_sweeps / 2 {
-            if stats.stopped || stop() {
-                stats.stopped = true;
-                break;
-            }
-            let active = active_changed(mesh, &adj, &q, &changed, opts.active_below);
-            let keep = floor.max(opts.keep_threshold.min(floor + 0.05));
-            let moved = sweep(
-                mesh,
-                &adj,
-                &classes,
-                &active,
-                &freedom,
-                target,
-                Energy::quality(opts.finish_measure),
-                false,
-                keep,
-            );
-            changed = hexes_touching(mesh, &moved);
-            stats.quality_sweeps += 1;
-            q = sj(mesh);
-            if moved.is_empty() {
-                break;
-            }
+        last = now;
+    }
+    // Max-min polish of the worst hexes: a pattern search on the smallest scaled
+    // Jacobian around each of their vertices, kept only when it rises.
+    for _ in 0..opts.polish_sweeps {
+        if stats.stopped || stop() {
+            stats.stopped = true;
+            break;
+        }
+        let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
+        let active = active_vertices(mesh, &q, worst + 0.02, 1);
+        let moved = polish(mesh, &adj, &classes, &active, &freedom, target);
+        stats.polish_sweeps += 1;
+        q = sj(mesh);
+        let now = q.iter().copied().fold(f64::INFINITY, f64::min);
+        if moved == 0 || now < worst + 1e-4 {
+            break;
+        }
+    }
+    // Finish: raise the mean with `finish_measure` (the polish traded some of it for the
+    // minimum) without letting any hex fall below the minimum reached.
+    let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
+    let freedom = match target {
+        Some(t) if opts.hold_creases => hold_creases(mesh, t, &freedom),
+        _ => freedom,
+    };
+    let keep = floor.max(opts.keep_threshold.min(floor + 0.05));
+    let finish = Energy::quality(opts.finish_measure);
+    let mut changed = vec![true; mesh.hexes.len()];
+    for _ in 0..opts.quality_sweeps / 2 {
+        if stats.stopped || stop() {
+            stats.stopped = true;
+            break;
+        }
+        let moved = sweep_changed(mesh, &q, &changed, &freedom, finish, keep);
+        changed = hexes_touching(mesh, &moved);
+        stats.quality_sweeps += 1;
+        q = sj(mesh);
+        if moved.is_empty() {
+            break;
         }
     }
     stats.min_after = q.iter().copied().fold(f64::INFINITY, f64::min);

@@ -102,8 +102,10 @@ const ANGLE_MARGIN_DEG: f64 = 2.0;
 const FALLBACK_OFFSET: f64 = 2.0;
 /// Candidate distances beyond the sub-centre where a branch is re-attached, in radii.
 const REACHES: [f64; 2] = [1.5, 3.0];
-/// A dropped vertex must lie this deep inside the new tube (fraction of its radius).
-const INSIDE_MARGIN: f64 = 0.9;
+/// A dropped vertex must lie within this fraction of the local radius from the new tube's
+/// axis: 0.9 keeps it at least 0.1 r inside the wall (on the wall, star7 kept a vertex
+/// 0.01 r inside its mesh, and the optimizer can move a wall by more).
+const MAX_DROPPED_OFFSET: f64 = 0.9;
 /// Splitting passes at most: a sub-centre can still be tight (a 12° pair is 24° apart seen
 /// from its sub-centre) and is split again.
 const MAX_PASSES: usize = 3;
@@ -434,7 +436,7 @@ fn dropped_inside(
                 let t =
                     ((p - a).dot(ab) / ab.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
                 let radius = ra + t * (rb - ra);
-                (p - (a + t * ab)).length() <= INSIDE_MARGIN * radius
+                (p - (a + t * ab)).length() <= MAX_DROPPED_OFFSET * radius
             })
         })
     })
