@@ -17,6 +17,17 @@ use tubehex::refine::{PadOptions, pad, subdivide};
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// Whether a benchmark id can match the filter given on the command line
+/// (`cargo bench --bench pipeline -- FILTER`): the setup of a benchmark (meshing its input
+/// once to count hexes, ~100 s for the 10⁴-edge tree) is skipped when it cannot. Criterion
+/// reads the filter as a regular expression; a plain substring is all this looks for.
+fn wanted(id: &str) -> bool {
+    let filter = std::env::args()
+        .skip(1)
+        .find(|a| !a.starts_with('-') && a != "bench");
+    filter.is_none_or(|f| id.contains(&f) || f.contains(id))
+}
+
 /// A bifurcating tree of `depth` levels whose branches have `edges_per_branch` edges about
 /// one radius long; each level halves the length, shrinks the radius by 0.8 and turns the
 /// two children ±35° about alternating axes.
@@ -57,6 +68,9 @@ fn coarse(c: &mut Criterion) {
     opts.resample = false; // the tree is generated at the target density
     for (depth, per_branch) in [(12u32, 25usize), (15, 31)] {
         let tree = generated_tree(depth, per_branch);
+        if !wanted(&format!("coarse/tree/{}", tree.edges.len())) {
+            continue;
+        }
         let hexes = mesh_skeleton(&tree, &opts, &Silent)
             .map(|o| o.mesh.hexes.len())
             .unwrap_or(0);
@@ -111,9 +125,27 @@ fn full(c: &mut Criterion) {
     let tree = generated_tree(9, 20);
     inputs.push((format!("tree_{}", tree.edges.len()), tree));
     for (name, s) in &inputs {
-        let hexes = mesh_skeleton(s, &MeshOptions::DEFAULT, &Silent)
-            .map(|o| o.mesh.hexes.len())
-            .unwrap_or(0);
+        if !wanted(&format!("full/default/{name}")) {
+            continue;
+        }
+        // The first run counts the hexes and shows where the time goes.
+        let hexes = match mesh_skeleton(s, &MeshOptions::DEFAULT, &Silent) {
+            Ok(o) => {
+                let stages: Vec<String> = (o.report.timings_ms.iter())
+                    .map(|t| format!("{} {:.0}", t.stage, t.ms))
+                    .collect();
+                eprintln!(
+                    "{name}: {} hexes; ms per stage: {}",
+                    o.mesh.hexes.len(),
+                    stages.join(", ")
+                );
+                o.mesh.hexes.len()
+            }
+            Err(e) => {
+                eprintln!("{name}: {e}");
+                0
+            }
+        };
         group.throughput(Throughput::Elements(hexes as u64));
         group.bench_with_input(BenchmarkId::new("default", name), s, |b, s| {
             b.iter(|| {

@@ -983,20 +983,24 @@ fn pipeline_mesh_reads_back_with_vtkio_and_same_quality() {
         let content = vtk_content(vtk);
         assert_eq!(bits(&content.points), position_bits(&out.mesh));
         assert_eq!(content.cells.len(), out.mesh.hexes.len());
-        // Recompute the quality from what the file says: same values as the report.
+        // Recompute the quality from what the file says: the mesh-wide pass gives the report's
+        // values bit for bit, the one-hex form the same to rounding.
+        let read_back = tubehex::HexMesh {
+            positions: (content.points.chunks_exact(3))
+                .map(|c| glam::DVec3::new(c[0], c[1], c[2]))
+                .collect(),
+            hexes: (content.cells.iter())
+                .map(|c| std::array::from_fn(|k| c[k] as u32))
+                .collect(),
+            ..Default::default()
+        };
+        let recomputed = tubehex::quality::scaled_jacobians(&read_back);
+        assert_eq!(bits(&recomputed), bits(&out.scaled_jacobian));
         let mut min = f64::INFINITY;
-        for (cell, &expected) in content.cells.iter().zip(&out.scaled_jacobian) {
-            let p: [glam::DVec3; 8] = std::array::from_fn(|k| {
-                let i = cell[k] as usize;
-                glam::DVec3::new(
-                    content.points[3 * i],
-                    content.points[3 * i + 1],
-                    content.points[3 * i + 2],
-                )
-            });
-            let sj = tubehex::quality::scaled_jacobian(&p);
-            assert_eq!(sj.to_bits(), expected.to_bits());
-            min = min.min(sj);
+        for (h, &expected) in recomputed.iter().enumerate() {
+            let sj = tubehex::quality::scaled_jacobian(&read_back.hex_points(h));
+            assert!((sj - expected).abs() < 1e-13, "hex {h}: {sj} vs {expected}");
+            min = min.min(expected);
         }
         assert_eq!(min, out.report.quality.min);
         match &content.cell_arrays["scaled_jacobian"] {

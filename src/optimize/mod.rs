@@ -1612,7 +1612,13 @@ mod tests {
             "{before} → {after}"
         );
         assert!(after > before, "{before} → {after}");
-        assert!(stats.min_after == after);
+        // The optimizer measures with the one-hex scaled Jacobian, the mesh-wide pass with the
+        // four-lane one: the same values to rounding.
+        assert!(
+            (stats.min_after - after).abs() < 1e-13,
+            "{} vs {after}",
+            stats.min_after
+        );
     }
 
     #[test]

@@ -3,6 +3,8 @@
 //!
 //! Input: a [`HexMesh`]. Output: one value per hex, then a [`QualitySummary`].
 
+mod jacobian;
+
 use crate::hexmesh::HexMesh;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -77,13 +79,42 @@ pub fn scaled_jacobian(p: &[DVec3; 8]) -> f64 {
     best.clamp(-1.0, 1.0)
 }
 
-/// Scaled Jacobian of every hex of a mesh, in hex order (computed in parallel).
+/// Scaled Jacobians of four hexes at once: packed arithmetic, and [`scaled_jacobian`]'s
+/// values to rounding (module `jacobian`).
+pub fn scaled_jacobian_x4(hexes: &[[DVec3; 8]; 4]) -> [f64; 4] {
+    jacobian::scaled_jacobian_x4(hexes)
+}
+
+/// Hexes per parallel task of [`scaled_jacobians`].
+const HEXES_PER_TASK: usize = 1024;
+
+/// Scaled Jacobian of every hex of a mesh, in hex order (computed in parallel, four hexes at
+/// a time by [`scaled_jacobian_x4`]).
 pub fn scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
-    mesh.hexes
-        .par_iter()
-        .with_min_len(1024)
-        .map(|h| scaled_jacobian(&h.map(|v| mesh.positions[v as usize])))
-        .collect()
+    let mut out = vec![0.0; mesh.hexes.len()];
+    out.par_chunks_mut(HEXES_PER_TASK)
+        .zip(mesh.hexes.par_chunks(HEXES_PER_TASK))
+        .for_each(|(out, hexes)| {
+            let mut quads = hexes.chunks_exact(4);
+            let mut outs = out.chunks_exact_mut(4);
+            for (four, dst) in (&mut quads).zip(&mut outs) {
+                let points: [[DVec3; 8]; 4] =
+                    std::array::from_fn(|i| four[i].map(|v| mesh.positions[v as usize]));
+                dst.copy_from_slice(&scaled_jacobian_x4(&points));
+            }
+            // The last few: the free lanes repeat the first hex.
+            let rest = quads.remainder();
+            if let Some(first) = rest.first() {
+                let points: [[DVec3; 8]; 4] = std::array::from_fn(|i| {
+                    rest.get(i)
+                        .unwrap_or(first)
+                        .map(|v| mesh.positions[v as usize])
+                });
+                let values = scaled_jacobian_x4(&points);
+                outs.into_remainder().copy_from_slice(&values[..rest.len()]);
+            }
+        });
+    out
 }
 
 /// Edges of the fixed histogram bins: 40 bins of width 0.05 over [−1, 1], so that dashboards
@@ -284,6 +315,72 @@ mod tests {
             naive = naive.min(naive_triad(x, y, z));
             assert!((scaled_jacobian(&c) - naive).abs() < 1e-12);
         }
+    }
+
+    /// The value does not depend on the scale, far beyond the 10^±2 the pipeline is tested at
+    /// (the centre term's product of three squared lengths is what limits the range).
+    #[test]
+    fn value_does_not_depend_on_scale() {
+        let mut c = unit_cube();
+        c[6] += DVec3::new(0.3, -0.2, 0.25);
+        c[1] += DVec3::new(0.1, 0.15, 0.0);
+        let at_unit = scaled_jacobian(&c);
+        assert!(at_unit > 0.3 && at_unit < 0.99, "{at_unit}");
+        for scale in [1e-40, 1e-10, 1e10, 1e40] {
+            let sj = scaled_jacobian(&c.map(|p| p * scale));
+            assert!(
+                (sj - at_unit).abs() < 1e-12,
+                "scale {scale}: {sj} vs {at_unit}"
+            );
+        }
+    }
+
+    /// The four-lane batch over a mesh gives the one-hex values to rounding, on random,
+    /// inverted, degenerate and huge hexes and on a count that is not a multiple of 4; a
+    /// non-finite hex gets −1.
+    #[test]
+    fn batched_values_equal_single_hex_values() {
+        let mut state = 11u64;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut mesh = HexMesh::default();
+        for h in 0..2051u32 {
+            let mut c = unit_cube();
+            for p in &mut c {
+                *p += 1.2 * DVec3::new(rnd(), rnd(), rnd());
+            }
+            match h % 7 {
+                3 => c[5] = c[1],
+                5 => c[2].x = f64::NAN,
+                6 => c = c.map(|p| p * 1e30),
+                _ => {}
+            }
+            let first = mesh.positions.len() as u32;
+            mesh.positions.extend(c);
+            mesh.hexes.push(std::array::from_fn(|k| first + k as u32));
+        }
+        let batched = scaled_jacobians(&mesh);
+        assert_eq!(batched.len(), mesh.hexes.len());
+        let mut inverted = 0;
+        for (h, &b) in batched.iter().enumerate() {
+            let single = scaled_jacobian(&mesh.hex_points(h));
+            if h % 7 == 5 {
+                assert_eq!(b, -1.0, "hex {h}");
+                continue;
+            }
+            assert!((b - single).abs() < 1e-13, "hex {h}: {b} vs {single}");
+            assert!((-1.0..=1.0).contains(&b), "hex {h}: {b}");
+            inverted += usize::from(b < 0.0);
+            if h % 7 == 3 {
+                assert_eq!(b, -1.0, "hex {h}");
+            }
+        }
+        // The random hexes are a mix of valid and inverted ones.
+        assert!(inverted > 300 && inverted < 1900, "{inverted}");
     }
 
     #[test]

@@ -1,0 +1,217 @@
+//! The scaled Jacobian of four hexes at a time, for the passes over whole meshes (reports,
+//! stage qualities, inversion checks): plain per-lane arithmetic on [`F64x4`] that the
+//! compiler turns into packed instructions, and two square roots and ten divisions per hex
+//! instead of [`super::scaled_jacobian`]'s thirteen and thirty-seven. The values agree with
+//! it to rounding (tested), not bit for bit; the optimizer keeps the one-hex form, whose
+//! comparisons decide its moves, so that its meshes do not change with this pass.
+
+use glam::DVec3;
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+use super::DEGENERATE_EDGE_REL;
+
+/// Four lanes of `f64`, one hex each.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(align(32))]
+struct F64x4([f64; 4]);
+
+impl F64x4 {
+    fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        F64x4(std::array::from_fn(|i| f(self.0[i], other.0[i])))
+    }
+    fn each(self, f: impl Fn(f64) -> f64) -> Self {
+        F64x4(self.0.map(f))
+    }
+    fn splat(x: f64) -> Self {
+        F64x4([x; 4])
+    }
+
+    fn sqrt(self) -> Self {
+        self.each(f64::sqrt)
+    }
+    fn abs(self) -> Self {
+        self.each(f64::abs)
+    }
+    /// The smaller value (NaN lanes are masked out by the caller).
+    fn min(self, other: Self) -> Self {
+        self.zip(other, |a, b| if a < b { a } else { b })
+    }
+    fn max(self, other: Self) -> Self {
+        self.zip(other, |a, b| if a > b { a } else { b })
+    }
+    /// `yes` in the lanes where `self > bound` holds (false for NaN), `no` elsewhere.
+    fn select_gt(self, bound: Self, yes: Self, no: Self) -> Self {
+        F64x4(std::array::from_fn(|i| {
+            if self.0[i] > bound.0[i] {
+                yes.0[i]
+            } else {
+                no.0[i]
+            }
+        }))
+    }
+    fn with_sign_of(self, sign: Self) -> Self {
+        self.zip(sign, f64::copysign)
+    }
+}
+
+impl Add for F64x4 {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
+        self.zip(o, |a, b| a + b)
+    }
+}
+impl Sub for F64x4 {
+    type Output = Self;
+    fn sub(self, o: Self) -> Self {
+        self.zip(o, |a, b| a - b)
+    }
+}
+impl Mul for F64x4 {
+    type Output = Self;
+    fn mul(self, o: Self) -> Self {
+        self.zip(o, |a, b| a * b)
+    }
+}
+impl Div for F64x4 {
+    type Output = Self;
+    fn div(self, o: Self) -> Self {
+        self.zip(o, |a, b| a / b)
+    }
+}
+impl Neg for F64x4 {
+    type Output = Self;
+    fn neg(self) -> Self {
+        self.each(|a| -a)
+    }
+}
+
+/// A 3-vector of lanes.
+#[derive(Clone, Copy)]
+struct Vec3 {
+    x: F64x4,
+    y: F64x4,
+    z: F64x4,
+}
+
+impl Vec3 {
+    fn sub(self, o: Self) -> Self {
+        Vec3 {
+            x: self.x - o.x,
+            y: self.y - o.y,
+            z: self.z - o.z,
+        }
+    }
+    fn add(self, o: Self) -> Self {
+        Vec3 {
+            x: self.x + o.x,
+            y: self.y + o.y,
+            z: self.z + o.z,
+        }
+    }
+    fn scale(self, s: F64x4) -> Self {
+        Vec3 {
+            x: self.x * s,
+            y: self.y * s,
+            z: self.z * s,
+        }
+    }
+    fn dot(self, o: Self) -> F64x4 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+    fn cross(self, o: Self) -> Self {
+        Vec3 {
+            x: self.y * o.z - self.z * o.y,
+            y: self.z * o.x - self.x * o.z,
+            z: self.x * o.y - self.y * o.x,
+        }
+    }
+}
+
+/// Four points as one vector of lanes.
+fn gather(points: [DVec3; 4]) -> Vec3 {
+    Vec3 {
+        x: F64x4(points.map(|p| p.x)),
+        y: F64x4(points.map(|p| p.y)),
+        z: F64x4(points.map(|p| p.z)),
+    }
+}
+
+/// The scaled Jacobians of four hexes (corners in VTK order); see
+/// [`super::scaled_jacobian`] for the definition.
+pub(super) fn scaled_jacobian_x4(hexes: &[[DVec3; 8]; 4]) -> [f64; 4] {
+    let p: [Vec3; 8] = std::array::from_fn(|k| gather(hexes.each_ref().map(|h| h[k])));
+    // The 12 edges: bottom ring, top ring, verticals.
+    let raw = [
+        p[1].sub(p[0]),
+        p[2].sub(p[1]),
+        p[3].sub(p[2]),
+        p[0].sub(p[3]),
+        p[5].sub(p[4]),
+        p[6].sub(p[5]),
+        p[7].sub(p[6]),
+        p[4].sub(p[7]),
+        p[4].sub(p[0]),
+        p[5].sub(p[1]),
+        p[6].sub(p[2]),
+        p[7].sub(p[3]),
+    ];
+    let longest2 = raw.iter().fold(F64x4::splat(0.0), |m, e| m.max(e.dot(*e)));
+    // Scaled so that the longest edge is 1: products of three squared lengths then neither
+    // overflow nor underflow. A zero or non-finite longest edge makes the lane NaN, which the
+    // mask below turns into −1.
+    let unit = F64x4::splat(1.0) / longest2.sqrt();
+    let e = raw.map(|e| e.scale(unit));
+    let l = e.map(|e| e.dot(e));
+    // The principal axes (Verdict's centre term) as sums of the scaled edges.
+    let x = e[0].sub(e[2]).add(e[4]).sub(e[6]);
+    let y = e[1].sub(e[3]).add(e[5]).sub(e[7]);
+    let z = e[8].add(e[9]).add(e[10]).add(e[11]);
+    let (lx, ly, lz) = (x.dot(x), y.dot(y), z.dot(z));
+    let det = |a: Vec3, b: Vec3, c: Vec3| a.dot(b.cross(c));
+    // The 8 corners and the centre: det(a, b, c) with the signs folded in, and
+    // |a|² |b|² |c|².
+    let dets = [
+        -det(e[0], e[3], e[8]),
+        -det(e[1], e[0], e[9]),
+        -det(e[2], e[1], e[10]),
+        -det(e[3], e[2], e[11]),
+        det(e[7], e[4], e[8]),
+        det(e[4], e[5], e[9]),
+        det(e[5], e[6], e[10]),
+        det(e[6], e[7], e[11]),
+        det(x, y, z),
+    ];
+    let lengths2 = [
+        l[0] * l[3] * l[8],
+        l[1] * l[0] * l[9],
+        l[2] * l[1] * l[10],
+        l[3] * l[2] * l[11],
+        l[7] * l[4] * l[8],
+        l[4] * l[5] * l[9],
+        l[5] * l[6] * l[10],
+        l[6] * l[7] * l[11],
+        lx * ly * lz,
+    ];
+    // The smallest det / √lengths² is the smallest signed square det·|det| / lengths²
+    // (monotone in it): one square root per hex instead of one per corner.
+    let least = dets
+        .iter()
+        .zip(&lengths2)
+        .fold(F64x4::splat(f64::INFINITY), |m, (&d, &l2)| {
+            m.min(d * d.abs() / l2)
+        });
+    let best = least.abs().sqrt().with_sign_of(least);
+    let best = best.max(F64x4::splat(-1.0)).min(F64x4::splat(1.0));
+    // A (near) zero-length edge or principal axis, or a non-finite one (NaN fails every
+    // comparison), gives −1.
+    let tiny2 = F64x4::splat(DEGENERATE_EDGE_REL * DEGENERATE_EDGE_REL);
+    let valid = l
+        .iter()
+        .chain([&lx, &ly, &lz])
+        .fold(F64x4::splat(1.0), |ok, &v| {
+            v.select_gt(tiny2, ok, F64x4::splat(0.0))
+        });
+    valid
+        .select_gt(F64x4::splat(0.5), best, F64x4::splat(-1.0))
+        .0
+}
