@@ -13,7 +13,7 @@ use crate::optimize::{
     fit_boundary, optimize_until,
 };
 use crate::quality::{
-    QualitySummary, min_mean_inverted, scaled_jacobian, scaled_jacobians, summarize,
+    QualitySummary, min_mean_inverted, min_scaled_jacobian, scaled_jacobians, summarize,
 };
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{
@@ -480,10 +480,12 @@ fn mesh_with_target(
     };
     // The meshes before the last stage are shaped for the stages that build on them:
     // subdivision and padding want near-isotropic hexes, which the mean ratio keeps and the
-    // inverse scaled Jacobian does not (a leaf of big_tree0.cgr then folds when padded).
+    // inverse scaled Jacobian does not (a leaf of big_tree0.cgr then folds when padded); one
+    // round of polish and finish is enough for them.
     let intermediate = OptimizeOptions {
         finish_measure: CornerMeasure::MeanRatio,
         hold_creases: false,
+        refinish_sweeps: 0,
         ..opts.optimization
     };
     if let Some(target) = target {
@@ -738,7 +740,5 @@ fn local_min_sj(skeleton: &Skeleton, v: usize, neighbours: &[u32], c: &Connectio
     let frames = compute_frames(&star, &branches(&star), &connections, &incident);
     let (mesh, _) = build_hex_mesh(&star, &connections, &frames, &incident);
     // A few dozen hexes, inside a parallel pass over the vertices already: sequentially.
-    (0..mesh.hexes.len())
-        .map(|h| scaled_jacobian(&mesh.hex_points(h)))
-        .fold(f64::INFINITY, f64::min)
+    min_scaled_jacobian(&mesh)
 }

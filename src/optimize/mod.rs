@@ -99,6 +99,9 @@ pub struct OptimizeOptions {
     /// normal and a boundary neighbour's more than 40° apart). Default value: false; surface
     /// jobs turn it on (the pipeline sets it).
     pub hold_creases: bool,
+    /// Sweeps of the second round's finish, after a second polish (0: no second round).
+    /// Default value: 5.
+    pub refinish_sweeps: usize,
 }
 
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
@@ -126,6 +129,7 @@ impl OptimizeOptions {
         judge_children: false,
         finish_measure: CornerMeasure::InverseScaledJacobian,
         hold_creases: false,
+        refinish_sweeps: 5,
     };
 }
 
@@ -960,6 +964,7 @@ pub fn optimize_until(
         stats.untangle_sweeps += 1;
     }
     stats.untangled = q.iter().all(|&s| s > 0.0);
+    trace_phase("untangle", stats.untangle_sweeps, &q);
     // A sweep of the quality phase and of the finish: a vertex is tried again only if a hex
     // around it changed in the previous sweep and is below `active_below`.
     let sweep_changed = |mesh: &mut HexMesh,
@@ -1000,23 +1005,29 @@ pub fn optimize_until(
         }
         last = now;
     }
+    trace_phase("quality", stats.quality_sweeps, &q);
     // Max-min polish of the worst hexes: a pattern search on the smallest scaled
     // Jacobian around each of their vertices, kept only when it rises.
-    for _ in 0..opts.polish_sweeps {
-        if stats.stopped || stop() {
-            stats.stopped = true;
-            break;
-        }
-        let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
-        let active = active_vertices(mesh, &q, worst + 0.02, 1);
-        let moved = polish(mesh, &adj, &classes, &active, &freedom, target);
-        stats.polish_sweeps += 1;
-        q = sj(mesh);
-        let now = q.iter().copied().fold(f64::INFINITY, f64::min);
-        if moved == 0 || now < worst + 1e-4 {
-            break;
-        }
-    }
+    let polish_phase =
+        |mesh: &mut HexMesh, q: &mut Vec<f64>, freedom: &[Freedom], stats: &mut OptimizeStats| {
+            for _ in 0..opts.polish_sweeps {
+                if stats.stopped || stop() {
+                    stats.stopped = true;
+                    break;
+                }
+                let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
+                let active = active_vertices(mesh, q, worst + 0.02, 1);
+                let moved = polish(mesh, &adj, &classes, &active, freedom, target);
+                stats.polish_sweeps += 1;
+                *q = sj(mesh);
+                let now = q.iter().copied().fold(f64::INFINITY, f64::min);
+                if moved == 0 || now < worst + 1e-4 {
+                    break;
+                }
+            }
+        };
+    polish_phase(mesh, &mut q, &freedom, &mut stats);
+    trace_phase("polish", stats.polish_sweeps, &q);
     // Finish: raise the mean with `finish_measure` (the polish traded some of it for the
     // minimum) without letting any hex fall below the minimum reached.
     let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
@@ -1040,8 +1051,43 @@ pub fn optimize_until(
             break;
         }
     }
+    trace_phase("finish", stats.quality_sweeps, &q);
+    // A second round: the finish's hexes polished again (from there the pattern search climbs
+    // higher than it did before the finish), then a short finish at the raised floor to win
+    // back the mean.
+    if opts.refinish_sweeps > 0 && !stats.stopped {
+        polish_phase(mesh, &mut q, &freedom, &mut stats);
+        trace_phase("second polish", stats.polish_sweeps, &q);
+        let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut changed = vec![true; mesh.hexes.len()];
+        for _ in 0..opts.refinish_sweeps {
+            if stop() {
+                stats.stopped = true;
+                break;
+            }
+            let moved = sweep_changed(mesh, &q, &changed, &freedom, finish, floor);
+            changed = hexes_touching(mesh, &moved);
+            stats.quality_sweeps += 1;
+            q = sj(mesh);
+            if moved.is_empty() {
+                break;
+            }
+        }
+        trace_phase("second finish", stats.quality_sweeps, &q);
+    }
     stats.min_after = q.iter().copied().fold(f64::INFINITY, f64::min);
     stats
+}
+
+/// The quality after a phase, for `RUST_LOG=tubehex=debug`.
+fn trace_phase(phase: &str, sweeps: usize, q: &[f64]) {
+    tracing::debug!(
+        phase,
+        sweeps,
+        min = q.iter().copied().fold(f64::INFINITY, f64::min),
+        mean = mean(q),
+        "optimizer phase done"
+    );
 }
 
 fn mean(q: &[f64]) -> f64 {
@@ -1619,6 +1665,42 @@ mod tests {
             "{} vs {after}",
             stats.min_after
         );
+    }
+
+    /// The second round of polish and finish starts from the first's result and keeps its
+    /// floor: the minimum it ends with is never below the first round's.
+    #[test]
+    fn second_round_never_lowers_the_minimum() {
+        let mut state = 5u64;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut m = block(4);
+        let boundary: std::collections::HashSet<u32> =
+            m.boundary_quads.iter().flatten().copied().collect();
+        for (v, p) in m.positions.iter_mut().enumerate() {
+            if !boundary.contains(&(v as u32)) {
+                *p += 0.4 * DVec3::new(rnd(), rnd(), rnd());
+            }
+        }
+        let one_round = OptimizeOptions {
+            refinish_sweeps: 0,
+            ..OptimizeOptions::DEFAULT
+        };
+        let mut first = m.clone();
+        let a = optimize(&mut first, None, &one_round);
+        let b = optimize(&mut m, None, &OptimizeOptions::DEFAULT);
+        assert!(a.min_after > 0.0);
+        assert!(
+            b.min_after >= a.min_after,
+            "{} < {}",
+            b.min_after,
+            a.min_after
+        );
+        assert!(b.polish_sweeps > a.polish_sweeps, "the second polish ran");
     }
 
     #[test]

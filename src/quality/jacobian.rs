@@ -127,19 +127,31 @@ impl Vec3 {
     }
 }
 
-/// Four points as one vector of lanes.
-fn gather(points: [DVec3; 4]) -> Vec3 {
+/// The `k`-th corner of four hexes as one vector of lanes.
+fn gather(corner: impl Fn(usize) -> DVec3) -> Vec3 {
+    let p: [DVec3; 4] = std::array::from_fn(corner);
     Vec3 {
-        x: F64x4(points.map(|p| p.x)),
-        y: F64x4(points.map(|p| p.y)),
-        z: F64x4(points.map(|p| p.z)),
+        x: F64x4(p.map(|p| p.x)),
+        y: F64x4(p.map(|p| p.y)),
+        z: F64x4(p.map(|p| p.z)),
     }
 }
 
 /// The scaled Jacobians of four hexes (corners in VTK order); see
 /// [`super::scaled_jacobian`] for the definition.
 pub(super) fn scaled_jacobian_x4(hexes: &[[DVec3; 8]; 4]) -> [f64; 4] {
-    let p: [Vec3; 8] = std::array::from_fn(|k| gather(hexes.each_ref().map(|h| h[k])));
+    scaled_jacobian_lanes(std::array::from_fn(|k| gather(|i| hexes[i][k])))
+}
+
+/// The scaled Jacobians of four hexes of a mesh, read straight from its positions.
+pub(super) fn mesh_scaled_jacobian_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f64; 4] {
+    scaled_jacobian_lanes(std::array::from_fn(|k| {
+        gather(|i| positions[hexes[i][k] as usize])
+    }))
+}
+
+#[inline]
+fn scaled_jacobian_lanes(p: [Vec3; 8]) -> [f64; 4] {
     // The 12 edges: bottom ring, top ring, verticals.
     let raw = [
         p[1].sub(p[0]),

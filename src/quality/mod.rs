@@ -94,27 +94,31 @@ pub fn scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
     let mut out = vec![0.0; mesh.hexes.len()];
     out.par_chunks_mut(HEXES_PER_TASK)
         .zip(mesh.hexes.par_chunks(HEXES_PER_TASK))
-        .for_each(|(out, hexes)| {
-            let mut quads = hexes.chunks_exact(4);
-            let mut outs = out.chunks_exact_mut(4);
-            for (four, dst) in (&mut quads).zip(&mut outs) {
-                let points: [[DVec3; 8]; 4] =
-                    std::array::from_fn(|i| four[i].map(|v| mesh.positions[v as usize]));
-                dst.copy_from_slice(&scaled_jacobian_x4(&points));
-            }
-            // The last few: the free lanes repeat the first hex.
-            let rest = quads.remainder();
-            if let Some(first) = rest.first() {
-                let points: [[DVec3; 8]; 4] = std::array::from_fn(|i| {
-                    rest.get(i)
-                        .unwrap_or(first)
-                        .map(|v| mesh.positions[v as usize])
-                });
-                let values = scaled_jacobian_x4(&points);
-                outs.into_remainder().copy_from_slice(&values[..rest.len()]);
-            }
-        });
+        .for_each(|(out, hexes)| scaled_jacobians_into(&mesh.positions, hexes, out));
     out
+}
+
+/// The smallest scaled Jacobian of a small mesh (∞ when empty), on the calling thread.
+pub fn min_scaled_jacobian(mesh: &HexMesh) -> f64 {
+    let mut values = vec![0.0; mesh.hexes.len()];
+    scaled_jacobians_into(&mesh.positions, &mesh.hexes, &mut values);
+    values.into_iter().fold(f64::INFINITY, f64::min)
+}
+
+/// The scaled Jacobians of `hexes` into `out` (as long), four at a time.
+fn scaled_jacobians_into(positions: &[DVec3], hexes: &[[u32; 8]], out: &mut [f64]) {
+    let mut quads = hexes.chunks_exact(4);
+    let mut outs = out.chunks_exact_mut(4);
+    for (four, dst) in (&mut quads).zip(&mut outs) {
+        dst.copy_from_slice(&jacobian::mesh_scaled_jacobian_x4(positions, four));
+    }
+    // The last few: the free lanes repeat the first hex.
+    let rest = quads.remainder();
+    if let Some(first) = rest.first() {
+        let four: [[u32; 8]; 4] = std::array::from_fn(|i| *rest.get(i).unwrap_or(first));
+        let values = jacobian::mesh_scaled_jacobian_x4(positions, &four);
+        outs.into_remainder().copy_from_slice(&values[..rest.len()]);
+    }
 }
 
 /// Edges of the fixed histogram bins: 40 bins of width 0.05 over [−1, 1], so that dashboards
