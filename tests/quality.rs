@@ -217,16 +217,10 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
     assert_eq!(mean_floors, seen - SHARED_BELOW_MEAN_FLOOR.len());
 }
 
-/// The floors survive rigid motions and uniform scalings (the quality issue asks for them
-/// under any): three fixed motions of the Y, the jack, the split degree-7 star and the
-/// 25° pair keep min ≥ 0.5 and mean ≥ 0.90 and the same hex count. The optimizer is not
-/// exactly invariant (last-bit differences change its path): tight's minimum is 0.622–0.691
-/// under these motions (0.652 unmoved). star12 is left out: its minimum is 0.489–0.633
-/// under them (README, Status).
-#[test]
-fn floors_hold_under_rigid_motions_and_scaling() {
+/// Three fixed rigid motions with uniform scalings: (rotation, scale, shift).
+fn motions() -> [(glam::DQuat, f64, glam::DVec3); 3] {
     use glam::{DQuat, DVec3};
-    let motions = [
+    [
         (
             DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7),
             1e-2,
@@ -242,19 +236,35 @@ fn floors_hold_under_rigid_motions_and_scaling() {
             3.7,
             DVec3::ZERO,
         ),
-    ];
-    for name in ["y", "jack", "star7", "tight"] {
+    ]
+}
+
+/// `s` moved by `rotation`, scaled by `scale` and shifted by `shift`.
+fn moved(s: &tubehex::Skeleton, motion: (glam::DQuat, f64, glam::DVec3)) -> tubehex::Skeleton {
+    let (rotation, scale, shift) = motion;
+    let mut m = s.clone();
+    for p in &mut m.positions {
+        *p = rotation * *p * scale + shift;
+    }
+    for r in &mut m.radii {
+        *r *= scale;
+    }
+    m
+}
+
+/// The floors survive rigid motions and uniform scalings (the quality issue asks for them
+/// under any): three fixed motions of the Y, the jack, the split degree-7 and degree-12 stars
+/// and the 25° pair keep min ≥ 0.5 and mean ≥ 0.90 and the same hex count. The optimizer is
+/// not exactly invariant (last-bit differences change its path): star12's minimum is
+/// 0.518–0.660 under these motions (0.637 unmoved); before the second polish-and-finish
+/// round it was 0.489–0.633 and star12 was left out.
+#[test]
+fn floors_hold_under_rigid_motions_and_scaling() {
+    for name in ["y", "jack", "star7", "star12", "tight"] {
         let (s, _) = read_skeleton(&data(&format!("{name}.json")), &Default::default()).unwrap();
         let base = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
-        for (k, &(rotation, scale, shift)) in motions.iter().enumerate() {
-            let mut moved = s.clone();
-            for p in &mut moved.positions {
-                *p = rotation * *p * scale + shift;
-            }
-            for r in &mut moved.radii {
-                *r *= scale;
-            }
-            let out = mesh_skeleton(&moved, &MeshOptions::DEFAULT, &Silent).unwrap();
+        for (k, &motion) in motions().iter().enumerate() {
+            let out = mesh_skeleton(&moved(&s, motion), &MeshOptions::DEFAULT, &Silent).unwrap();
             let q = &out.report.quality;
             assert_eq!(
                 out.mesh.hexes.len(),
@@ -268,5 +278,28 @@ fn floors_hold_under_rigid_motions_and_scaling() {
                 q.mean
             );
         }
+    }
+}
+
+/// dinopet.skel keeps the paper's Table-1 mean (.919), and stays inversion-free, under the
+/// three motions. Its minimum does not hold the Table-1 .540 under all of them: 0.692,
+/// 0.412 and 0.640 (0.686 unmoved; README, Status) — the max-min polish stalls on one
+/// padding hex whose wall quad is a dart (angles 28°–156°) near the degree-4 junction.
+#[test]
+fn dinopet_keeps_table_1_mean_under_rigid_motions() {
+    let Some(dir) = crate::util::shared_data("skeletons") else {
+        return;
+    };
+    let (s, _) = read_skeleton(&dir.join("dinopet.skel"), &Default::default()).unwrap();
+    for (k, &motion) in motions().iter().enumerate() {
+        let out = mesh_skeleton(&moved(&s, motion), &MeshOptions::DEFAULT, &Silent).unwrap();
+        let q = &out.report.quality;
+        println!("dinopet motion {k}: min {:.3} mean {:.4}", q.min, q.mean);
+        assert!(
+            q.mean >= 0.919 && q.inverted_count == 0,
+            "dinopet motion {k}: mean {} inverted {}",
+            q.mean,
+            q.inverted_count
+        );
     }
 }
