@@ -1037,20 +1037,27 @@ pub fn optimize_until(
     };
     let keep = floor.max(opts.keep_threshold.min(floor + 0.05));
     let finish = Energy::quality(opts.finish_measure);
-    let mut changed = vec![true; mesh.hexes.len()];
-    for _ in 0..opts.quality_sweeps / 2 {
-        if stats.stopped || stop() {
-            stats.stopped = true;
-            break;
+    let finish_phase = |mesh: &mut HexMesh,
+                        q: &mut Vec<f64>,
+                        keep: f64,
+                        sweeps: usize,
+                        stats: &mut OptimizeStats| {
+        let mut changed = vec![true; mesh.hexes.len()];
+        for _ in 0..sweeps {
+            if stats.stopped || stop() {
+                stats.stopped = true;
+                break;
+            }
+            let moved = sweep_changed(mesh, q, &changed, &freedom, finish, keep);
+            changed = hexes_touching(mesh, &moved);
+            stats.quality_sweeps += 1;
+            *q = sj(mesh);
+            if moved.is_empty() {
+                break;
+            }
         }
-        let moved = sweep_changed(mesh, &q, &changed, &freedom, finish, keep);
-        changed = hexes_touching(mesh, &moved);
-        stats.quality_sweeps += 1;
-        q = sj(mesh);
-        if moved.is_empty() {
-            break;
-        }
-    }
+    };
+    finish_phase(mesh, &mut q, keep, opts.quality_sweeps / 2, &mut stats);
     trace_phase("finish", stats.quality_sweeps, &q);
     // A second round: the finish's hexes polished again (from there the pattern search climbs
     // higher than it did before the finish), then a short finish at the raised floor to win
@@ -1059,20 +1066,7 @@ pub fn optimize_until(
         polish_phase(mesh, &mut q, &freedom, &mut stats);
         trace_phase("second polish", stats.polish_sweeps, &q);
         let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
-        let mut changed = vec![true; mesh.hexes.len()];
-        for _ in 0..opts.refinish_sweeps {
-            if stop() {
-                stats.stopped = true;
-                break;
-            }
-            let moved = sweep_changed(mesh, &q, &changed, &freedom, finish, floor);
-            changed = hexes_touching(mesh, &moved);
-            stats.quality_sweeps += 1;
-            q = sj(mesh);
-            if moved.is_empty() {
-                break;
-            }
-        }
+        finish_phase(mesh, &mut q, floor, opts.refinish_sweeps, &mut stats);
         trace_phase("second finish", stats.quality_sweeps, &q);
     }
     stats.min_after = q.iter().copied().fold(f64::INFINITY, f64::min);
