@@ -127,8 +127,9 @@ fn tight_junctions_are_inversion_free() {
 }
 
 /// Shared inputs whose meshes reach the minimum floor (min SJ ≥ 0.5) today — the degree 5–12
-/// branching points among them since they are split into clusters (test13: 0.187 → 0.704).
-const SHARED_AT_MIN_FLOOR: [&str; 28] = [
+/// branching points among them since they are split into clusters (test13: 0.187 → 0.704);
+/// tree4 since the polish's long last step (0.329 → 0.542).
+const SHARED_AT_MIN_FLOOR: [&str; 29] = [
     "cactus.skel",
     "dino.skel",
     "dinopet.skel",
@@ -155,6 +156,7 @@ const SHARED_AT_MIN_FLOOR: [&str; 28] = [
     "test20.cgr",
     "tree00.cgr",
     "tree01.cgr",
+    "tree4.cgr",
     "truncated_oct.cgr",
     "moebius.cg",
 ];
@@ -281,12 +283,11 @@ fn floors_hold_under_rigid_motions_and_scaling() {
     }
 }
 
-/// dinopet.skel keeps the paper's Table-1 mean (.919), and stays inversion-free, under the
-/// three motions. Its minimum does not hold the Table-1 .540 under all of them: 0.692,
-/// 0.412 and 0.640 (0.686 unmoved; README, Status) — the max-min polish stalls on one
-/// padding hex whose wall quad is a dart (angles 28°–156°) near the degree-4 junction.
+/// dinopet.skel beats the paper's Table 1 (min .540, mean .919), inversion-free, under the
+/// three motions too. Before the polish got its long last step, one motion left a padding
+/// hex whose wall quad was a dart (angles 28°–156°) at 0.412.
 #[test]
-fn dinopet_keeps_table_1_mean_under_rigid_motions() {
+fn dinopet_beats_table_1_under_rigid_motions() {
     let Some(dir) = crate::util::shared_data("skeletons") else {
         return;
     };
@@ -296,8 +297,9 @@ fn dinopet_keeps_table_1_mean_under_rigid_motions() {
         let q = &out.report.quality;
         println!("dinopet motion {k}: min {:.3} mean {:.4}", q.min, q.mean);
         assert!(
-            q.mean >= 0.919 && q.inverted_count == 0,
-            "dinopet motion {k}: mean {} inverted {}",
+            q.min >= 0.540 && q.mean >= 0.919 && q.inverted_count == 0,
+            "dinopet motion {k}: min {} mean {} inverted {}",
+            q.min,
             q.mean,
             q.inverted_count
         );

@@ -1255,7 +1255,10 @@ fn polish_vertex(
         (-g).normalize_or_zero(),
     ];
     let mut best = (current, x);
-    for h in [0.1, 0.03, 0.01] {
+    // Steps in edge lengths, the first that raises the local minimum wins; the long one
+    // comes last, for a vertex the short ones cannot free (a wall quad stuck as a dart
+    // between its hexes' minima: dinopet.skel under a rigid motion, 0.412 without it).
+    for h in [0.1, 0.03, 0.01, 0.3] {
         for d in dirs {
             let d = tangent(d, normal);
             if d.length_squared() < 1e-12 {
