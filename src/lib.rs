@@ -29,6 +29,7 @@ pub mod io;
 pub mod optimize;
 pub mod pipeline;
 pub mod quality;
+mod random;
 pub mod refine;
 pub mod service;
 pub mod skeleton;

@@ -13,6 +13,7 @@
 //! partition was found (the caller then falls back to an orange slice).
 
 use super::surface::{ConnectionSurface, tangent_basis};
+use crate::random::XorShift64;
 use glam::DVec3;
 use rustc_hash::FxHashMap as HashMap;
 use std::collections::VecDeque;
@@ -87,13 +88,9 @@ enum DeletionOrder {
 /// outside. Returns `None` when the result is not a closed triangulated sphere.
 fn convex_hull(dirs: &[DVec3], seed: u64) -> Option<Vec<[u32; 3]>> {
     let n = dirs.len();
-    let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ seed.wrapping_mul(0xD1B5_4A32_D192_ED03);
-    let mut rand = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut rng =
+        XorShift64::new(0x9E37_79B9_7F4A_7C15u64 ^ seed.wrapping_mul(0xD1B5_4A32_D192_ED03));
+    let mut rand = || rng.centered();
     let q: Vec<DVec3> = dirs
         .iter()
         .map(|d| (*d + 1e-6 * DVec3::new(rand(), rand(), rand())).normalize())
@@ -649,13 +646,8 @@ mod property_tests {
     /// none fails; the target is zero, so this guards the rate from getting worse.
     #[test]
     fn entry_points_outside_are_rare() {
-        let mut state = 12345u64;
-        let mut rnd = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::random::XorShift64::new(12345u64);
+        let mut rnd = || 2.0 * rng.centered();
         let (mut sets, mut with_outside) = (0, 0);
         for _ in 0..3000 {
             let n = 3 + (rnd().abs() * 30.0) as usize;

@@ -936,7 +936,7 @@ pub fn optimize_until(
     };
     let mut q = sj(mesh);
     let mut stats = OptimizeStats {
-        min_before: q.iter().copied().fold(f64::INFINITY, f64::min),
+        min_before: minimum(&q),
         colours: classes.len(),
         ..OptimizeStats::default()
     };
@@ -980,7 +980,7 @@ pub fn optimize_until(
     };
     // Quality: the acceptance test never lets a vertex's worst hex get worse below
     // `keep_threshold`, so it runs on partly tangled meshes too.
-    let mut last = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
+    let mut last = (minimum(&q), mean(&q));
     let mut changed = vec![true; mesh.hexes.len()];
     while stats.quality_sweeps < opts.quality_sweeps && !stats.stopped {
         if stop() {
@@ -998,7 +998,7 @@ pub fn optimize_until(
         changed = hexes_touching(mesh, &moved);
         q = sj(mesh);
         stats.quality_sweeps += 1;
-        let now = (q.iter().copied().fold(f64::INFINITY, f64::min), mean(&q));
+        let now = (minimum(&q), mean(&q));
         if moved.is_empty() || (now.0 - last.0 < 1e-4 && now.1 - last.1 < 1e-5) {
             stats.converged = true;
             break;
@@ -1015,12 +1015,12 @@ pub fn optimize_until(
                     stats.stopped = true;
                     break;
                 }
-                let worst = q.iter().copied().fold(f64::INFINITY, f64::min);
+                let worst = minimum(q);
                 let active = active_vertices(mesh, q, worst + 0.02, 1);
                 let moved = polish(mesh, &adj, &classes, &active, freedom, target);
                 stats.polish_sweeps += 1;
                 *q = sj(mesh);
-                let now = q.iter().copied().fold(f64::INFINITY, f64::min);
+                let now = minimum(q);
                 if moved == 0 || now < worst + 1e-4 {
                     break;
                 }
@@ -1030,7 +1030,7 @@ pub fn optimize_until(
     trace_phase("polish", stats.polish_sweeps, &q);
     // Finish: raise the mean with `finish_measure` (the polish traded some of it for the
     // minimum) without letting any hex fall below the minimum reached.
-    let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
+    let floor = minimum(&q);
     let freedom = match target {
         Some(t) if opts.hold_creases => hold_creases(mesh, t, &freedom),
         _ => freedom,
@@ -1065,11 +1065,11 @@ pub fn optimize_until(
     if opts.refinish_sweeps > 0 && !stats.stopped {
         polish_phase(mesh, &mut q, &freedom, &mut stats);
         trace_phase("second polish", stats.polish_sweeps, &q);
-        let floor = q.iter().copied().fold(f64::INFINITY, f64::min);
+        let floor = minimum(&q);
         finish_phase(mesh, &mut q, floor, opts.refinish_sweeps, &mut stats);
         trace_phase("second finish", stats.quality_sweeps, &q);
     }
-    stats.min_after = q.iter().copied().fold(f64::INFINITY, f64::min);
+    stats.min_after = minimum(&q);
     stats
 }
 
@@ -1078,10 +1078,15 @@ fn trace_phase(phase: &str, sweeps: usize, q: &[f64]) {
     tracing::debug!(
         phase,
         sweeps,
-        min = q.iter().copied().fold(f64::INFINITY, f64::min),
+        min = minimum(q),
         mean = mean(q),
         "optimizer phase done"
     );
+}
+
+/// The smallest scaled Jacobian (∞ for none).
+fn minimum(q: &[f64]) -> f64 {
+    q.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
 fn mean(q: &[f64]) -> f64 {
@@ -1455,13 +1460,8 @@ mod tests {
     /// A 2×2×2 block whose vertices are moved by up to ±0.15 (still valid).
     fn perturbed_block(seed: u64) -> HexMesh {
         let mut m = block(2);
-        let mut state = seed;
-        let mut rnd = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::random::XorShift64::new(seed);
+        let mut rnd = || rng.centered();
         for p in &mut m.positions {
             *p += 0.3 * DVec3::new(rnd(), rnd(), rnd());
         }
@@ -1632,13 +1632,8 @@ mod tests {
     #[test]
     fn quality_never_lowers_the_minimum_of_a_valid_mesh() {
         let mut m = block(4);
-        let mut state = 3u64;
-        let mut rnd = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::random::XorShift64::new(3u64);
+        let mut rnd = || rng.centered();
         let boundary: std::collections::HashSet<u32> =
             m.boundary_quads.iter().flatten().copied().collect();
         for (v, p) in m.positions.iter_mut().enumerate() {
@@ -1668,13 +1663,8 @@ mod tests {
     /// floor: the minimum it ends with is never below the first round's.
     #[test]
     fn second_round_never_lowers_the_minimum() {
-        let mut state = 5u64;
-        let mut rnd = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::random::XorShift64::new(5u64);
+        let mut rnd = || rng.centered();
         let mut m = block(4);
         let boundary: std::collections::HashSet<u32> =
             m.boundary_quads.iter().flatten().copied().collect();

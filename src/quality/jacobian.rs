@@ -137,21 +137,10 @@ fn gather(corner: impl Fn(usize) -> DVec3) -> Vec3 {
     }
 }
 
-/// The scaled Jacobians of four hexes (corners in VTK order); see
-/// [`super::scaled_jacobian`] for the definition.
-pub(super) fn scaled_jacobian_x4(hexes: &[[DVec3; 8]; 4]) -> [f64; 4] {
-    scaled_jacobian_lanes(std::array::from_fn(|k| gather(|i| hexes[i][k])))
-}
-
-/// The scaled Jacobians of four hexes of a mesh, read straight from its positions.
-pub(super) fn mesh_scaled_jacobian_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f64; 4] {
-    scaled_jacobian_lanes(std::array::from_fn(|k| {
-        gather(|i| positions[hexes[i][k] as usize])
-    }))
-}
-
-#[inline]
-fn scaled_jacobian_lanes(p: [Vec3; 8]) -> [f64; 4] {
+/// The scaled Jacobians of the first four of `hexes` (node indices into `positions`, VTK
+/// order); see [`super::scaled_jacobian`] for the definition.
+pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f64; 4] {
+    let p: [Vec3; 8] = std::array::from_fn(|k| gather(|i| positions[hexes[i][k] as usize]));
     // The 12 edges: bottom ring, top ring, verticals.
     let raw = [
         p[1].sub(p[0]),

@@ -79,17 +79,11 @@ pub fn scaled_jacobian(p: &[DVec3; 8]) -> f64 {
     best.clamp(-1.0, 1.0)
 }
 
-/// Scaled Jacobians of four hexes at once: packed arithmetic, and [`scaled_jacobian`]'s
-/// values to rounding (module `jacobian`).
-pub fn scaled_jacobian_x4(hexes: &[[DVec3; 8]; 4]) -> [f64; 4] {
-    jacobian::scaled_jacobian_x4(hexes)
-}
-
 /// Hexes per parallel task of [`scaled_jacobians`].
 const HEXES_PER_TASK: usize = 1024;
 
 /// Scaled Jacobian of every hex of a mesh, in hex order (computed in parallel, four hexes at
-/// a time by [`scaled_jacobian_x4`]).
+/// a time in packed lanes: [`scaled_jacobian`]'s values to rounding, module `jacobian`).
 pub fn scaled_jacobians(mesh: &HexMesh) -> Vec<f64> {
     let mut out = vec![0.0; mesh.hexes.len()];
     out.par_chunks_mut(HEXES_PER_TASK)
@@ -110,13 +104,13 @@ fn scaled_jacobians_into(positions: &[DVec3], hexes: &[[u32; 8]], out: &mut [f64
     let mut quads = hexes.chunks_exact(4);
     let mut outs = out.chunks_exact_mut(4);
     for (four, dst) in (&mut quads).zip(&mut outs) {
-        dst.copy_from_slice(&jacobian::mesh_scaled_jacobian_x4(positions, four));
+        dst.copy_from_slice(&jacobian::scaled_jacobians_x4(positions, four));
     }
     // The last few: the free lanes repeat the first hex.
     let rest = quads.remainder();
     if let Some(first) = rest.first() {
         let four: [[u32; 8]; 4] = std::array::from_fn(|i| *rest.get(i).unwrap_or(first));
-        let values = jacobian::mesh_scaled_jacobian_x4(positions, &four);
+        let values = jacobian::scaled_jacobians_x4(positions, &four);
         outs.into_remainder().copy_from_slice(&values[..rest.len()]);
     }
 }
@@ -290,13 +284,8 @@ mod tests {
     /// The triad table of notes.md, evaluated naively, agrees with the fast version.
     #[test]
     fn matches_the_naive_verdict_definition() {
-        let mut state = 7u64;
-        let mut rnd = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::random::XorShift64::new(7u64);
+        let mut rnd = || rng.centered();
         for _ in 0..2000 {
             let mut c = unit_cube();
             for p in &mut c {
@@ -344,13 +333,8 @@ mod tests {
     /// non-finite hex gets −1.
     #[test]
     fn batched_values_equal_single_hex_values() {
-        let mut state = 11u64;
-        let mut rnd = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::random::XorShift64::new(11u64);
+        let mut rnd = || rng.centered();
         let mut mesh = HexMesh::default();
         for h in 0..2051u32 {
             let mut c = unit_cube();
