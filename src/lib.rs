@@ -26,6 +26,7 @@ pub mod fit;
 pub mod frames;
 pub mod hexmesh;
 pub mod io;
+mod lanes;
 pub mod optimize;
 pub mod pipeline;
 pub mod quality;

@@ -12,6 +12,9 @@ use crate::skeleton::Skeleton;
 use glam::DVec3;
 use std::collections::HashMap;
 
+/// Branches a query tracks separately (see [`TubeTarget::phi_gradient`]).
+const BRANCH_SLOTS: usize = 16;
+
 /// The tube of a skeleton, as an implicit surface.
 #[derive(Debug, Clone)]
 pub struct TubeTarget {
@@ -23,9 +26,25 @@ pub struct TubeTarget {
     branch: Vec<u32>,
     /// Blend width of the smooth union, relative to the radius.
     blend: f64,
+    /// Midpoint of each edge, and its reach: half its length plus its larger radius, so that
+    /// φ_e(p) ≥ |p − mid| − reach (the bound that lets queries skip far edges).
+    mid: Vec<DVec3>,
+    reach: Vec<f64>,
     cell: f64,
     origin: DVec3,
-    grid: HashMap<(i64, i64, i64), Vec<u32>>,
+    grid: HashMap<(i64, i64, i64), Cell>,
+}
+
+/// The edges listed in one grid cell.
+#[derive(Debug, Clone, Default)]
+struct Cell {
+    edges: Vec<u32>,
+    /// Largest blend width of its edges.
+    blend_max: f64,
+    /// Largest reach of its edges.
+    reach_max: f64,
+    /// Whether its edges come from more branches than a query's fixed buffer holds.
+    crowded: bool,
 }
 
 impl TubeTarget {
@@ -71,6 +90,10 @@ impl TubeTarget {
                 branch[e as usize] = i as u32;
             }
         }
+        let mid = (0..n).map(|e| 0.5 * (a[e] + b[e])).collect();
+        let reach = (0..n)
+            .map(|e| 0.5 * (b[e] - a[e]).length() + ra[e].max(rb[e]))
+            .collect();
         let mut t = TubeTarget {
             a,
             b,
@@ -78,6 +101,8 @@ impl TubeTarget {
             rb,
             branch,
             blend,
+            mid,
+            reach,
             cell,
             origin,
             grid: HashMap::new(),
@@ -90,9 +115,20 @@ impl TubeTarget {
             for x in l.0..=h.0 {
                 for y in l.1..=h.1 {
                     for z in l.2..=h.2 {
-                        t.grid.entry((x, y, z)).or_default().push(e as u32);
+                        t.grid.entry((x, y, z)).or_default().edges.push(e as u32);
                     }
                 }
+            }
+        }
+        for cell in t.grid.values_mut() {
+            let mut branches: Vec<u32> = cell.edges.iter().map(|&e| t.branch[e as usize]).collect();
+            branches.sort_unstable();
+            branches.dedup();
+            cell.crowded = branches.len() > BRANCH_SLOTS;
+            for &e in &cell.edges {
+                let e = e as usize;
+                cell.blend_max = cell.blend_max.max(t.blend * 0.5 * (t.ra[e] + t.rb[e]));
+                cell.reach_max = cell.reach_max.max(t.reach[e]);
             }
         }
         t
@@ -104,6 +140,7 @@ impl TubeTarget {
     }
 
     /// φ_e and its gradient.
+    #[inline]
     fn edge_distance(&self, e: usize, p: DVec3) -> (f64, DVec3) {
         let (a, b) = (self.a[e], self.b[e]);
         let ab = b - a;
@@ -126,17 +163,64 @@ impl TubeTarget {
 
     /// The implicit function φ (≈ signed distance, negative inside) and its gradient.
     pub fn phi_gradient(&self, p: DVec3) -> (f64, DVec3) {
-        let Some(edges) = self.grid.get(&self.key(p)) else {
+        let Some(cell) = self.grid.get(&self.key(p)) else {
             return (f64::INFINITY, DVec3::ZERO);
         };
+        // Only the edges that can change the result are measured: a branch whose nearest cone
+        // is at least one blend width beyond the nearest of all adds nothing to the smooth
+        // union (its weight h is 0), and φ_e ≥ |p − mid_e| − reach_e bounds a cone's distance
+        // from below. The nearest distance met so far bounds the nearest of all from above;
+        // the margin covers rounding, so the value is the one over all the cell's edges. A
+        // crowded cell takes every edge: which branches fill the buffer depends on all of them.
+        let crowded = cell.crowded;
+        let margin = cell.blend_max + 1e-7 * cell.reach_max;
+        // The cone of the nearest midpoint bounds the nearest distance from the start.
+        let seed = if crowded {
+            f64::INFINITY
+        } else {
+            let mut best = (f64::INFINITY, usize::MAX);
+            for &e in &cell.edges {
+                let d2 = (p - self.mid[e as usize]).length_squared();
+                if d2 < best.0 {
+                    best = (d2, e as usize);
+                }
+            }
+            if best.1 == usize::MAX {
+                f64::INFINITY
+            } else {
+                self.edge_distance(best.1, p).0
+            }
+        };
+        self.phi_gradient_of(p, cell.edges.iter().copied(), |e, nearest_so_far| {
+            if crowded {
+                return true;
+            }
+            let r = nearest_so_far.min(seed) + margin + self.reach[e];
+            !(r <= 0.0 || (p - self.mid[e]).length_squared() >= r * r)
+        })
+    }
+
+    /// The smooth union over the `edges` of one cell (in order) that `wanted(e, nearest)`
+    /// keeps, `nearest` the smallest edge distance so far.
+    fn phi_gradient_of(
+        &self,
+        p: DVec3,
+        edges: impl Iterator<Item = u32>,
+        wanted: impl Fn(usize, f64) -> bool,
+    ) -> (f64, DVec3) {
         // (branch, distance, gradient, blend) of the nearest cone of each branch in the cell.
-        // A fixed buffer: cells rarely see more than a few branches; beyond 16 the extra ones
+        // A fixed buffer: cells rarely see more than a few branches; beyond it the extra ones
         // join the plain minimum of the last entry.
-        let mut per_branch = [(u32::MAX, f64::INFINITY, DVec3::ZERO, 0.0f64); 16];
+        let mut per_branch = [(u32::MAX, f64::INFINITY, DVec3::ZERO, 0.0f64); BRANCH_SLOTS];
         let mut count = 0;
-        for &e in edges {
+        let mut nearest = f64::INFINITY;
+        for e in edges {
             let e = e as usize;
+            if !wanted(e, nearest) {
+                continue;
+            }
             let (de, ge) = self.edge_distance(e, p);
+            nearest = nearest.min(de);
             let k = self.blend * 0.5 * (self.ra[e] + self.rb[e]);
             let b = self.branch[e];
             let slot = match per_branch[..count].iter().position(|x| x.0 == b) {
@@ -172,8 +256,9 @@ impl TubeTarget {
     fn scale(&self, p: DVec3) -> f64 {
         self.grid
             .get(&self.key(p))
-            .map(|es| {
-                es.iter()
+            .map(|cell| {
+                cell.edges
+                    .iter()
                     .map(|&e| self.ra[e as usize].max(self.rb[e as usize]))
                     .fold(0.0, f64::max)
             })
@@ -255,6 +340,50 @@ mod tests {
             ) / (2.0 * h);
             assert!((g - fd).length() < 1e-5, "{g:?} vs {fd:?}");
         }
+    }
+
+    #[test]
+    fn skipping_far_edges_leaves_the_value_unchanged() {
+        // A star of 7 branches of varying radius: cells with many edges of several branches.
+        let mut s = Skeleton::default();
+        s.positions.push(DVec3::ZERO);
+        s.radii.push(1.0);
+        for b in 0..7 {
+            let a = b as f64 * 0.9;
+            let dir = DVec3::new(a.cos(), a.sin(), 0.3 * (b as f64 - 3.0)).normalize();
+            for i in 1..=12 {
+                s.positions.push(dir * i as f64 * 0.8);
+                s.radii.push(1.0 - 0.06 * i as f64 + 0.05 * b as f64);
+                let prev = if i == 1 {
+                    0
+                } else {
+                    s.positions.len() as u32 - 2
+                };
+                s.edges.push([prev, s.positions.len() as u32 - 1]);
+            }
+        }
+        let t = TubeTarget::new(&s, 0.15);
+        let mut rng = crate::random::XorShift64::new(7);
+        let mut skipped = 0;
+        for _ in 0..4000 {
+            let p = DVec3::new(rng.centered(), rng.centered(), rng.centered()) * 24.0;
+            let Some(cell) = t.grid.get(&t.key(p)) else {
+                continue;
+            };
+            let all = t.phi_gradient_of(p, cell.edges.iter().copied(), |_, _| true);
+            let pruned = t.phi_gradient(p);
+            assert!(all == pruned, "{p:?}: {all:?} vs {pruned:?}");
+            let reach = cell.blend_max + 1e-7 * cell.reach_max;
+            skipped += cell
+                .edges
+                .iter()
+                .filter(|&&e| {
+                    (p - t.mid[e as usize]).length() - t.reach[e as usize] > all.0 + reach
+                })
+                .count();
+        }
+        // The test means something only if edges were skipped.
+        assert!(skipped > 1000, "{skipped}");
     }
 
     #[test]

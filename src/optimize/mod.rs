@@ -28,6 +28,7 @@
 
 use crate::fit::Target;
 use crate::hexmesh::{BoundaryTag, HexMesh};
+use crate::lanes::{F64x4, gather};
 use crate::quality::scaled_jacobian;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -337,7 +338,9 @@ impl Energy {
     }
 }
 
-/// Energy of one corner and its gradient with respect to the corner's 4 nodes (c, a, b, d).
+/// Energy of one corner and its gradient with respect to the corner's 4 nodes (c, a, b, d):
+/// the reference of [`corner_energies_x4`], which the optimizer runs.
+#[cfg(test)]
 fn corner_energy(p: [DVec3; 4], energy: Energy) -> (f64, [DVec3; 4]) {
     match energy.measure {
         CornerMeasure::MeanRatio => mean_ratio_energy(p, energy.eps_rel, energy.power),
@@ -346,6 +349,7 @@ fn corner_energy(p: [DVec3; 4], energy: Energy) -> (f64, [DVec3; 4]) {
 }
 
 /// The mean-ratio corner energy (module documentation) and its gradient.
+#[cfg(test)]
 fn mean_ratio_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
     let Some(CornerTerms {
         edges: [e1, e2, e3],
@@ -380,6 +384,7 @@ fn mean_ratio_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4
 
 /// The quantities of a corner's inverse scaled Jacobian that its value and its gradient
 /// share.
+#[cfg(test)]
 struct InverseTerms {
     edges: [DVec3; 3],
     /// The squared edge lengths.
@@ -395,7 +400,7 @@ struct InverseTerms {
 
 /// The shared terms, or None when χ is not positive and finite or an edge is degenerate
 /// (infinite energy).
-#[inline]
+#[cfg(test)]
 fn inverse_terms(p: [DVec3; 4], eps_rel: f64) -> Option<InverseTerms> {
     let edges = [p[1] - p[0], p[2] - p[0], p[3] - p[0]];
     let l2 = edges.map(|x| x.length_squared());
@@ -418,6 +423,7 @@ fn inverse_terms(p: [DVec3; 4], eps_rel: f64) -> Option<InverseTerms> {
 /// The inverse of the corner's scaled Jacobian, regularized — f = |e₁||e₂||e₃| / χ(J, ε),
 /// ε = ε_rel |e₁||e₂||e₃| — to the `power`, and its gradient. Blind to edge lengths, as the
 /// scaled Jacobian is.
+#[cfg(test)]
 fn inverse_sj_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
     let Some(InverseTerms {
         edges: e,
@@ -465,6 +471,7 @@ fn small_power(f: f64, power: i32) -> f64 {
 }
 
 /// The quantities of a corner's energy that its value and its gradient share.
+#[cfg(test)]
 struct CornerTerms {
     edges: [DVec3; 3],
     /// The corner's determinant.
@@ -482,7 +489,7 @@ struct CornerTerms {
 }
 
 /// The shared terms of a corner, or None when χ is not positive and finite (infinite energy).
-#[inline]
+#[cfg(test)]
 fn corner_terms(p: [DVec3; 4], eps_rel: f64) -> Option<CornerTerms> {
     let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
     let s = e1.length_squared() + e2.length_squared() + e3.length_squared();
@@ -507,8 +514,9 @@ fn corner_terms(p: [DVec3; 4], eps_rel: f64) -> Option<CornerTerms> {
 }
 
 /// The value of [`corner_energy`] alone, from the same terms (so that a line search comparing
-/// it with [`corner_energy`]'s value decides the same way), without the gradient.
-#[inline]
+/// it with [`corner_energy`]'s value decides the same way), without the gradient: the
+/// reference of [`corner_values_x4`].
+#[cfg(test)]
 fn corner_value(p: [DVec3; 4], energy: Energy) -> f64 {
     match energy.measure {
         CornerMeasure::MeanRatio => match corner_terms(p, energy.eps_rel) {
@@ -520,6 +528,124 @@ fn corner_value(p: [DVec3; 4], energy: Energy) -> f64 {
             None => f64::INFINITY,
         },
     }
+}
+
+/// [`corner_value`] of four corners at once: in each lane the operations of
+/// [`corner_terms`] or [`inverse_terms`] and the value, in the same order, so each value is
+/// [`corner_value`]'s bit for bit (tested), in packed registers.
+fn corner_values_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> [f64; 4] {
+    let node = |i: usize| gather(std::array::from_fn(|lane| p[lane][i]));
+    let origin = node(0);
+    let (e1, e2, e3) = (
+        node(1).sub(origin),
+        node(2).sub(origin),
+        node(3).sub(origin),
+    );
+    let (l1, l2, l3) = (e1.dot(e1), e2.dot(e2), e3.dot(e3));
+    let j = e1.dot(e2.cross(e3));
+    let splat = F64x4::splat;
+    let eps_rel = splat(energy.eps_rel);
+    let (ratio, chi, lp) = match energy.measure {
+        CornerMeasure::MeanRatio => {
+            let s = l1 + l2 + l3;
+            let sq = s.sqrt();
+            let s15 = s * sq;
+            let c = splat(1.0 / (3.0 * 3f64.sqrt()));
+            let eps = eps_rel * s15 * c;
+            let root = (j * j + eps * eps).sqrt();
+            let chi = splat(0.5) * (j + root);
+            (c * s15 / chi, chi, None)
+        }
+        CornerMeasure::InverseScaledJacobian => {
+            let lp = (l1 * l2 * l3).sqrt();
+            let eps = eps_rel * lp;
+            let root = (j * j + eps * eps).sqrt();
+            let chi = splat(0.5) * (j + root);
+            (lp / chi, chi, Some(lp))
+        }
+    };
+    std::array::from_fn(|lane| {
+        let (x, lp_ok) = (chi.0[lane], lp.is_none_or(|lp| lp.0[lane] > 0.0));
+        if x > 0.0 && x.is_finite() && lp_ok {
+            small_power(ratio.0[lane], energy.power)
+        } else {
+            f64::INFINITY
+        }
+    })
+}
+
+/// [`corner_energy`] of four corners at once, lane by lane the operations of
+/// [`mean_ratio_energy`] or [`inverse_sj_energy`] in the same order, so each value and
+/// gradient is [`corner_energy`]'s bit for bit (tested), in packed registers.
+fn corner_energies_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> ([f64; 4], [[DVec3; 4]; 4]) {
+    let node = |i: usize| gather(std::array::from_fn(|lane| p[lane][i]));
+    let origin = node(0);
+    let e = [
+        node(1).sub(origin),
+        node(2).sub(origin),
+        node(3).sub(origin),
+    ];
+    let l2 = e.map(|x| x.dot(x));
+    let j = e[0].dot(e[1].cross(e[2]));
+    let splat = F64x4::splat;
+    let eps_rel = splat(energy.eps_rel);
+    let gj = [e[1].cross(e[2]), e[2].cross(e[0]), e[0].cross(e[1])];
+    let no_gradient = [crate::lanes::gather([DVec3::ZERO; 4]); 4];
+    let (f, chi, lp, mut g) = match energy.measure {
+        CornerMeasure::MeanRatio => {
+            let s = l2[0] + l2[1] + l2[2];
+            let sq = s.sqrt();
+            let s15 = s * sq;
+            let c = splat(1.0 / (3.0 * 3f64.sqrt()));
+            let eps = eps_rel * s15 * c;
+            let root = (j * j + eps * eps).sqrt();
+            let chi = splat(0.5) * (j + root);
+            let dchi = splat(0.5) * (splat(1.0) + j / root);
+            let f = c * s15 / chi;
+            let dchi_deps = root.select_gt(splat(0.0), splat(0.5) * eps / root, splat(0.0));
+            let mut g = no_gradient;
+            for i in 0..3 {
+                let dchi_de = gj[i]
+                    .scale(dchi)
+                    .add(e[i].scale(dchi_deps * splat(3.0) * eps_rel * c * sq));
+                let a = e[i].scale(splat(3.0) * sq).div(chi);
+                let b = dchi_de.scale(s15 / (chi * chi));
+                g[i + 1] = a.sub(b).scale(c);
+            }
+            (f, chi, None, g)
+        }
+        CornerMeasure::InverseScaledJacobian => {
+            let lp = (l2[0] * l2[1] * l2[2]).sqrt();
+            let eps = eps_rel * lp;
+            let root = (j * j + eps * eps).sqrt();
+            let chi = splat(0.5) * (j + root);
+            let f = lp / chi;
+            let dchi = splat(0.5) * (splat(1.0) + j / root);
+            let dchi_deps = root.select_gt(splat(0.0), splat(0.5) * eps / root, splat(0.0));
+            let mut g = no_gradient;
+            for i in 0..3 {
+                let dl = e[i].scale(lp / l2[i]);
+                let dchi_de = gj[i].scale(dchi).add(dl.scale(dchi_deps * eps_rel));
+                g[i + 1] = dl.div(chi).sub(dchi_de.scale(lp / (chi * chi)));
+            }
+            (f, chi, Some(lp), g)
+        }
+    };
+    g[0] = g[1].add(g[2]).add(g[3]).neg();
+    let power = energy.power;
+    let fp = f.each(|f| small_power(f, power));
+    let scale = f.each(|f| power as f64 * small_power(f, power - 1));
+    let g = g.map(|x| x.scale(scale));
+    let mut values = [f64::INFINITY; 4];
+    let mut gradients = [[DVec3::ZERO; 4]; 4];
+    for lane in 0..4 {
+        let (x, lp_ok) = (chi.0[lane], lp.is_none_or(|lp| lp.0[lane] > 0.0));
+        if x > 0.0 && x.is_finite() && lp_ok {
+            values[lane] = fp.0[lane];
+            gradients[lane] = g.map(|v| v.lane(lane));
+        }
+    }
+    (values, gradients)
 }
 
 /// How a triad's gradient maps to the moved vertex: through one of its 4 nodes, or (Verdict's
@@ -666,10 +792,27 @@ fn for_each_triad(
     }
 }
 
-/// [`vertex_energy`] without the gradient: the line search's trial positions.
+/// [`vertex_energy`] without the gradient: the line search's trial positions. The corners are
+/// valued four at a time ([`corner_values_x4`]) and summed in the same order as one by one.
 fn vertex_value(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3, energy: Energy) -> f64 {
     let mut e = 0.0;
-    for_each_triad(mesh, adj, v, x, |p, _| e += corner_value(p, energy));
+    let mut batch = [[DVec3::ZERO; 4]; 4];
+    let mut n = 0;
+    for_each_triad(mesh, adj, v, x, |p, _| {
+        batch[n] = p;
+        n += 1;
+        if n == 4 {
+            for f in corner_values_x4(&batch, energy) {
+                e += f;
+            }
+            n = 0;
+        }
+    });
+    if n > 0 {
+        for &f in &corner_values_x4(&batch, energy)[..n] {
+            e += f;
+        }
+    }
     e
 }
 
@@ -683,19 +826,40 @@ fn vertex_energy(
 ) -> (f64, DVec3) {
     let mut e = 0.0;
     let mut g = DVec3::ZERO;
+    // Four corners at a time ([`corner_energies_x4`]), summed in the same order as one by one.
+    let mut batch = [[DVec3::ZERO; 4]; 4];
+    let mut roles = [Role::Node(0); 4];
+    let mut n = 0;
+    let add = |batch: &[[DVec3; 4]; 4], roles: &[Role], e: &mut f64, g: &mut DVec3| {
+        let (values, gradients) = corner_energies_x4(batch, energy);
+        for (lane, role) in roles.iter().enumerate() {
+            let grad = &gradients[lane];
+            *e += values[lane];
+            *g += match *role {
+                Role::Node(slot) => grad[slot],
+                Role::Weights(w) => {
+                    grad[0] * w[0] + grad[1] * w[1] + grad[2] * w[2] + grad[3] * w[3]
+                }
+                Role::Centre(k) => {
+                    grad[1] * CENTRE_SIGNS[0][k]
+                        + grad[2] * CENTRE_SIGNS[1][k]
+                        + grad[3] * CENTRE_SIGNS[2][k]
+                }
+            };
+        }
+    };
     for_each_triad(mesh, adj, v, x, |p, role| {
-        let (f, grad) = corner_energy(p, energy);
-        e += f;
-        g += match role {
-            Role::Node(slot) => grad[slot],
-            Role::Weights(w) => grad[0] * w[0] + grad[1] * w[1] + grad[2] * w[2] + grad[3] * w[3],
-            Role::Centre(k) => {
-                grad[1] * CENTRE_SIGNS[0][k]
-                    + grad[2] * CENTRE_SIGNS[1][k]
-                    + grad[3] * CENTRE_SIGNS[2][k]
-            }
-        };
+        batch[n] = p;
+        roles[n] = role;
+        n += 1;
+        if n == 4 {
+            add(&batch, &roles, &mut e, &mut g);
+            n = 0;
+        }
     });
+    if n > 0 {
+        add(&batch, &roles[..n], &mut e, &mut g);
+    }
     (e, g)
 }
 
@@ -1345,6 +1509,63 @@ pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOpti
 mod tests {
     use super::*;
     use crate::hexmesh::boundary_faces;
+
+    #[test]
+    fn four_corner_values_and_gradients_are_the_one_corner_ones_bit_for_bit() {
+        let mut rng = crate::random::XorShift64::new(11);
+        let mut corners = Vec::new();
+        for i in 0..400 {
+            // Near-cube corners, random ones (some inverted), flat and degenerate ones, at
+            // scales from 1e-6 to 1e6.
+            let scale = 10f64.powi((i % 13) - 6);
+            let mut c: [DVec3; 4] = std::array::from_fn(|k| {
+                let unit = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z][k];
+                let noise = DVec3::new(rng.centered(), rng.centered(), rng.centered());
+                (unit + noise * if i % 3 == 0 { 0.2 } else { 1.5 }) * scale
+            });
+            match i % 17 {
+                0 => c[2] = c[1],
+                1 => c[3] = c[0] + (c[1] - c[0]) + (c[2] - c[0]),
+                2 => c[1] = DVec3::splat(f64::NAN),
+                _ => {}
+            }
+            corners.push(c);
+        }
+        let energies = [
+            Energy::quality(CornerMeasure::MeanRatio),
+            Energy::quality(CornerMeasure::InverseScaledJacobian),
+            Energy::untangling(0.1),
+            Energy {
+                power: 8,
+                ..Energy::quality(CornerMeasure::MeanRatio)
+            },
+        ];
+        for energy in energies {
+            for four in corners.chunks_exact(4) {
+                let batch: [[DVec3; 4]; 4] = std::array::from_fn(|l| four[l]);
+                let lanes = corner_values_x4(&batch, energy);
+                let (values, gradients) = corner_energies_x4(&batch, energy);
+                for (l, c) in four.iter().enumerate() {
+                    let (f, g) = corner_energy(*c, energy);
+                    let same =
+                        |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+                    assert!(same(values[l], f), "{energy:?} {c:?}: {} vs {f}", values[l]);
+                    for (a, b) in gradients[l].iter().zip(&g) {
+                        assert!(
+                            same(a.x, b.x) && same(a.y, b.y) && same(a.z, b.z),
+                            "{energy:?} {c:?}: {a:?} vs {b:?}"
+                        );
+                    }
+                    let one = corner_value(*c, energy);
+                    assert!(
+                        lanes[l].to_bits() == one.to_bits() || (lanes[l].is_nan() && one.is_nan()),
+                        "{energy:?} {c:?}: {} vs {one}",
+                        lanes[l]
+                    );
+                }
+            }
+        }
+    }
 
     /// An n×n×n block of unit cubes with its boundary tagged as wall.
     fn block(n: usize) -> HexMesh {

@@ -5,142 +5,16 @@
 //! it to rounding (tested), not bit for bit; the optimizer keeps the one-hex form, whose
 //! comparisons decide its moves, so that its meshes do not change with this pass.
 
+use crate::lanes::{F64x4, Vec3, gather};
 use glam::DVec3;
-use std::ops::{Add, Div, Mul, Neg, Sub};
 
 use super::DEGENERATE_EDGE_REL;
-
-/// Four lanes of `f64`, one hex each.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(align(32))]
-struct F64x4([f64; 4]);
-
-impl F64x4 {
-    fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        F64x4(std::array::from_fn(|i| f(self.0[i], other.0[i])))
-    }
-    fn each(self, f: impl Fn(f64) -> f64) -> Self {
-        F64x4(self.0.map(f))
-    }
-    fn splat(x: f64) -> Self {
-        F64x4([x; 4])
-    }
-
-    fn sqrt(self) -> Self {
-        self.each(f64::sqrt)
-    }
-    fn abs(self) -> Self {
-        self.each(f64::abs)
-    }
-    /// The smaller value (NaN lanes are masked out by the caller).
-    fn min(self, other: Self) -> Self {
-        self.zip(other, |a, b| if a < b { a } else { b })
-    }
-    fn max(self, other: Self) -> Self {
-        self.zip(other, |a, b| if a > b { a } else { b })
-    }
-    /// `yes` in the lanes where `self > bound` holds (false for NaN), `no` elsewhere.
-    fn select_gt(self, bound: Self, yes: Self, no: Self) -> Self {
-        F64x4(std::array::from_fn(|i| {
-            if self.0[i] > bound.0[i] {
-                yes.0[i]
-            } else {
-                no.0[i]
-            }
-        }))
-    }
-    fn with_sign_of(self, sign: Self) -> Self {
-        self.zip(sign, f64::copysign)
-    }
-}
-
-impl Add for F64x4 {
-    type Output = Self;
-    fn add(self, o: Self) -> Self {
-        self.zip(o, |a, b| a + b)
-    }
-}
-impl Sub for F64x4 {
-    type Output = Self;
-    fn sub(self, o: Self) -> Self {
-        self.zip(o, |a, b| a - b)
-    }
-}
-impl Mul for F64x4 {
-    type Output = Self;
-    fn mul(self, o: Self) -> Self {
-        self.zip(o, |a, b| a * b)
-    }
-}
-impl Div for F64x4 {
-    type Output = Self;
-    fn div(self, o: Self) -> Self {
-        self.zip(o, |a, b| a / b)
-    }
-}
-impl Neg for F64x4 {
-    type Output = Self;
-    fn neg(self) -> Self {
-        self.each(|a| -a)
-    }
-}
-
-/// A 3-vector of lanes.
-#[derive(Clone, Copy)]
-struct Vec3 {
-    x: F64x4,
-    y: F64x4,
-    z: F64x4,
-}
-
-impl Vec3 {
-    fn sub(self, o: Self) -> Self {
-        Vec3 {
-            x: self.x - o.x,
-            y: self.y - o.y,
-            z: self.z - o.z,
-        }
-    }
-    fn add(self, o: Self) -> Self {
-        Vec3 {
-            x: self.x + o.x,
-            y: self.y + o.y,
-            z: self.z + o.z,
-        }
-    }
-    fn scale(self, s: F64x4) -> Self {
-        Vec3 {
-            x: self.x * s,
-            y: self.y * s,
-            z: self.z * s,
-        }
-    }
-    fn dot(self, o: Self) -> F64x4 {
-        self.x * o.x + self.y * o.y + self.z * o.z
-    }
-    fn cross(self, o: Self) -> Self {
-        Vec3 {
-            x: self.y * o.z - self.z * o.y,
-            y: self.z * o.x - self.x * o.z,
-            z: self.x * o.y - self.y * o.x,
-        }
-    }
-}
-
-/// The `k`-th corner of four hexes as one vector of lanes.
-fn gather(corner: impl Fn(usize) -> DVec3) -> Vec3 {
-    let p: [DVec3; 4] = std::array::from_fn(corner);
-    Vec3 {
-        x: F64x4(p.map(|p| p.x)),
-        y: F64x4(p.map(|p| p.y)),
-        z: F64x4(p.map(|p| p.z)),
-    }
-}
 
 /// The scaled Jacobians of the first four of `hexes` (node indices into `positions`, VTK
 /// order); see [`super::scaled_jacobian`] for the definition.
 pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f64; 4] {
-    let p: [Vec3; 8] = std::array::from_fn(|k| gather(|i| positions[hexes[i][k] as usize]));
+    let p: [Vec3; 8] =
+        std::array::from_fn(|k| gather(std::array::from_fn(|i| positions[hexes[i][k] as usize])));
     // The 12 edges: bottom ring, top ring, verticals.
     let raw = [
         p[1].sub(p[0]),
