@@ -29,7 +29,7 @@
 use crate::fit::Target;
 use crate::hexmesh::{BoundaryTag, HexMesh};
 use crate::lanes::{F64x4, gather};
-use crate::quality::scaled_jacobian;
+use crate::quality::{scaled_jacobian, scaled_jacobians_exact_x4};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -237,8 +237,51 @@ struct Adjacency {
 }
 
 impl Adjacency {
-    fn quality(&self, p: &[DVec3; 8]) -> f64 {
-        self.judge.quality(p)
+    /// [`Judge::quality`] of every hex, in parallel, four at a time.
+    fn qualities(&self, mesh: &HexMesh) -> Vec<f64> {
+        let mut out = vec![0.0; mesh.hexes.len()];
+        out.par_chunks_mut(256)
+            .zip(mesh.hexes.par_chunks(256))
+            .for_each(|(out, hexes)| {
+                for (dst, four) in out.chunks_mut(4).zip(hexes.chunks(4)) {
+                    let batch: [[DVec3; 8]; 4] = std::array::from_fn(|i| {
+                        four[i.min(four.len() - 1)].map(|v| mesh.positions[v as usize])
+                    });
+                    let values = match self.judge {
+                        Judge::Verdict => scaled_jacobians_exact_x4(&batch),
+                        Judge::Children => batch.map(|p| self.judge.quality(&p)),
+                    };
+                    dst.copy_from_slice(&values[..four.len()]);
+                }
+            });
+        out
+    }
+
+    /// [`Judge::quality`] of the hexes around vertex `v` with `v` at `x`, in their order,
+    /// four at a time.
+    fn qualities_around(&self, mesh: &HexMesh, v: usize, x: DVec3, mut each: impl FnMut(f64)) {
+        let around = self.of(v);
+        let points = |&(h, k): &(u32, u8)| -> [DVec3; 8] {
+            let hex = &mesh.hexes[h as usize];
+            std::array::from_fn(|i| {
+                if i == k as usize {
+                    x
+                } else {
+                    mesh.positions[hex[i] as usize]
+                }
+            })
+        };
+        for four in around.chunks(4) {
+            let batch: [[DVec3; 8]; 4] =
+                std::array::from_fn(|i| points(&four[i.min(four.len() - 1)]));
+            let values = match self.judge {
+                Judge::Verdict => scaled_jacobians_exact_x4(&batch),
+                Judge::Children => batch.map(|p| self.judge.quality(&p)),
+            };
+            for &q in &values[..four.len()] {
+                each(q);
+            }
+        }
     }
     fn new(mesh: &HexMesh, judge: Judge) -> Adjacency {
         let n = mesh.positions.len();
@@ -864,37 +907,22 @@ fn vertex_energy(
 }
 
 fn local_min_sj(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3) -> f64 {
-    adj.of(v)
-        .iter()
-        .map(|&(h, k)| {
-            let hex = &mesh.hexes[h as usize];
-            let p: [DVec3; 8] = std::array::from_fn(|i| {
-                if i == k as usize {
-                    x
-                } else {
-                    mesh.positions[hex[i] as usize]
-                }
-            });
-            adj.quality(&p)
-        })
-        .fold(f64::INFINITY, f64::min)
+    let mut least = f64::INFINITY;
+    adj.qualities_around(mesh, v, x, |q| least = least.min(q));
+    least
 }
 
 /// Whether moving vertex `v` from `x` to `y` leaves every hex around it that was valid valid.
 fn keeps_valid_hexes(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3, y: DVec3) -> bool {
-    adj.of(v).iter().all(|&(h, k)| {
-        let hex = &mesh.hexes[h as usize];
-        let at = |z: DVec3| -> [DVec3; 8] {
-            std::array::from_fn(|i| {
-                if i == k as usize {
-                    z
-                } else {
-                    mesh.positions[hex[i] as usize]
-                }
-            })
-        };
-        adj.quality(&at(x)) <= 0.0 || adj.quality(&at(y)) > 0.0
-    })
+    let mut invalid_before = Vec::with_capacity(adj.of(v).len());
+    adj.qualities_around(mesh, v, x, |q| invalid_before.push(q <= 0.0));
+    let mut i = 0;
+    let mut kept = true;
+    adj.qualities_around(mesh, v, y, |q| {
+        kept &= invalid_before[i] || q > 0.0;
+        i += 1;
+    });
+    kept
 }
 
 fn mean_edge(mesh: &HexMesh, adj: &Adjacency, v: usize) -> f64 {
@@ -1092,12 +1120,7 @@ pub fn optimize_until(
     } else {
         colour(mesh, &adj, &movable)
     };
-    let sj = |m: &HexMesh| -> Vec<f64> {
-        m.hexes
-            .par_iter()
-            .map(|h| adj.quality(&h.map(|v| m.positions[v as usize])))
-            .collect()
-    };
+    let sj = |m: &HexMesh| adj.qualities(m);
     let mut q = sj(mesh);
     let mut stats = OptimizeStats {
         min_before: minimum(&q),
@@ -1702,7 +1725,7 @@ mod tests {
                 .iter()
                 .copied()
                 .fold(f64::INFINITY, f64::min);
-            assert!((adj.quality(&p) - worst).abs() < 1e-12, "hex {h}");
+            assert!((adj.judge.quality(&p) - worst).abs() < 1e-12, "hex {h}");
         }
     }
 

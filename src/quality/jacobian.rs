@@ -90,3 +90,66 @@ pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f
         .select_gt(F64x4::splat(0.5), best, F64x4::splat(-1.0))
         .0
 }
+
+/// [`super::scaled_jacobian`] of four hexes: in each lane its operations in its order (so
+/// each value is its value bit for bit, tested), the early returns as masks. The optimizer's
+/// comparisons decide on these values.
+pub(crate) fn scaled_jacobians_exact_x4(p: &[[DVec3; 8]; 4]) -> [f64; 4] {
+    let node = |i: usize| gather(std::array::from_fn(|lane| p[lane][i]));
+    let n: [Vec3; 8] = std::array::from_fn(node);
+    let raw = [
+        n[1].sub(n[0]),
+        n[2].sub(n[1]),
+        n[3].sub(n[2]),
+        n[0].sub(n[3]),
+        n[5].sub(n[4]),
+        n[6].sub(n[5]),
+        n[7].sub(n[6]),
+        n[4].sub(n[7]),
+        n[4].sub(n[0]),
+        n[5].sub(n[1]),
+        n[6].sub(n[2]),
+        n[7].sub(n[3]),
+    ];
+    let len2 = raw.map(|e| e.dot(e));
+    let longest2 = len2
+        .iter()
+        .fold(F64x4::splat(0.0), |m, &l| m.zip(l, f64::max));
+    let tiny2 = longest2 * F64x4::splat(DEGENERATE_EDGE_REL) * F64x4::splat(DEGENERATE_EDGE_REL);
+    let u: [Vec3; 12] = std::array::from_fn(|i| raw[i].div(len2[i].sqrt()));
+    let det = |a: Vec3, b: Vec3, c: Vec3| a.dot(b.cross(c));
+    let corners = [
+        det(u[0], u[3].neg(), u[8]),
+        det(u[1], u[0].neg(), u[9]),
+        det(u[2], u[1].neg(), u[10]),
+        det(u[3], u[2].neg(), u[11]),
+        det(u[7].neg(), u[4], u[8].neg()),
+        det(u[4].neg(), u[5], u[9].neg()),
+        det(u[5].neg(), u[6], u[10].neg()),
+        det(u[6].neg(), u[7], u[11].neg()),
+    ];
+    let best = corners
+        .iter()
+        .fold(F64x4::splat(f64::INFINITY), |m, &c| m.zip(c, f64::min));
+    let sum = |a: usize, b: usize, c: usize, d: usize| n[a].add(n[b]).add(n[c]).add(n[d]);
+    let x = sum(1, 2, 5, 6).sub(sum(0, 3, 4, 7));
+    let y = sum(2, 3, 6, 7).sub(sum(0, 1, 4, 5));
+    let z = sum(4, 5, 6, 7).sub(sum(0, 1, 2, 3));
+    let (lx, ly, lz) = (x.dot(x), y.dot(y), z.dot(z));
+    let centre = det(x, y, z) / (lx * ly * lz).sqrt();
+    std::array::from_fn(|lane| {
+        let at = |v: F64x4| v.0[lane];
+        let (longest2, tiny2) = (at(longest2), at(tiny2));
+        let degenerate = longest2 == 0.0
+            || !longest2.is_finite()
+            || len2.iter().any(|&l| at(l) <= tiny2)
+            || at(lx) <= tiny2
+            || at(ly) <= tiny2
+            || at(lz) <= tiny2;
+        if degenerate {
+            -1.0
+        } else {
+            at(best).min(at(centre)).clamp(-1.0, 1.0)
+        }
+    })
+}

@@ -4,6 +4,7 @@
 //! Input: a [`HexMesh`]. Output: one value per hex, then a [`QualitySummary`].
 
 mod jacobian;
+pub(crate) use jacobian::scaled_jacobians_exact_x4;
 
 use crate::hexmesh::HexMesh;
 use glam::DVec3;
@@ -369,6 +370,39 @@ mod tests {
         }
         // The random hexes are a mix of valid and inverted ones.
         assert!(inverted > 300 && inverted < 1900, "{inverted}");
+    }
+
+    #[test]
+    fn four_hex_values_are_the_one_hex_values_bit_for_bit() {
+        let mut rng = crate::random::XorShift64::new(17);
+        let mut hexes: Vec<[DVec3; 8]> = Vec::new();
+        for i in 0..400 {
+            let scale = 10f64.powi((i % 11) - 5);
+            let noise = if i % 3 == 0 { 0.1 } else { 0.8 };
+            let mut h = unit_cube().map(|c| {
+                (c + DVec3::new(rng.centered(), rng.centered(), rng.centered()) * noise) * scale
+            });
+            match i % 19 {
+                0 => h[5] = h[1],
+                1 => h[3] = DVec3::splat(f64::NAN),
+                2 => h = [DVec3::ZERO; 8],
+                3 => h[7] = DVec3::splat(1e300),
+                _ => {}
+            }
+            hexes.push(h);
+        }
+        for four in hexes.chunks_exact(4) {
+            let batch: [[DVec3; 8]; 4] = std::array::from_fn(|l| four[l]);
+            let lanes = scaled_jacobians_exact_x4(&batch);
+            for (l, h) in four.iter().enumerate() {
+                let one = scaled_jacobian(h);
+                assert!(
+                    lanes[l].to_bits() == one.to_bits() || (lanes[l].is_nan() && one.is_nan()),
+                    "{h:?}: {} vs {one}",
+                    lanes[l]
+                );
+            }
+        }
     }
 
     #[test]
