@@ -10,7 +10,7 @@
 use super::Target;
 use crate::skeleton::Skeleton;
 use glam::DVec3;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 /// Branches a query tracks separately (see [`TubeTarget::phi_gradient`]).
 const BRANCH_SLOTS: usize = 16;
@@ -32,7 +32,8 @@ pub struct TubeTarget {
     reach: Vec<f64>,
     cell: f64,
     origin: DVec3,
-    grid: HashMap<(i64, i64, i64), Cell>,
+    /// Fx-hashed: queries look cells up millions of times.
+    grid: FxHashMap<(i64, i64, i64), Cell>,
 }
 
 /// The edges listed in one grid cell.
@@ -105,7 +106,7 @@ impl TubeTarget {
             reach,
             cell,
             origin,
-            grid: HashMap::new(),
+            grid: FxHashMap::default(),
         };
         for e in 0..n {
             let reach = t.ra[e].max(t.rb[e]) * (2.0 + blend);
