@@ -243,10 +243,14 @@ impl Adjacency {
         out.par_chunks_mut(256)
             .zip(mesh.hexes.par_chunks(256))
             .for_each(|(out, hexes)| {
+                let mut batch = [[DVec3::ZERO; 8]; 4];
                 for (dst, four) in out.chunks_mut(4).zip(hexes.chunks(4)) {
-                    let batch: [[DVec3; 8]; 4] = std::array::from_fn(|i| {
-                        four[i.min(four.len() - 1)].map(|v| mesh.positions[v as usize])
-                    });
+                    for (lane, slot) in batch.iter_mut().enumerate() {
+                        let hex = &four[lane.min(four.len() - 1)];
+                        for (o, &v) in slot.iter_mut().zip(hex) {
+                            *o = mesh.positions[v as usize];
+                        }
+                    }
                     let values = match self.judge {
                         Judge::Verdict => scaled_jacobians_exact_x4(&batch),
                         Judge::Children => batch.map(|p| self.judge.quality(&p)),
@@ -261,19 +265,23 @@ impl Adjacency {
     /// four at a time.
     fn qualities_around(&self, mesh: &HexMesh, v: usize, x: DVec3, mut each: impl FnMut(f64)) {
         let around = self.of(v);
-        let points = |&(h, k): &(u32, u8)| -> [DVec3; 8] {
+        // Filled in place: building the arrays with `array::from_fn` copies them (memmove
+        // was 5 % of the time).
+        let points = |&(h, k): &(u32, u8), out: &mut [DVec3; 8]| {
             let hex = &mesh.hexes[h as usize];
-            std::array::from_fn(|i| {
-                if i == k as usize {
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = if i == k as usize {
                     x
                 } else {
                     mesh.positions[hex[i] as usize]
-                }
-            })
+                };
+            }
         };
+        let mut batch = [[DVec3::ZERO; 8]; 4];
         for four in around.chunks(4) {
-            let batch: [[DVec3; 8]; 4] =
-                std::array::from_fn(|i| points(&four[i.min(four.len() - 1)]));
+            for (lane, slot) in batch.iter_mut().enumerate() {
+                points(&four[lane.min(four.len() - 1)], slot);
+            }
             let values = match self.judge {
                 Judge::Verdict => scaled_jacobians_exact_x4(&batch),
                 Judge::Children => batch.map(|p| self.judge.quality(&p)),
@@ -777,6 +785,17 @@ fn child_nodes(grid: &[DVec3; 27], c: usize) -> [DVec3; 8] {
     CHILD_GRID[c].map(|g| grid[g])
 }
 
+/// Σ signs[i]·p[i], added from zero in node order as `Iterator::sum` adds (the same bits),
+/// without the iterator's closure calls.
+#[inline]
+fn signed_sum(p: &[DVec3; 8], signs: &[f64; 8]) -> DVec3 {
+    let mut sum = DVec3::ZERO;
+    for i in 0..8 {
+        sum += p[i] * signs[i];
+    }
+    sum
+}
+
 /// Calls `visit` with every triad involving vertex `v` moved to `x`, hex by hex, in a fixed
 /// order (so that energies summed over it are the same bits whoever sums them).
 #[inline]
@@ -826,8 +845,17 @@ fn for_each_triad(
                 Role::Node(slot),
             );
         }
-        let p: [DVec3; 8] = std::array::from_fn(pos);
-        let axes = CENTRE_SIGNS.map(|signs| (0..8).map(|i| p[i] * signs[i]).sum::<DVec3>());
+        // Plain loops: `array::from_fn` and `array::map` are not inlined here (7 % of the
+        // time in their closure calls).
+        let mut p = [DVec3::ZERO; 8];
+        for (i, slot) in p.iter_mut().enumerate() {
+            *slot = pos(i);
+        }
+        let axes = [
+            signed_sum(&p, &CENTRE_SIGNS[0]),
+            signed_sum(&p, &CENTRE_SIGNS[1]),
+            signed_sum(&p, &CENTRE_SIGNS[2]),
+        ];
         visit(
             [DVec3::ZERO, axes[0], axes[1], axes[2]],
             Role::Centre(k as usize),
