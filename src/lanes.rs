@@ -90,6 +90,7 @@ pub(crate) struct Vec3 {
 }
 
 impl Vec3 {
+    #[inline]
     pub(crate) fn sub(self, o: Self) -> Self {
         Vec3 {
             x: self.x - o.x,
@@ -97,6 +98,7 @@ impl Vec3 {
             z: self.z - o.z,
         }
     }
+    #[inline]
     pub(crate) fn add(self, o: Self) -> Self {
         Vec3 {
             x: self.x + o.x,
@@ -104,6 +106,7 @@ impl Vec3 {
             z: self.z + o.z,
         }
     }
+    #[inline]
     pub(crate) fn scale(self, s: F64x4) -> Self {
         Vec3 {
             x: self.x * s,
@@ -112,6 +115,7 @@ impl Vec3 {
         }
     }
     /// Each component divided by the lanes of `s`.
+    #[inline]
     pub(crate) fn div(self, s: F64x4) -> Self {
         Vec3 {
             x: self.x / s,
@@ -119,6 +123,7 @@ impl Vec3 {
             z: self.z / s,
         }
     }
+    #[inline]
     pub(crate) fn neg(self) -> Self {
         Vec3 {
             x: -self.x,
@@ -127,12 +132,15 @@ impl Vec3 {
         }
     }
     /// The vector of lane `i`.
+    #[inline]
     pub(crate) fn lane(self, i: usize) -> DVec3 {
         DVec3::new(self.x.0[i], self.y.0[i], self.z.0[i])
     }
+    #[inline]
     pub(crate) fn dot(self, o: Self) -> F64x4 {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
+    #[inline]
     pub(crate) fn cross(self, o: Self) -> Self {
         Vec3 {
             x: self.y * o.z - self.z * o.y,
