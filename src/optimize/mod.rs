@@ -28,7 +28,7 @@
 
 use crate::fit::Target;
 use crate::hexmesh::{BoundaryTag, HexMesh};
-use crate::lanes::{F64x4, gather};
+use crate::lanes::{F64x4, Vec3, gather};
 use crate::quality::{scaled_jacobian, scaled_jacobians_exact_x4};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -581,68 +581,51 @@ fn corner_value(p: [DVec3; 4], energy: Energy) -> f64 {
     }
 }
 
-/// [`corner_value`] of four corners at once: in each lane the operations of
-/// [`corner_terms`] or [`inverse_terms`] and the value, in the same order, so each value is
-/// [`corner_value`]'s bit for bit (tested), in packed registers.
-fn corner_values_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> [f64; 4] {
-    let node = |i: usize| gather(std::array::from_fn(|lane| p[lane][i]));
-    let origin = node(0);
-    let (e1, e2, e3) = (
-        node(1).sub(origin),
-        node(2).sub(origin),
-        node(3).sub(origin),
-    );
-    let (l1, l2, l3) = (e1.dot(e1), e2.dot(e2), e3.dot(e3));
-    let j = e1.dot(e2.cross(e3));
-    let splat = F64x4::splat;
-    let eps_rel = splat(energy.eps_rel);
-    let (ratio, chi, lp) = match energy.measure {
-        CornerMeasure::MeanRatio => {
-            let s = l1 + l2 + l3;
-            let sq = s.sqrt();
-            let s15 = s * sq;
-            let c = splat(1.0 / (3.0 * 3f64.sqrt()));
-            let eps = eps_rel * s15 * c;
-            let root = (j * j + eps * eps).sqrt();
-            let chi = splat(0.5) * (j + root);
-            (c * s15 / chi, chi, None)
-        }
-        CornerMeasure::InverseScaledJacobian => {
-            let lp = (l1 * l2 * l3).sqrt();
-            let eps = eps_rel * lp;
-            let root = (j * j + eps * eps).sqrt();
-            let chi = splat(0.5) * (j + root);
-            (lp / chi, chi, Some(lp))
-        }
-    };
-    std::array::from_fn(|lane| {
-        let (x, lp_ok) = (chi.0[lane], lp.is_none_or(|lp| lp.0[lane] > 0.0));
-        if x > 0.0 && x.is_finite() && lp_ok {
-            small_power(ratio.0[lane], energy.power)
-        } else {
-            f64::INFINITY
-        }
-    })
+/// What the value and the gradient of four corners share, lane by lane (see [`lane_terms`]).
+struct LaneTerms {
+    edges: [Vec3; 3],
+    l2: [F64x4; 3],
+    j: F64x4,
+    eps: F64x4,
+    root: F64x4,
+    /// The regularized determinant χ.
+    chi: F64x4,
+    /// The measure before its power: c·s^{3/2} / χ or |e₁||e₂||e₃| / χ.
+    ratio: F64x4,
+    /// The mean ratio's √s, s^{3/2} and c.
+    sq: F64x4,
+    s15: F64x4,
+    c: F64x4,
+    /// The inverse scaled Jacobian's |e₁||e₂||e₃|.
+    lp: Option<F64x4>,
 }
 
-/// [`corner_energy`] of four corners at once, lane by lane the operations of
-/// [`mean_ratio_energy`] or [`inverse_sj_energy`] in the same order, so each value and
-/// gradient is [`corner_energy`]'s bit for bit (tested), in packed registers.
-fn corner_energies_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> ([f64; 4], [[DVec3; 4]; 4]) {
+impl LaneTerms {
+    /// Whether lane `lane` has a finite energy (what [`corner_terms`] and [`inverse_terms`]
+    /// test).
+    fn valid(&self, lane: usize) -> bool {
+        let chi = self.chi.0[lane];
+        chi > 0.0 && chi.is_finite() && self.lp.is_none_or(|lp| lp.0[lane] > 0.0)
+    }
+}
+
+/// The shared terms of four corners: in each lane the operations of [`corner_terms`] (mean
+/// ratio) or [`inverse_terms`] in the same order, so that what is built on them is the
+/// one-corner functions' result bit for bit (tested).
+fn lane_terms(p: &[[DVec3; 4]; 4], energy: Energy) -> LaneTerms {
     let node = |i: usize| gather(std::array::from_fn(|lane| p[lane][i]));
     let origin = node(0);
-    let e = [
+    let edges = [
         node(1).sub(origin),
         node(2).sub(origin),
         node(3).sub(origin),
     ];
-    let l2 = e.map(|x| x.dot(x));
-    let j = e[0].dot(e[1].cross(e[2]));
+    let l2 = edges.map(|x| x.dot(x));
+    let j = edges[0].dot(edges[1].cross(edges[2]));
     let splat = F64x4::splat;
     let eps_rel = splat(energy.eps_rel);
-    let gj = [e[1].cross(e[2]), e[2].cross(e[0]), e[0].cross(e[1])];
-    let no_gradient = [crate::lanes::gather([DVec3::ZERO; 4]); 4];
-    let (f, chi, lp, mut g) = match energy.measure {
+    let half = splat(0.5);
+    match energy.measure {
         CornerMeasure::MeanRatio => {
             let s = l2[0] + l2[1] + l2[2];
             let sq = s.sqrt();
@@ -650,11 +633,75 @@ fn corner_energies_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> ([f64; 4], [[DVec3
             let c = splat(1.0 / (3.0 * 3f64.sqrt()));
             let eps = eps_rel * s15 * c;
             let root = (j * j + eps * eps).sqrt();
-            let chi = splat(0.5) * (j + root);
-            let dchi = splat(0.5) * (splat(1.0) + j / root);
-            let f = c * s15 / chi;
-            let dchi_deps = root.select_gt(splat(0.0), splat(0.5) * eps / root, splat(0.0));
-            let mut g = no_gradient;
+            let chi = half * (j + root);
+            LaneTerms {
+                edges,
+                l2,
+                j,
+                eps,
+                root,
+                chi,
+                ratio: c * s15 / chi,
+                sq,
+                s15,
+                c,
+                lp: None,
+            }
+        }
+        CornerMeasure::InverseScaledJacobian => {
+            let lp = (l2[0] * l2[1] * l2[2]).sqrt();
+            let eps = eps_rel * lp;
+            let root = (j * j + eps * eps).sqrt();
+            let chi = half * (j + root);
+            let zero = splat(0.0);
+            LaneTerms {
+                edges,
+                l2,
+                j,
+                eps,
+                root,
+                chi,
+                ratio: lp / chi,
+                sq: zero,
+                s15: zero,
+                c: zero,
+                lp: Some(lp),
+            }
+        }
+    }
+}
+
+/// [`corner_value`] of four corners at once, from [`lane_terms`]: each value is
+/// [`corner_value`]'s bit for bit (tested), in packed registers.
+fn corner_values_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> [f64; 4] {
+    let t = lane_terms(p, energy);
+    std::array::from_fn(|lane| {
+        if t.valid(lane) {
+            small_power(t.ratio.0[lane], energy.power)
+        } else {
+            f64::INFINITY
+        }
+    })
+}
+
+/// [`corner_energy`] of four corners at once: on [`lane_terms`], lane by lane the operations
+/// of [`mean_ratio_energy`] or [`inverse_sj_energy`] in the same order, so each value and
+/// gradient is [`corner_energy`]'s bit for bit (tested), in packed registers.
+fn corner_energies_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> ([f64; 4], [[DVec3; 4]; 4]) {
+    let t = lane_terms(p, energy);
+    let e = t.edges;
+    let splat = F64x4::splat;
+    let eps_rel = splat(energy.eps_rel);
+    let gj = [e[1].cross(e[2]), e[2].cross(e[0]), e[0].cross(e[1])];
+    let dchi = splat(0.5) * (splat(1.0) + t.j / t.root);
+    let dchi_deps = t
+        .root
+        .select_gt(splat(0.0), splat(0.5) * t.eps / t.root, splat(0.0));
+    let mut g = [gather([DVec3::ZERO; 4]); 4];
+    let chi = t.chi;
+    match t.lp {
+        None => {
+            let (sq, s15, c) = (t.sq, t.s15, t.c);
             for i in 0..3 {
                 let dchi_de = gj[i]
                     .scale(dchi)
@@ -663,35 +710,25 @@ fn corner_energies_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> ([f64; 4], [[DVec3
                 let b = dchi_de.scale(s15 / (chi * chi));
                 g[i + 1] = a.sub(b).scale(c);
             }
-            (f, chi, None, g)
         }
-        CornerMeasure::InverseScaledJacobian => {
-            let lp = (l2[0] * l2[1] * l2[2]).sqrt();
-            let eps = eps_rel * lp;
-            let root = (j * j + eps * eps).sqrt();
-            let chi = splat(0.5) * (j + root);
-            let f = lp / chi;
-            let dchi = splat(0.5) * (splat(1.0) + j / root);
-            let dchi_deps = root.select_gt(splat(0.0), splat(0.5) * eps / root, splat(0.0));
-            let mut g = no_gradient;
+        Some(lp) => {
             for i in 0..3 {
-                let dl = e[i].scale(lp / l2[i]);
+                let dl = e[i].scale(lp / t.l2[i]);
                 let dchi_de = gj[i].scale(dchi).add(dl.scale(dchi_deps * eps_rel));
                 g[i + 1] = dl.div(chi).sub(dchi_de.scale(lp / (chi * chi)));
             }
-            (f, chi, Some(lp), g)
         }
-    };
+    }
     g[0] = g[1].add(g[2]).add(g[3]).neg();
     let power = energy.power;
+    let f = t.ratio;
     let fp = f.each(|f| small_power(f, power));
     let scale = f.each(|f| power as f64 * small_power(f, power - 1));
     let g = g.map(|x| x.scale(scale));
     let mut values = [f64::INFINITY; 4];
     let mut gradients = [[DVec3::ZERO; 4]; 4];
     for lane in 0..4 {
-        let (x, lp_ok) = (chi.0[lane], lp.is_none_or(|lp| lp.0[lane] > 0.0));
-        if x > 0.0 && x.is_finite() && lp_ok {
+        if t.valid(lane) {
             values[lane] = fp.0[lane];
             gradients[lane] = g.map(|v| v.lane(lane));
         }
