@@ -10,13 +10,10 @@ use glam::DVec3;
 
 use super::DEGENERATE_EDGE_REL;
 
-/// The scaled Jacobians of the first four of `hexes` (node indices into `positions`, VTK
-/// order); see [`super::scaled_jacobian`] for the definition.
-pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f64; 4] {
-    let p: [Vec3; 8] =
-        std::array::from_fn(|k| gather(std::array::from_fn(|i| positions[hexes[i][k] as usize])));
-    // The 12 edges: bottom ring, top ring, verticals.
-    let raw = [
+/// The 12 edges of four hexes (VTK order): bottom ring, top ring, verticals — in the order
+/// and direction of [`super::scaled_jacobian`]'s.
+fn hex_edges(p: &[Vec3; 8]) -> [Vec3; 12] {
+    [
         p[1].sub(p[0]),
         p[2].sub(p[1]),
         p[3].sub(p[2]),
@@ -29,7 +26,15 @@ pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f
         p[5].sub(p[1]),
         p[6].sub(p[2]),
         p[7].sub(p[3]),
-    ];
+    ]
+}
+
+/// The scaled Jacobians of the first four of `hexes` (node indices into `positions`, VTK
+/// order); see [`super::scaled_jacobian`] for the definition.
+pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f64; 4] {
+    let p: [Vec3; 8] =
+        std::array::from_fn(|k| gather(std::array::from_fn(|i| positions[hexes[i][k] as usize])));
+    let raw = hex_edges(&p);
     let longest2 = raw.iter().fold(F64x4::splat(0.0), |m, e| m.max(e.dot(*e)));
     // Scaled so that the longest edge is 1: products of three squared lengths then neither
     // overflow nor underflow. A zero or non-finite longest edge makes the lane NaN, which the
@@ -97,20 +102,7 @@ pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f
 pub(crate) fn scaled_jacobians_exact_x4(p: &[[DVec3; 8]; 4]) -> [f64; 4] {
     let node = |i: usize| gather(std::array::from_fn(|lane| p[lane][i]));
     let n: [Vec3; 8] = std::array::from_fn(node);
-    let raw = [
-        n[1].sub(n[0]),
-        n[2].sub(n[1]),
-        n[3].sub(n[2]),
-        n[0].sub(n[3]),
-        n[5].sub(n[4]),
-        n[6].sub(n[5]),
-        n[7].sub(n[6]),
-        n[4].sub(n[7]),
-        n[4].sub(n[0]),
-        n[5].sub(n[1]),
-        n[6].sub(n[2]),
-        n[7].sub(n[3]),
-    ];
+    let raw = hex_edges(&n);
     let len2 = raw.map(|e| e.dot(e));
     let longest2 = len2
         .iter()
