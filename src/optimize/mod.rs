@@ -225,6 +225,14 @@ impl Judge {
             }
         }
     }
+
+    /// [`Judge::quality`] of four hexes (the Verdict one in packed lanes, the same bits).
+    fn quality_x4(self, p: &[[DVec3; 8]; 4]) -> [f64; 4] {
+        match self {
+            Judge::Verdict => scaled_jacobians_exact_x4(p),
+            Judge::Children => p.map(|p| self.quality(&p)),
+        }
+    }
 }
 
 /// The hexes around each vertex, and the [`Judge`] of those hexes (carried along so that
@@ -251,11 +259,7 @@ impl Adjacency {
                             *o = mesh.positions[v as usize];
                         }
                     }
-                    let values = match self.judge {
-                        Judge::Verdict => scaled_jacobians_exact_x4(&batch),
-                        Judge::Children => batch.map(|p| self.judge.quality(&p)),
-                    };
-                    dst.copy_from_slice(&values[..four.len()]);
+                    dst.copy_from_slice(&self.judge.quality_x4(&batch)[..four.len()]);
                 }
             });
         out
@@ -282,11 +286,7 @@ impl Adjacency {
             for (lane, slot) in batch.iter_mut().enumerate() {
                 points(&four[lane.min(four.len() - 1)], slot);
             }
-            let values = match self.judge {
-                Judge::Verdict => scaled_jacobians_exact_x4(&batch),
-                Judge::Children => batch.map(|p| self.judge.quality(&p)),
-            };
-            for &q in &values[..four.len()] {
+            for &q in &self.judge.quality_x4(&batch)[..four.len()] {
                 each(q);
             }
         }
@@ -389,121 +389,6 @@ impl Energy {
     }
 }
 
-/// Energy of one corner and its gradient with respect to the corner's 4 nodes (c, a, b, d):
-/// the reference of [`corner_energies_x4`], which the optimizer runs.
-#[cfg(test)]
-fn corner_energy(p: [DVec3; 4], energy: Energy) -> (f64, [DVec3; 4]) {
-    match energy.measure {
-        CornerMeasure::MeanRatio => mean_ratio_energy(p, energy.eps_rel, energy.power),
-        CornerMeasure::InverseScaledJacobian => inverse_sj_energy(p, energy.eps_rel, energy.power),
-    }
-}
-
-/// The mean-ratio corner energy (module documentation) and its gradient.
-#[cfg(test)]
-fn mean_ratio_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
-    let Some(CornerTerms {
-        edges: [e1, e2, e3],
-        j,
-        sq,
-        s15,
-        c,
-        eps,
-        root,
-        chi,
-    }) = corner_terms(p, eps_rel)
-    else {
-        return (f64::INFINITY, [DVec3::ZERO; 4]);
-    };
-    let dchi = 0.5 * (1.0 + j / root);
-    let f = c * s15 / chi;
-    // ∂f/∂e_i = c [3 √s e_i / χ − s^{3/2}/χ² (∂χ/∂J ∂J/∂e_i + ∂χ/∂ε ∂ε/∂e_i)], with
-    // ∂ε/∂e_i = 3 ε_rel c √s e_i.
-    let dchi_deps = if root > 0.0 { 0.5 * eps / root } else { 0.0 };
-    let gj = [e2.cross(e3), e3.cross(e1), e1.cross(e2)];
-    let ge = [e1, e2, e3];
-    let mut g = [DVec3::ZERO; 4];
-    for i in 0..3 {
-        let dchi_de = gj[i] * dchi + ge[i] * (dchi_deps * 3.0 * eps_rel * c * sq);
-        g[i + 1] = c * (3.0 * sq * ge[i] / chi - s15 / (chi * chi) * dchi_de);
-    }
-    g[0] = -(g[1] + g[2] + g[3]);
-    let fp = small_power(f, power);
-    let scale = power as f64 * small_power(f, power - 1);
-    (fp, g.map(|x| x * scale))
-}
-
-/// The quantities of a corner's inverse scaled Jacobian that its value and its gradient
-/// share.
-#[cfg(test)]
-struct InverseTerms {
-    edges: [DVec3; 3],
-    /// The squared edge lengths.
-    l2: [f64; 3],
-    /// |e₁||e₂||e₃|, from one root.
-    lp: f64,
-    j: f64,
-    eps: f64,
-    /// √(j² + ε²).
-    root: f64,
-    chi: f64,
-}
-
-/// The shared terms, or None when χ is not positive and finite or an edge is degenerate
-/// (infinite energy).
-#[cfg(test)]
-fn inverse_terms(p: [DVec3; 4], eps_rel: f64) -> Option<InverseTerms> {
-    let edges = [p[1] - p[0], p[2] - p[0], p[3] - p[0]];
-    let l2 = edges.map(|x| x.length_squared());
-    let lp = (l2[0] * l2[1] * l2[2]).sqrt();
-    let j = edges[0].dot(edges[1].cross(edges[2]));
-    let eps = eps_rel * lp;
-    let root = (j * j + eps * eps).sqrt();
-    let chi = 0.5 * (j + root);
-    (chi > 0.0 && chi.is_finite() && lp > 0.0).then_some(InverseTerms {
-        edges,
-        l2,
-        lp,
-        j,
-        eps,
-        root,
-        chi,
-    })
-}
-
-/// The inverse of the corner's scaled Jacobian, regularized — f = |e₁||e₂||e₃| / χ(J, ε),
-/// ε = ε_rel |e₁||e₂||e₃| — to the `power`, and its gradient. Blind to edge lengths, as the
-/// scaled Jacobian is.
-#[cfg(test)]
-fn inverse_sj_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4]) {
-    let Some(InverseTerms {
-        edges: e,
-        l2,
-        lp,
-        j,
-        eps,
-        root,
-        chi,
-    }) = inverse_terms(p, eps_rel)
-    else {
-        return (f64::INFINITY, [DVec3::ZERO; 4]);
-    };
-    let f = lp / chi;
-    let dchi = 0.5 * (1.0 + j / root);
-    let dchi_deps = if root > 0.0 { 0.5 * eps / root } else { 0.0 };
-    let gj = [e[1].cross(e[2]), e[2].cross(e[0]), e[0].cross(e[1])];
-    let mut g = [DVec3::ZERO; 4];
-    for i in 0..3 {
-        let dl = e[i] * (lp / l2[i]);
-        let dchi_de = gj[i] * dchi + dl * (dchi_deps * eps_rel);
-        g[i + 1] = dl / chi - dchi_de * (lp / (chi * chi));
-    }
-    g[0] = -(g[1] + g[2] + g[3]);
-    let fp = small_power(f, power);
-    let scale = power as f64 * small_power(f, power - 1);
-    (fp, g.map(|x| x * scale))
-}
-
 /// `f^power` for the small powers used here; `powi` is a libm call, and `f * f` is what it
 /// computes for 2, bit for bit.
 #[inline]
@@ -521,66 +406,6 @@ fn small_power(f: f64, power: i32) -> f64 {
     }
 }
 
-/// The quantities of a corner's energy that its value and its gradient share.
-#[cfg(test)]
-struct CornerTerms {
-    edges: [DVec3; 3],
-    /// The corner's determinant.
-    j: f64,
-    /// √s and s^{3/2}, s the sum of the squared edge lengths.
-    sq: f64,
-    s15: f64,
-    /// 1 / (3√3): s^{3/2}·c is the determinant of a cube corner with the same edges.
-    c: f64,
-    eps: f64,
-    /// √(j² + ε²).
-    root: f64,
-    /// The regularized determinant χ = (j + √(j² + ε²)) / 2.
-    chi: f64,
-}
-
-/// The shared terms of a corner, or None when χ is not positive and finite (infinite energy).
-#[cfg(test)]
-fn corner_terms(p: [DVec3; 4], eps_rel: f64) -> Option<CornerTerms> {
-    let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
-    let s = e1.length_squared() + e2.length_squared() + e3.length_squared();
-    let j = e1.dot(e2.cross(e3));
-    let sq = s.sqrt();
-    let s15 = s * sq;
-    let c = 1.0 / (3.0 * 3f64.sqrt());
-    // ε scales like a volume: (s/3)^{3/2}.
-    let eps = eps_rel * s15 * c;
-    let root = (j * j + eps * eps).sqrt();
-    let chi = 0.5 * (j + root);
-    (chi > 0.0 && chi.is_finite()).then_some(CornerTerms {
-        edges: [e1, e2, e3],
-        j,
-        sq,
-        s15,
-        c,
-        eps,
-        root,
-        chi,
-    })
-}
-
-/// The value of [`corner_energy`] alone, from the same terms (so that a line search comparing
-/// it with [`corner_energy`]'s value decides the same way), without the gradient: the
-/// reference of [`corner_values_x4`].
-#[cfg(test)]
-fn corner_value(p: [DVec3; 4], energy: Energy) -> f64 {
-    match energy.measure {
-        CornerMeasure::MeanRatio => match corner_terms(p, energy.eps_rel) {
-            Some(t) => small_power(t.c * t.s15 / t.chi, energy.power),
-            None => f64::INFINITY,
-        },
-        CornerMeasure::InverseScaledJacobian => match inverse_terms(p, energy.eps_rel) {
-            Some(t) => small_power(t.lp / t.chi, energy.power),
-            None => f64::INFINITY,
-        },
-    }
-}
-
 /// What the value and the gradient of four corners share, lane by lane (see [`lane_terms`]).
 struct LaneTerms {
     edges: [Vec3; 3],
@@ -592,25 +417,33 @@ struct LaneTerms {
     chi: F64x4,
     /// The measure before its power: c·s^{3/2} / χ or |e₁||e₂||e₃| / χ.
     ratio: F64x4,
-    /// The mean ratio's √s, s^{3/2} and c.
-    sq: F64x4,
-    s15: F64x4,
-    c: F64x4,
-    /// The inverse scaled Jacobian's |e₁||e₂||e₃|.
-    lp: Option<F64x4>,
+    /// The terms only one measure has.
+    measure: LaneMeasure,
+}
+
+/// The terms of [`LaneTerms`] that belong to one measure.
+enum LaneMeasure {
+    /// √s, s^{3/2} and c (s the sum of the squared edge lengths).
+    MeanRatio { sq: F64x4, s15: F64x4, c: F64x4 },
+    /// |e₁||e₂||e₃|.
+    InverseScaledJacobian { lp: F64x4 },
 }
 
 impl LaneTerms {
-    /// Whether lane `lane` has a finite energy (what [`corner_terms`] and [`inverse_terms`]
-    /// test).
+    /// Whether lane `lane` has a finite energy (what `scalar::corner_terms` and
+    /// `scalar::inverse_terms` test).
     fn valid(&self, lane: usize) -> bool {
         let chi = self.chi.0[lane];
-        chi > 0.0 && chi.is_finite() && self.lp.is_none_or(|lp| lp.0[lane] > 0.0)
+        let lp_ok = match self.measure {
+            LaneMeasure::MeanRatio { .. } => true,
+            LaneMeasure::InverseScaledJacobian { lp } => lp.0[lane] > 0.0,
+        };
+        chi > 0.0 && chi.is_finite() && lp_ok
     }
 }
 
-/// The shared terms of four corners: in each lane the operations of [`corner_terms`] (mean
-/// ratio) or [`inverse_terms`] in the same order, so that what is built on them is the
+/// The shared terms of four corners: in each lane the operations of `scalar::corner_terms`
+/// (mean ratio) or `scalar::inverse_terms` in the same order, so that what is built on them is the
 /// one-corner functions' result bit for bit (tested).
 fn lane_terms(p: &[[DVec3; 4]; 4], energy: Energy) -> LaneTerms {
     let node = |i: usize| gather(std::array::from_fn(|lane| p[lane][i]));
@@ -642,10 +475,7 @@ fn lane_terms(p: &[[DVec3; 4]; 4], energy: Energy) -> LaneTerms {
                 root,
                 chi,
                 ratio: c * s15 / chi,
-                sq,
-                s15,
-                c,
-                lp: None,
+                measure: LaneMeasure::MeanRatio { sq, s15, c },
             }
         }
         CornerMeasure::InverseScaledJacobian => {
@@ -653,7 +483,6 @@ fn lane_terms(p: &[[DVec3; 4]; 4], energy: Energy) -> LaneTerms {
             let eps = eps_rel * lp;
             let root = (j * j + eps * eps).sqrt();
             let chi = half * (j + root);
-            let zero = splat(0.0);
             LaneTerms {
                 edges,
                 l2,
@@ -662,17 +491,14 @@ fn lane_terms(p: &[[DVec3; 4]; 4], energy: Energy) -> LaneTerms {
                 root,
                 chi,
                 ratio: lp / chi,
-                sq: zero,
-                s15: zero,
-                c: zero,
-                lp: Some(lp),
+                measure: LaneMeasure::InverseScaledJacobian { lp },
             }
         }
     }
 }
 
-/// [`corner_value`] of four corners at once, from [`lane_terms`]: each value is
-/// [`corner_value`]'s bit for bit (tested), in packed registers.
+/// `scalar::corner_value` of four corners at once, from [`lane_terms`]: each value is
+/// `scalar::corner_value`'s bit for bit (tested), in packed registers.
 fn corner_values_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> [f64; 4] {
     let t = lane_terms(p, energy);
     std::array::from_fn(|lane| {
@@ -684,9 +510,10 @@ fn corner_values_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> [f64; 4] {
     })
 }
 
-/// [`corner_energy`] of four corners at once: on [`lane_terms`], lane by lane the operations
-/// of [`mean_ratio_energy`] or [`inverse_sj_energy`] in the same order, so each value and
-/// gradient is [`corner_energy`]'s bit for bit (tested), in packed registers.
+/// `scalar::corner_energy` of four corners at once: on [`lane_terms`], lane by lane the
+/// operations of `scalar::mean_ratio_energy` or `scalar::inverse_sj_energy` in the same order,
+/// so each value and gradient is `scalar::corner_energy`'s bit for bit (tested), in packed
+/// registers.
 fn corner_energies_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> ([f64; 4], [[DVec3; 4]; 4]) {
     let t = lane_terms(p, energy);
     let e = t.edges;
@@ -699,9 +526,8 @@ fn corner_energies_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> ([f64; 4], [[DVec3
         .select_gt(splat(0.0), splat(0.5) * t.eps / t.root, splat(0.0));
     let mut g = [gather([DVec3::ZERO; 4]); 4];
     let chi = t.chi;
-    match t.lp {
-        None => {
-            let (sq, s15, c) = (t.sq, t.s15, t.c);
+    match t.measure {
+        LaneMeasure::MeanRatio { sq, s15, c } => {
             for i in 0..3 {
                 let dchi_de = gj[i]
                     .scale(dchi)
@@ -711,7 +537,7 @@ fn corner_energies_x4(p: &[[DVec3; 4]; 4], energy: Energy) -> ([f64; 4], [[DVec3
                 g[i + 1] = a.sub(b).scale(c);
             }
         }
-        Some(lp) => {
+        LaneMeasure::InverseScaledJacobian { lp } => {
             for i in 0..3 {
                 let dl = e[i].scale(lp / t.l2[i]);
                 let dchi_de = gj[i].scale(dchi).add(dl.scale(dchi_deps * eps_rel));
@@ -1594,7 +1420,11 @@ pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOpti
 }
 
 #[cfg(test)]
+mod scalar;
+
+#[cfg(test)]
 mod tests {
+    use super::scalar::{corner_energy, corner_value};
     use super::*;
     use crate::hexmesh::boundary_faces;
 
