@@ -458,42 +458,37 @@ fn lane_terms(p: &[[DVec3; 4]; 4], energy: Energy) -> LaneTerms {
     let splat = F64x4::splat;
     let eps_rel = splat(energy.eps_rel);
     let half = splat(0.5);
-    match energy.measure {
+    // ε and the ratio's numerator per measure (in the scalar forms' orders); the regularized
+    // determinant and the ratio follow the same way for both.
+    let (eps, numerator, measure) = match energy.measure {
         CornerMeasure::MeanRatio => {
             let s = l2[0] + l2[1] + l2[2];
             let sq = s.sqrt();
             let s15 = s * sq;
             let c = splat(1.0 / (3.0 * 3f64.sqrt()));
-            let eps = eps_rel * s15 * c;
-            let root = (j * j + eps * eps).sqrt();
-            let chi = half * (j + root);
-            LaneTerms {
-                edges,
-                l2,
-                j,
-                eps,
-                root,
-                chi,
-                ratio: c * s15 / chi,
-                measure: LaneMeasure::MeanRatio { sq, s15, c },
-            }
+            (
+                eps_rel * s15 * c,
+                c * s15,
+                LaneMeasure::MeanRatio { sq, s15, c },
+            )
         }
         CornerMeasure::InverseScaledJacobian => {
             let lp = (l2[0] * l2[1] * l2[2]).sqrt();
-            let eps = eps_rel * lp;
-            let root = (j * j + eps * eps).sqrt();
-            let chi = half * (j + root);
-            LaneTerms {
-                edges,
-                l2,
-                j,
-                eps,
-                root,
-                chi,
-                ratio: lp / chi,
-                measure: LaneMeasure::InverseScaledJacobian { lp },
-            }
+            (eps_rel * lp, lp, LaneMeasure::InverseScaledJacobian { lp })
         }
+    };
+    let root = (j * j + eps * eps).sqrt();
+    let chi = half * (j + root);
+    let ratio = numerator / chi;
+    LaneTerms {
+        edges,
+        l2,
+        j,
+        eps,
+        root,
+        chi,
+        ratio,
+        measure,
     }
 }
 
