@@ -70,5 +70,15 @@ fn benches(c: &mut Criterion) {
     });
 }
 
-criterion_group!(all, benches);
+/// Criterion, with the allocator tuned as the binary tunes it.
+fn configured() -> Criterion {
+    tubehex::allocator::reuse_freed_pages();
+    Criterion::default()
+}
+
+criterion_group! {
+    name = all;
+    config = configured();
+    targets = benches
+}
 criterion_main!(all);

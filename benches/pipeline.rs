@@ -158,5 +158,15 @@ fn full(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, coarse, full, refine);
+/// Criterion, with the allocator tuned as the binary tunes it.
+fn configured() -> Criterion {
+    tubehex::allocator::reuse_freed_pages();
+    Criterion::default()
+}
+
+criterion_group! {
+    name = benches;
+    config = configured();
+    targets = coarse, full, refine
+}
 criterion_main!(benches);

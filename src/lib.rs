@@ -20,6 +20,7 @@
 // Index loops mirror the formulas of the geometry code; iterator chains would hide them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod allocator;
 pub mod connection;
 pub mod extract;
 pub mod fit;

@@ -113,6 +113,7 @@ impl Observer for Progress {
 }
 
 fn main() -> ExitCode {
+    tubehex::allocator::reuse_freed_pages();
     let cli = Cli::parse();
     // `serve` sets up its own logging (text or JSON, --log-format).
     if !matches!(cli.command, Command::Serve(_)) {

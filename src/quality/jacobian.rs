@@ -1,7 +1,8 @@
 //! The scaled Jacobian of four hexes at a time, for the passes over whole meshes (reports,
 //! stage qualities, inversion checks): plain per-lane arithmetic on [`F64x4`] that the
-//! compiler turns into packed instructions, and two square roots and ten divisions per hex
-//! instead of [`super::scaled_jacobian`]'s thirteen and thirty-seven. The values agree with
+//! compiler turns into packed instructions, and one square root and nine divisions per hex
+//! instead of [`super::scaled_jacobian`]'s thirteen and thirty-seven (the edges are not
+//! rescaled unless their lengths are extreme). The values agree with
 //! it to rounding (tested), not bit for bit; the optimizer keeps the one-hex form, whose
 //! comparisons decide its moves, so that its meshes do not change with this pass.
 
@@ -29,20 +30,36 @@ fn hex_edges(p: &[Vec3; 8]) -> [Vec3; 12] {
     ]
 }
 
+/// The longest squared edge, per lane, for which the corner terms are computed from the raw
+/// edges: products of three squared lengths of edges between 10⁻³⁰ and 10³⁰ (and down to
+/// 10⁻¹² of the longest, the degenerate bound) stay far from overflow and underflow.
+const RAW_RANGE2: std::ops::RangeInclusive<f64> = 1e-60..=1e60;
+
 /// The scaled Jacobians of the first four of `hexes` (node indices into `positions`, VTK
 /// order); see [`super::scaled_jacobian`] for the definition.
 pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f64; 4] {
     let p: [Vec3; 8] =
         std::array::from_fn(|k| gather(std::array::from_fn(|i| positions[hexes[i][k] as usize])));
     let raw = hex_edges(&p);
-    let longest2 = raw.iter().fold(F64x4::splat(0.0), |m, e| m.max(e.dot(*e)));
-    // Scaled so that the longest edge is 1: products of three squared lengths then neither
-    // overflow nor underflow. A zero or non-finite longest edge makes the lane NaN, which the
-    // mask below turns into −1.
+    let l = raw.map(|e| e.dot(e));
+    let longest2 = l.iter().fold(F64x4::splat(0.0), |m, &v| m.max(v));
+    let rel2 = DEGENERATE_EDGE_REL * DEGENERATE_EDGE_REL;
+    if longest2.0.iter().all(|m| RAW_RANGE2.contains(m)) {
+        return least_corner(&raw, &l, longest2 * F64x4::splat(rel2));
+    }
+    // Scaled so that the longest edge is 1. A zero or non-finite longest edge (which the
+    // range test above sends here) makes the lane NaN, which the mask turns into −1.
     let unit = F64x4::splat(1.0) / longest2.sqrt();
     let e = raw.map(|e| e.scale(unit));
     let l = e.map(|e| e.dot(e));
-    // The principal axes (Verdict's centre term) as sums of the scaled edges.
+    least_corner(&e, &l, F64x4::splat(rel2))
+}
+
+/// The smallest of the 9 corner terms of four hexes given their 12 edges `e` and squared
+/// lengths `l` (clamped to [−1, 1]); −1 in the lanes where an edge or principal axis is not
+/// longer than `tiny2` (squared), or not finite.
+fn least_corner(e: &[Vec3; 12], l: &[F64x4; 12], tiny2: F64x4) -> [f64; 4] {
+    // The principal axes (Verdict's centre term) as sums of the edges.
     let x = e[0].sub(e[2]).add(e[4]).sub(e[6]);
     let y = e[1].sub(e[3]).add(e[5]).sub(e[7]);
     let z = e[8].add(e[9]).add(e[10]).add(e[11]);
@@ -84,7 +101,6 @@ pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f
     let best = best.max(F64x4::splat(-1.0)).min(F64x4::splat(1.0));
     // A (near) zero-length edge or principal axis, or a non-finite one (NaN fails every
     // comparison), gives −1.
-    let tiny2 = F64x4::splat(DEGENERATE_EDGE_REL * DEGENERATE_EDGE_REL);
     let valid = l
         .iter()
         .chain([&lx, &ly, &lz])

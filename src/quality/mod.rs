@@ -165,6 +165,15 @@ struct Tally {
     sum: f64,
     inverted: usize,
     counts: [u64; HISTOGRAM_BINS],
+    /// NaN values (binned as −1 by [`histogram_bin`], which then does not follow their order).
+    nan: usize,
+}
+
+/// The histogram bin of `q`: ⌊(q + 1) / 0.05⌋ clamped to the bins (NaN: the first). The cast
+/// truncates, which is the floor wherever the clamp does not decide. Non-decreasing in `q`:
+/// a value in a lower bin than another is smaller.
+fn histogram_bin(q: f64) -> usize {
+    (((q + 1.0) / 0.05) as isize).clamp(0, HISTOGRAM_BINS as isize - 1) as usize
 }
 
 /// Bins of the fixed histogram (width 0.05 over [−1, 1]).
@@ -177,6 +186,7 @@ impl Tally {
             sum: 0.0,
             inverted: 0,
             counts: [0; HISTOGRAM_BINS],
+            nan: 0,
         };
         for &q in sj {
             t.min = t.min.min(q);
@@ -184,8 +194,8 @@ impl Tally {
             if q <= 0.0 {
                 t.inverted += 1;
             }
-            let b = (((q + 1.0) / 0.05).floor() as isize).clamp(0, HISTOGRAM_BINS as isize - 1);
-            t.counts[b as usize] += 1;
+            t.counts[histogram_bin(q)] += 1;
+            t.nan += usize::from(q.is_nan());
         }
         t
     }
@@ -197,6 +207,7 @@ impl Tally {
             all.min = all.min.min(b.min);
             all.sum += b.sum;
             all.inverted += b.inverted;
+            all.nan += b.nan;
             for (c, n) in all.counts.iter_mut().zip(b.counts) {
                 *c += n;
             }
@@ -212,22 +223,40 @@ pub fn min_mean_inverted(sj: &[f64]) -> (f64, f64, usize) {
     (t.min, t.sum / sj.len() as f64, t.inverted)
 }
 
+/// The `k`-th smallest of `values` (0-based, in [`f64::total_cmp`] order; `k` < their
+/// count), given their tally: it is the `k − below`-th smallest of the values of the bin
+/// where the counts reach `k`, so only those few are copied and selected.
+fn kth_smallest(values: &[f64], k: usize, tally: &Tally) -> f64 {
+    let select = |mut v: Vec<f64>, k: usize| *v.select_nth_unstable_by(k, f64::total_cmp).1;
+    if tally.nan > 0 {
+        return select(values.to_vec(), k);
+    }
+    let mut below = 0usize;
+    for (bin, &count) in tally.counts.iter().enumerate() {
+        let count = count as usize;
+        if k < below + count {
+            let in_bin: Vec<f64> = values
+                .par_iter()
+                .copied()
+                .filter(|&q| histogram_bin(q) == bin)
+                .collect();
+            return select(in_bin, k - below);
+        }
+        below += count;
+    }
+    // Not reached: the counts sum to the number of values.
+    select(values.to_vec(), k)
+}
+
 /// Summarizes per-hex scaled Jacobians. An empty input gives NaN statistics and zero counts.
 pub fn summarize(sj: &[f64]) -> QualitySummary {
     let edges = histogram_edges();
-    // The percentile's selection runs beside the tally.
-    let (tally, p01) = rayon::join(
-        || Tally::of_all(sj),
-        || {
-            if sj.is_empty() {
-                return f64::NAN;
-            }
-            let mut sorted = sj.to_vec();
-            let k = ((sj.len() - 1) as f64 * 0.01).floor() as usize;
-            let (_, v, _) = sorted.select_nth_unstable_by(k, f64::total_cmp);
-            *v
-        },
-    );
+    let tally = Tally::of_all(sj);
+    let p01 = if sj.is_empty() {
+        f64::NAN
+    } else {
+        kth_smallest(sj, ((sj.len() - 1) as f64 * 0.01).floor() as usize, &tally)
+    };
     QualitySummary {
         hex_count: sj.len(),
         min: if sj.is_empty() { f64::NAN } else { tally.min },
@@ -330,7 +359,7 @@ mod tests {
     }
 
     /// The four-lane batch over a mesh gives the one-hex values to rounding, on random,
-    /// inverted, degenerate and huge hexes and on a count that is not a multiple of 4; a
+    /// inverted, degenerate, tiny and huge hexes (edges rescaled or not) and on a count that is not a multiple of 4; a
     /// non-finite hex gets −1.
     #[test]
     fn batched_values_equal_single_hex_values() {
@@ -345,6 +374,7 @@ mod tests {
             match h % 7 {
                 3 => c[5] = c[1],
                 5 => c[2].x = f64::NAN,
+                4 => c = c.map(|p| p * 1e-31),
                 6 => c = c.map(|p| p * 1e30),
                 _ => {}
             }
@@ -422,6 +452,42 @@ mod tests {
         assert_eq!(s.histogram.counts.iter().sum::<u64>(), 4);
         assert_eq!(s.histogram.counts[39], 1); // 1.0 goes into the last, closed bin
         assert_eq!(s.p01, -0.2);
+    }
+
+    /// The percentile through the histogram's bins is the plain selection's value, bit for
+    /// bit: values spread over [−1, 1], piled in one bin, on bin edges, signed zeros, beyond
+    /// the bins, infinite and NaN; and the bins are those of the floor.
+    #[test]
+    fn percentile_through_the_bins_is_the_plain_selection() {
+        let mut rng = crate::random::XorShift64::new(5);
+        let plain = |v: &[f64], k: usize| {
+            let mut v = v.to_vec();
+            *v.select_nth_unstable_by(k, f64::total_cmp).1
+        };
+        let cases: Vec<Vec<f64>> = vec![
+            (0..20_000).map(|_| rng.centered()).collect(),
+            (0..20_000).map(|_| 0.9 + 0.01 * rng.centered()).collect(),
+            (0..=40)
+                .map(|i| (i as f64 - 20.0) / 20.0)
+                .cycle()
+                .take(9_000)
+                .collect(),
+            vec![0.0, -0.0, -0.0, 0.0, 1e-300, -1e-300],
+            vec![-3.0, 2.5, f64::NEG_INFINITY, f64::INFINITY, 0.3, -1.0, 1.0],
+            vec![0.5, f64::NAN, -f64::NAN, 0.1, -0.9],
+        ];
+        for (c, values) in cases.iter().enumerate() {
+            let tally = Tally::of_all(values);
+            for k in [0, 1, values.len() / 100, values.len() / 2, values.len() - 1] {
+                let ours = kth_smallest(values, k, &tally);
+                let theirs = plain(values, k);
+                assert_eq!(ours.to_bits(), theirs.to_bits(), "case {c}, k {k}");
+            }
+            for &q in values {
+                let floor = (((q + 1.0) / 0.05).floor() as isize).clamp(0, 39) as usize;
+                assert_eq!(histogram_bin(q), floor, "{q}");
+            }
+        }
     }
 
     /// Many values (several parallel blocks): the tally matches a plain sequential count,
