@@ -151,7 +151,6 @@ impl Vec3 {
 }
 
 /// Four 3-vectors as one vector of lanes.
-#[inline]
 pub(crate) fn gather(p: [DVec3; 4]) -> Vec3 {
     Vec3 {
         x: F64x4(p.map(|p| p.x)),

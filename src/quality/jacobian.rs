@@ -37,11 +37,12 @@ const RAW_RANGE2: std::ops::RangeInclusive<f64> = 1e-60..=1e60;
 
 /// The scaled Jacobians of the first four of `hexes` (node indices into `positions`, VTK
 /// order); see [`super::scaled_jacobian`] for the definition.
+#[inline(always)]
 pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f64; 4] {
     let p: [Vec3; 8] =
         std::array::from_fn(|k| gather(std::array::from_fn(|i| positions[hexes[i][k] as usize])));
     let raw = hex_edges(&p);
-    let l = raw.map(|e| e.dot(e));
+    let l = squared_lengths(&raw);
     let longest2 = l.iter().fold(F64x4::splat(0.0), |m, &v| m.max(v));
     let rel2 = DEGENERATE_EDGE_REL * DEGENERATE_EDGE_REL;
     if longest2.0.iter().all(|m| RAW_RANGE2.contains(m)) {
@@ -50,14 +51,49 @@ pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f
     // Scaled so that the longest edge is 1. A zero or non-finite longest edge (which the
     // range test above sends here) makes the lane NaN, which the mask turns into −1.
     let unit = F64x4::splat(1.0) / longest2.sqrt();
-    let e = raw.map(|e| e.scale(unit));
-    let l = e.map(|e| e.dot(e));
-    least_corner(&e, &l, F64x4::splat(rel2))
+    let s = |i: usize| raw[i].scale(unit);
+    let e = [
+        s(0),
+        s(1),
+        s(2),
+        s(3),
+        s(4),
+        s(5),
+        s(6),
+        s(7),
+        s(8),
+        s(9),
+        s(10),
+        s(11),
+    ];
+    least_corner(&e, &squared_lengths(&e), F64x4::splat(rel2))
+}
+
+/// The squared lengths of 12 edges, written out: an array `map` here was not inlined, and
+/// was not compiled for AVX2 with its caller.
+#[inline(always)]
+fn squared_lengths(e: &[Vec3; 12]) -> [F64x4; 12] {
+    let d = |i: usize| e[i].dot(e[i]);
+    [
+        d(0),
+        d(1),
+        d(2),
+        d(3),
+        d(4),
+        d(5),
+        d(6),
+        d(7),
+        d(8),
+        d(9),
+        d(10),
+        d(11),
+    ]
 }
 
 /// The smallest of the 9 corner terms of four hexes given their 12 edges `e` and squared
 /// lengths `l` (clamped to [−1, 1]); −1 in the lanes where an edge or principal axis is not
 /// longer than `tiny2` (squared), or not finite.
+#[inline(always)]
 fn least_corner(e: &[Vec3; 12], l: &[F64x4; 12], tiny2: F64x4) -> [f64; 4] {
     // The principal axes (Verdict's centre term) as sums of the edges.
     let x = e[0].sub(e[2]).add(e[4]).sub(e[6]);
@@ -101,12 +137,11 @@ fn least_corner(e: &[Vec3; 12], l: &[F64x4; 12], tiny2: F64x4) -> [f64; 4] {
     let best = best.max(F64x4::splat(-1.0)).min(F64x4::splat(1.0));
     // A (near) zero-length edge or principal axis, or a non-finite one (NaN fails every
     // comparison), gives −1.
-    let valid = l
-        .iter()
-        .chain([&lx, &ly, &lz])
-        .fold(F64x4::splat(1.0), |ok, &v| {
-            v.select_gt(tiny2, ok, F64x4::splat(0.0))
-        });
+    // (A plain loop: the chained iterator's fold was not inlined.)
+    let mut valid = F64x4::splat(1.0);
+    for &v in l.iter().chain(&[lx, ly, lz]) {
+        valid = v.select_gt(tiny2, valid, F64x4::splat(0.0));
+    }
     valid
         .select_gt(F64x4::splat(0.5), best, F64x4::splat(-1.0))
         .0

@@ -100,7 +100,10 @@ pub fn min_scaled_jacobian(mesh: &HexMesh) -> f64 {
     values.into_iter().fold(f64::INFINITY, f64::min)
 }
 
-/// The scaled Jacobians of `hexes` into `out` (as long), four at a time.
+/// The scaled Jacobians of `hexes` into `out` (as long), four at a time. Also compiled for
+/// AVX2, chosen at run time where the processor has it: four lanes per instruction instead of
+/// two, the same operations, so the same bits.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 fn scaled_jacobians_into(positions: &[DVec3], hexes: &[[u32; 8]], out: &mut [f64]) {
     let mut quads = hexes.chunks_exact(4);
     let mut outs = out.chunks_exact_mut(4);
