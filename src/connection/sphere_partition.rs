@@ -26,8 +26,8 @@ pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
     // The remeshing is a greedy heuristic: when its first result leaves an entry point
     // outside its quad, other deletion orders and hull perturbations often do not. Keep the
     // best: fewest entry points outside, then the largest smallest margin.
-    let mut best: Option<ConnectionSurface> = None;
-    let score = |s: &ConnectionSurface| (s.outside.len(), -s.min_margin());
+    // The best so far with its score: its margin is computed once, not at every comparison.
+    let mut best: Option<(ConnectionSurface, (usize, f64))> = None;
     for seed in 0..8u64 {
         let Some(faces) = convex_hull(dirs, seed) else {
             continue;
@@ -48,27 +48,35 @@ pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
             if let Some(mut surface) = graph.dual(dirs, &faces) {
                 // Relaxing is the costly part; a partition whose entry points are already
                 // well inside every edge (sin of the angle ≥ 0.3) does not need it.
-                if !surface.outside.is_empty() || surface.min_margin() < 0.3 {
+                let mut margin = surface.min_margin();
+                if !surface.outside.is_empty() || margin < 0.3 {
                     surface.relax(200);
+                    margin = surface.min_margin();
                 }
-                let better = best.as_ref().is_none_or(|b| {
-                    let (so, sm) = score(&surface);
-                    let (bo, bm) = score(b);
-                    so < bo || (so == bo && sm < bm)
-                });
-                if better {
-                    best = Some(surface);
-                }
-                if best
+                let (so, sm) = (surface.outside.len(), -margin);
+                let better = best
                     .as_ref()
-                    .is_some_and(|b| b.outside.is_empty() && b.min_margin() > 0.0)
+                    .is_none_or(|(_, (bo, bm))| so < *bo || (so == *bo && sm < *bm));
+                if better {
+                    best = Some((surface, (so, sm)));
+                }
+                if let Some((b, (_, bm))) = &best
+                    && b.outside.is_empty()
+                    && -bm > 0.0
                 {
-                    return best;
+                    return best.map(|(b, _)| b);
                 }
             }
         }
     }
-    best
+    best.map(|(b, _)| b)
+}
+
+/// The buffers of [`Graph::connected`], reused across its many calls.
+#[derive(Default)]
+struct Search {
+    seen: Vec<bool>,
+    stack: Vec<usize>,
 }
 
 /// How the deletion stages rank an edge by the sectors its deletion creates at its two ends.
@@ -229,14 +237,15 @@ impl Graph {
     /// lies on both sides, and the dual would join two quads by two edges between the same
     /// pair of vertices.
     fn acceptable(&self, mult: &[u8]) -> bool {
-        if !self.connected(mult) {
+        let mut search = Search::default();
+        if !self.connected(mult, &mut search) {
             return false;
         }
         let mut trial = mult.iter().map(|&m| m.min(1)).collect::<Vec<u8>>();
         for e in 0..trial.len() {
             if trial[e] == 1 {
                 trial[e] = 0;
-                let ok = self.connected(&trial);
+                let ok = self.connected(&trial, &mut search);
                 trial[e] = 1;
                 if !ok {
                     return false;
@@ -246,18 +255,23 @@ impl Graph {
         true
     }
 
-    fn connected(&self, mult: &[u8]) -> bool {
+    /// Whether every vertex is reached from vertex 0 over edges with multiplicity > 0 (a
+    /// depth-first search in `search`'s reused buffers).
+    fn connected(&self, mult: &[u8], search: &mut Search) -> bool {
         let n = self.rotation.len();
-        let mut seen = vec![false; n];
-        let mut queue = VecDeque::from([0usize]);
+        let Search { seen, stack } = search;
+        seen.clear();
+        seen.resize(n, false);
+        stack.clear();
+        stack.push(0);
         seen[0] = true;
         let mut count = 1;
-        while let Some(v) = queue.pop_front() {
+        while let Some(v) = stack.pop() {
             for &(w, e, _) in &self.rotation[v] {
                 if mult[e as usize] > 0 && !seen[w as usize] {
                     seen[w as usize] = true;
                     count += 1;
-                    queue.push_back(w as usize);
+                    stack.push(w as usize);
                 }
             }
         }
@@ -426,20 +440,24 @@ impl Graph {
             offset[v + 1] = offset[v] + darts[v].len();
         }
         let total = offset[n];
-        let mut position: HashMap<(u32, u32, u8), usize> =
-            HashMap::with_capacity_and_hasher(total, Default::default());
+        // The dart of (vertex, edge, copy), indexed by edge, copy (< 2) and which end of the
+        // edge the vertex is.
+        let slot = |v: u32, e: u32, c: u8| {
+            let end = usize::from(self.edges[e as usize][1] == v);
+            (4 * e as usize + 2 * usize::from(c)) + end
+        };
+        let mut position = vec![usize::MAX; 4 * self.edges.len()];
         for v in 0..n {
-            for (k, &(w, e, c)) in darts[v].iter().enumerate() {
-                let _ = w;
-                position.insert((v as u32, e, c), offset[v] + k);
+            for (k, &(_, e, c)) in darts[v].iter().enumerate() {
+                position[slot(v as u32, e, c)] = offset[v] + k;
             }
         }
         let origin = |d: usize| offset.partition_point(|&o| o <= d) - 1;
         let twin = |d: usize| -> Option<usize> {
             let v = origin(d);
             let (w, e, c) = darts[v][d - offset[v]];
-            let _ = v;
-            position.get(&(w, e, c)).copied()
+            let t = position[slot(w, e, c)];
+            (t != usize::MAX).then_some(t)
         };
         let prev_around = |d: usize| {
             let v = origin(d);
