@@ -150,7 +150,9 @@ impl Vec3 {
     }
 }
 
-/// Four 3-vectors as one vector of lanes.
+/// Four 3-vectors as one vector of lanes (inlined like the lane methods: called out of line,
+/// it was not compiled for AVX2 with the mesh-wide pass, which then ran 60 % longer).
+#[inline]
 pub(crate) fn gather(p: [DVec3; 4]) -> Vec3 {
     Vec3 {
         x: F64x4(p.map(|p| p.x)),

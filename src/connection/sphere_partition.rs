@@ -26,8 +26,9 @@ pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
     // The remeshing is a greedy heuristic: when its first result leaves an entry point
     // outside its quad, other deletion orders and hull perturbations often do not. Keep the
     // best: fewest entry points outside, then the largest smallest margin.
-    // The best so far with its score: its margin is computed once, not at every comparison.
-    let mut best: Option<(ConnectionSurface, (usize, f64))> = None;
+    // The best so far, with its count of entry points outside and its smallest margin
+    // (computed once, not at every comparison).
+    let mut best: Option<(ConnectionSurface, usize, f64)> = None;
     for seed in 0..8u64 {
         let Some(faces) = convex_hull(dirs, seed) else {
             continue;
@@ -53,23 +54,23 @@ pub fn sphere_partition(dirs: &[DVec3]) -> Option<ConnectionSurface> {
                     surface.relax(200);
                     margin = surface.min_margin();
                 }
-                let (so, sm) = (surface.outside.len(), -margin);
+                // Fewest entry points outside, then the largest smallest margin.
+                let outside = surface.outside.len();
                 let better = best
                     .as_ref()
-                    .is_none_or(|(_, (bo, bm))| so < *bo || (so == *bo && sm < *bm));
+                    .is_none_or(|&(_, bo, bm)| outside < bo || (outside == bo && margin > bm));
                 if better {
-                    best = Some((surface, (so, sm)));
+                    best = Some((surface, outside, margin));
                 }
-                if let Some((b, (_, bm))) = &best
-                    && b.outside.is_empty()
-                    && -bm > 0.0
+                if let Some((_, 0, bm)) = best
+                    && bm > 0.0
                 {
-                    return best.map(|(b, _)| b);
+                    return best.map(|(b, ..)| b);
                 }
             }
         }
     }
-    best.map(|(b, _)| b)
+    best.map(|(b, ..)| b)
 }
 
 /// The buffers of [`Graph::connected`], reused across its many calls.

@@ -41,6 +41,12 @@ fn mean_ratio_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4
         let dchi_de = gj[i] * dchi + ge[i] * (dchi_deps * 3.0 * eps_rel * c * sq);
         g[i + 1] = c * (3.0 * sq * ge[i] / chi - s15 / (chi * chi) * dchi_de);
     }
+    powered(f, g, power)
+}
+
+/// The energy f^power and its gradient, from f and the gradient of f at nodes 1–3 (node 0's
+/// is minus their sum: moving all four together changes nothing).
+fn powered(f: f64, mut g: [DVec3; 4], power: i32) -> (f64, [DVec3; 4]) {
     g[0] = -(g[1] + g[2] + g[3]);
     let fp = small_power(f, power);
     let scale = power as f64 * small_power(f, power - 1);
@@ -109,10 +115,7 @@ fn inverse_sj_energy(p: [DVec3; 4], eps_rel: f64, power: i32) -> (f64, [DVec3; 4
         let dchi_de = gj[i] * dchi + dl * (dchi_deps * eps_rel);
         g[i + 1] = dl / chi - dchi_de * (lp / (chi * chi));
     }
-    g[0] = -(g[1] + g[2] + g[3]);
-    let fp = small_power(f, power);
-    let scale = power as f64 * small_power(f, power - 1);
-    (fp, g.map(|x| x * scale))
+    powered(f, g, power)
 }
 
 /// The quantities of a corner's energy that its value and its gradient share.

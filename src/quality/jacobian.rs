@@ -51,43 +51,34 @@ pub(super) fn scaled_jacobians_x4(positions: &[DVec3], hexes: &[[u32; 8]]) -> [f
     // Scaled so that the longest edge is 1. A zero or non-finite longest edge (which the
     // range test above sends here) makes the lane NaN, which the mask turns into −1.
     let unit = F64x4::splat(1.0) / longest2.sqrt();
-    let s = |i: usize| raw[i].scale(unit);
-    let e = [
-        s(0),
-        s(1),
-        s(2),
-        s(3),
-        s(4),
-        s(5),
-        s(6),
-        s(7),
-        s(8),
-        s(9),
-        s(10),
-        s(11),
-    ];
+    let e = per_edge(|i| raw[i].scale(unit));
     least_corner(&e, &squared_lengths(&e), F64x4::splat(rel2))
 }
 
-/// The squared lengths of 12 edges, written out: an array `map` here was not inlined, and
+/// `[f(0), …, f(11)]`, written out: an array `map` or `from_fn` here was not inlined, and
 /// was not compiled for AVX2 with its caller.
 #[inline(always)]
-fn squared_lengths(e: &[Vec3; 12]) -> [F64x4; 12] {
-    let d = |i: usize| e[i].dot(e[i]);
+fn per_edge<T>(f: impl Fn(usize) -> T) -> [T; 12] {
     [
-        d(0),
-        d(1),
-        d(2),
-        d(3),
-        d(4),
-        d(5),
-        d(6),
-        d(7),
-        d(8),
-        d(9),
-        d(10),
-        d(11),
+        f(0),
+        f(1),
+        f(2),
+        f(3),
+        f(4),
+        f(5),
+        f(6),
+        f(7),
+        f(8),
+        f(9),
+        f(10),
+        f(11),
     ]
+}
+
+/// The squared lengths of 12 edges.
+#[inline(always)]
+fn squared_lengths(e: &[Vec3; 12]) -> [F64x4; 12] {
+    per_edge(|i| e[i].dot(e[i]))
 }
 
 /// The smallest of the 9 corner terms of four hexes given their 12 edges `e` and squared
