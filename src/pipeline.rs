@@ -481,11 +481,14 @@ fn mesh_with_target(
     // The meshes before the last stage are shaped for the stages that build on them:
     // subdivision and padding want near-isotropic hexes, which the mean ratio keeps and the
     // inverse scaled Jacobian does not (a leaf of big_tree0.cgr then folds when padded); one
-    // round of polish and finish is enough for them.
+    // round of polish and finish is enough for them. Their finish tries the long steps
+    // every time: remembered steps there cost dinopet.skel, under one of the tests' rigid
+    // motions, a padding hex the last polish could no longer free (0.412).
     let intermediate = OptimizeOptions {
         finish_measure: CornerMeasure::MeanRatio,
         hold_creases: false,
         refinish_sweeps: 0,
+        remember_steps: false,
         ..opts.optimization
     };
     if let Some(target) = target {

@@ -19,6 +19,11 @@ use glam::DVec3;
 pub trait Target: Sync {
     /// The closest point of the surface to `p`, and the unit outward normal there.
     fn closest(&self, p: DVec3) -> (DVec3, DVec3);
+    /// The closest point alone: what [`Target::closest`] gives, for targets whose normal
+    /// costs a query of its own (the optimizer projects every trial point).
+    fn closest_point(&self, p: DVec3) -> DVec3 {
+        self.closest(p).0
+    }
     /// The unit outward normal at (or near) a point of the surface.
     fn normal(&self, p: DVec3) -> DVec3 {
         self.closest(p).1

@@ -44,6 +44,8 @@ struct Cell {
     blend_max: f64,
     /// Largest reach of its edges.
     reach_max: f64,
+    /// Largest radius of its edges ([`TubeTarget::scale`]).
+    radius_max: f64,
     /// Whether its edges come from more branches than a query's fixed buffer holds.
     crowded: bool,
 }
@@ -130,6 +132,7 @@ impl TubeTarget {
                 let e = e as usize;
                 cell.blend_max = cell.blend_max.max(t.blend * 0.5 * (t.ra[e] + t.rb[e]));
                 cell.reach_max = cell.reach_max.max(t.reach[e]);
+                cell.radius_max = cell.radius_max.max(t.ra[e].max(t.rb[e]));
             }
         }
         t
@@ -257,13 +260,7 @@ impl TubeTarget {
     fn scale(&self, p: DVec3) -> f64 {
         self.grid
             .get(&self.key(p))
-            .map(|cell| {
-                cell.edges
-                    .iter()
-                    .map(|&e| self.ra[e as usize].max(self.rb[e as usize]))
-                    .fold(0.0, f64::max)
-            })
-            .unwrap_or(1.0)
+            .map_or(1.0, |cell| cell.radius_max)
             .max(f64::MIN_POSITIVE)
     }
 }
@@ -282,6 +279,11 @@ fn smooth_min(a: f64, ga: DVec3, b: f64, gb: DVec3, k: f64) -> (f64, DVec3) {
 
 impl Target for TubeTarget {
     fn closest(&self, p: DVec3) -> (DVec3, DVec3) {
+        let x = self.closest_point(p);
+        (x, self.phi_gradient(x).1.normalize_or_zero())
+    }
+
+    fn closest_point(&self, p: DVec3) -> DVec3 {
         let scale = self.scale(p);
         let mut x = p;
         // Newton steps along the gradient: φ is close to a distance, so 2–4 suffice.
@@ -297,7 +299,7 @@ impl Target for TubeTarget {
                 break;
             }
         }
-        (x, self.phi_gradient(x).1.normalize_or_zero())
+        x
     }
 
     fn signed_distance(&self, p: DVec3) -> f64 {
@@ -397,6 +399,7 @@ mod tests {
         let t = TubeTarget::new(&s, 0.15);
         for p in [DVec3::new(5.0, 0.5, 0.3), DVec3::new(3.3, -4.0, 1.0)] {
             let (q, n) = t.closest(p);
+            assert_eq!(t.closest_point(p), q);
             let radial = DVec3::new(0.0, p.y, p.z).normalize();
             assert!(
                 (q - DVec3::new(p.x, 0.0, 0.0) - 2.0 * radial).length() < 1e-3,

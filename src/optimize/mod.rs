@@ -8,7 +8,8 @@
 //! χ(J, ε) = (J + √(J² + ε²)) / 2 is Garanzha et al.'s regularized determinant: f is 1 for a
 //! cube corner, scale-free, finite for inverted corners while ε > 0 and a barrier as ε → 0.
 //! A vertex minimizes the sum of fᵖ over the corners it takes part in by a gradient step with
-//! backtracking. While untangling, ε shrinks each sweep and any energy decrease is taken; for
+//! backtracking (from a quarter of its mean edge, halving four times; in the finish from
+//! twice the step the vertex took last, [`OptimizeOptions::remember_steps`]). While untangling, ε shrinks each sweep and any energy decrease is taken; for
 //! quality, a step is kept only if it lowers the energy *and* the smallest scaled Jacobian of
 //! the hexes around the vertex stays ≥ min(its old value, `keep_threshold`): from an
 //! untangled mesh the global minimum never decreases and no hex inverts. The finish minimizes
@@ -103,6 +104,11 @@ pub struct OptimizeOptions {
     /// Sweeps of the second round's finish, after a second polish (0: no second round).
     /// Default value: 5.
     pub refinish_sweeps: usize,
+    /// In the finish, start each vertex's backtracking at twice the step it last took (back
+    /// to a quarter of its mean edge after a try that failed) instead of always at a quarter:
+    /// most finish moves are short, and the long trials cost evaluations for nothing.
+    /// Default value: true; the pipeline's intermediate meshes turn it off.
+    pub remember_steps: bool,
 }
 
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
@@ -131,6 +137,7 @@ impl OptimizeOptions {
         finish_measure: CornerMeasure::InverseScaledJacobian,
         hold_creases: false,
         refinish_sweeps: 5,
+        remember_steps: true,
     };
 }
 
@@ -189,7 +196,7 @@ impl Freedom {
     /// The trial point `y` brought back onto the target (a sliding vertex).
     fn place(self, target: Option<&dyn Target>, y: DVec3) -> DVec3 {
         match (self, target) {
-            (Freedom::Slide, Some(t)) => t.closest(y).0,
+            (Freedom::Slide, Some(t)) => t.closest_point(y),
             _ => y,
         }
     }
@@ -798,17 +805,42 @@ fn local_min_sj(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3) -> f64 {
     least
 }
 
-/// Whether moving vertex `v` from `x` to `y` leaves every hex around it that was valid valid.
-fn keeps_valid_hexes(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3, y: DVec3) -> bool {
-    let mut invalid_before = Vec::with_capacity(adj.of(v).len());
-    adj.qualities_around(mesh, v, x, |q| invalid_before.push(q <= 0.0));
-    let mut i = 0;
-    let mut kept = true;
-    adj.qualities_around(mesh, v, y, |q| {
-        kept &= invalid_before[i] || q > 0.0;
-        i += 1;
+/// The smallest of the live qualities `q` of the hexes around `v`: [`local_min_sj`] at its
+/// current position, without computing them again.
+fn live_min(adj: &Adjacency, v: usize, q: &[f64]) -> f64 {
+    let mut least = f64::INFINITY;
+    for &(h, _) in adj.of(v) {
+        least = least.min(q[h as usize]);
+    }
+    least
+}
+
+/// The qualities of the hexes around `v` with `v` at `y`, in adjacency order, into `out`;
+/// returns their smallest (the same as [`local_min_sj`]).
+fn qualities_at(mesh: &HexMesh, adj: &Adjacency, v: usize, y: DVec3, out: &mut Vec<f64>) -> f64 {
+    out.clear();
+    let mut least = f64::INFINITY;
+    adj.qualities_around(mesh, v, y, |s| {
+        least = least.min(s);
+        out.push(s);
     });
-    kept
+    least
+}
+
+/// Whether the hexes around `v` that are valid in the live qualities `q` stay valid with the
+/// qualities `after` (in adjacency order).
+fn keeps_valid(adj: &Adjacency, v: usize, q: &[f64], after: &[f64]) -> bool {
+    adj.of(v)
+        .iter()
+        .zip(after)
+        .all(|(&(h, _), &s)| q[h as usize] <= 0.0 || s > 0.0)
+}
+
+/// An accepted move of one vertex: where to, and the qualities of its hexes there (in
+/// adjacency order), so that the live qualities follow the mesh without a new pass.
+struct Move {
+    to: DVec3,
+    qualities: Vec<f64>,
 }
 
 fn mean_edge(mesh: &HexMesh, adj: &Adjacency, v: usize) -> f64 {
@@ -844,13 +876,15 @@ fn tangent(dir: DVec3, normal: Option<DVec3>) -> DVec3 {
 fn try_move(
     mesh: &HexMesh,
     adj: &Adjacency,
+    q: &[f64],
     v: usize,
     freedom: Freedom,
     target: Option<&dyn Target>,
     energy: Energy,
     untangling: bool,
     keep: f64,
-) -> Option<DVec3> {
+    start: f64,
+) -> Option<(Move, f64)> {
     if freedom == Freedom::Fixed {
         return None;
     }
@@ -867,31 +901,33 @@ fn try_move(
     let old_min = if untangling {
         f64::NEG_INFINITY
     } else {
-        local_min_sj(mesh, adj, v, x)
+        live_min(adj, v, q)
     };
-    let mut step = 0.25 * len;
-    for _ in 0..5 {
+    let mut after = Vec::with_capacity(adj.of(v).len());
+    let mut fraction = start;
+    while fraction >= LAST_STEP {
+        let step = fraction * len;
         let y = freedom.place(target, x + dir * step);
         let e1 = vertex_value(mesh, adj, v, y, energy);
         if e1 < e0 && e1.is_finite() {
-            if untangling {
-                // Any decrease is taken, except one that inverts a hex that was valid: the
-                // set of valid hexes only grows.
-                if keeps_valid_hexes(mesh, adj, v, x, y) {
-                    return Some(y);
-                }
-                step *= 0.5;
-                continue;
-            }
-            // Around an inverted hex the old minimum is negative: a valid hex may still not
-            // invert.
-            if local_min_sj(mesh, adj, v, y) >= old_min.min(keep)
-                && (old_min > 0.0 || keeps_valid_hexes(mesh, adj, v, x, y))
-            {
-                return Some(y);
+            let least = qualities_at(mesh, adj, v, y, &mut after);
+            // While untangling any decrease is taken, except one that inverts a hex that was
+            // valid: the set of valid hexes only grows. For quality, around an inverted hex
+            // the old minimum is negative: a valid hex may still not invert.
+            let accepted = if untangling {
+                keeps_valid(adj, v, q, &after)
+            } else {
+                least >= old_min.min(keep) && (old_min > 0.0 || keeps_valid(adj, v, q, &after))
+            };
+            if accepted {
+                let to = Move {
+                    to: y,
+                    qualities: after,
+                };
+                return Some((to, fraction));
             }
         }
-        step *= 0.5;
+        fraction *= 0.5;
     }
     None
 }
@@ -1024,6 +1060,7 @@ pub fn optimize_until(
         sweep(
             mesh,
             &adj,
+            &mut q,
             &untangle_classes,
             &active,
             &loose,
@@ -1031,9 +1068,9 @@ pub fn optimize_until(
             Energy::untangling(eps_rel),
             true,
             opts.keep_threshold,
+            None,
         );
         eps_rel = (eps_rel * 0.7).max(1e-4);
-        q = sj(mesh);
         stats.untangle_sweeps += 1;
     }
     stats.untangled = q.iter().all(|&s| s > 0.0);
@@ -1041,14 +1078,15 @@ pub fn optimize_until(
     // A sweep of the quality phase and of the finish: a vertex is tried again only if a hex
     // around it changed in the previous sweep and is below `active_below`.
     let sweep_changed = |mesh: &mut HexMesh,
-                         q: &[f64],
+                         q: &mut [f64],
                          changed: &[bool],
                          freedom: &[Freedom],
                          energy: Energy,
-                         keep: f64| {
+                         keep: f64,
+                         steps: Option<&mut [f64]>| {
         let active = active_changed(mesh, &adj, q, changed, opts.active_below);
         sweep(
-            mesh, &adj, &classes, &active, freedom, target, energy, false, keep,
+            mesh, &adj, q, &classes, &active, freedom, target, energy, false, keep, steps,
         )
     };
     // Quality: the acceptance test never lets a vertex's worst hex get worse below
@@ -1062,14 +1100,14 @@ pub fn optimize_until(
         }
         let moved = sweep_changed(
             mesh,
-            &q,
+            &mut q,
             &changed,
             &freedom,
             Energy::quality(CornerMeasure::MeanRatio),
             opts.keep_threshold,
+            None,
         );
         changed = hexes_touching(mesh, &moved);
-        q = sj(mesh);
         stats.quality_sweeps += 1;
         let now = (minimum(&q), mean(&q));
         if moved.is_empty() || (now.0 - last.0 < 1e-4 && now.1 - last.1 < 1e-5) {
@@ -1090,9 +1128,8 @@ pub fn optimize_until(
                 }
                 let worst = minimum(q);
                 let active = active_vertices(mesh, q, worst + 0.02, 1);
-                let moved = polish(mesh, &adj, &classes, &active, freedom, target);
+                let moved = polish(mesh, &adj, q, &classes, &active, freedom, target);
                 stats.polish_sweeps += 1;
-                *q = sj(mesh);
                 let now = minimum(q);
                 if moved == 0 || now < worst + 1e-4 {
                     break;
@@ -1114,6 +1151,7 @@ pub fn optimize_until(
                         q: &mut Vec<f64>,
                         keep: f64,
                         sweeps: usize,
+                        steps: &mut [f64],
                         stats: &mut OptimizeStats| {
         let mut changed = vec![true; mesh.hexes.len()];
         for _ in 0..sweeps {
@@ -1121,16 +1159,24 @@ pub fn optimize_until(
                 stats.stopped = true;
                 break;
             }
-            let moved = sweep_changed(mesh, q, &changed, &freedom, finish, keep);
+            let remembered = opts.remember_steps.then_some(&mut *steps);
+            let moved = sweep_changed(mesh, q, &changed, &freedom, finish, keep, remembered);
             changed = hexes_touching(mesh, &moved);
             stats.quality_sweeps += 1;
-            *q = sj(mesh);
             if moved.is_empty() {
                 break;
             }
         }
     };
-    finish_phase(mesh, &mut q, keep, opts.quality_sweeps / 2, &mut stats);
+    let mut finish_steps = vec![FIRST_STEP; mesh.positions.len()];
+    finish_phase(
+        mesh,
+        &mut q,
+        keep,
+        opts.quality_sweeps / 2,
+        &mut finish_steps,
+        &mut stats,
+    );
     trace_phase("finish", stats.quality_sweeps, &q);
     // A second round: the finish's hexes polished again (from there the pattern search climbs
     // higher than it did before the finish), then a short finish at the raised floor to win
@@ -1139,7 +1185,14 @@ pub fn optimize_until(
         polish_phase(mesh, &mut q, &freedom, &mut stats);
         trace_phase("second polish", stats.polish_sweeps, &q);
         let floor = minimum(&q);
-        finish_phase(mesh, &mut q, floor, opts.refinish_sweeps, &mut stats);
+        finish_phase(
+            mesh,
+            &mut q,
+            floor,
+            opts.refinish_sweeps,
+            &mut finish_steps,
+            &mut stats,
+        );
         trace_phase("second finish", stats.quality_sweeps, &q);
     }
     stats.min_after = minimum(&q);
@@ -1217,10 +1270,13 @@ fn active_vertices(mesh: &HexMesh, q: &[f64], below: f64, rings: usize) -> Vec<b
     active
 }
 
+/// One sweep over the colour classes; `q` holds the live qualities and follows every move.
+/// Returns the moved vertices.
 #[allow(clippy::too_many_arguments)]
 fn sweep(
     mesh: &mut HexMesh,
     adj: &Adjacency,
+    q: &mut [f64],
     classes: &[Vec<u32>],
     active: &[bool],
     freedom: &[Freedom],
@@ -1228,24 +1284,54 @@ fn sweep(
     energy: Energy,
     untangling: bool,
     keep: f64,
+    steps: Option<&mut [f64]>,
 ) -> Vec<u32> {
     let mut moved = Vec::new();
+    let mut steps = steps;
     for class in classes {
-        let updates: Vec<(u32, DVec3)> = class
+        let live: &[f64] = q;
+        let tried: Vec<(u32, Option<(Move, f64)>)> = class
             .par_iter()
             .filter(|&&v| active[v as usize])
-            .filter_map(|&v| {
+            .map(|&v| {
                 let f = freedom[v as usize];
-                try_move(mesh, adj, v as usize, f, target, energy, untangling, keep).map(|y| (v, y))
+                let start = steps.as_deref().map_or(FIRST_STEP, |s| s[v as usize]);
+                let tried = try_move(
+                    mesh, adj, live, v as usize, f, target, energy, untangling, keep, start,
+                );
+                (v, tried)
             })
             .collect();
-        for (v, y) in updates {
-            mesh.positions[v as usize] = y;
-            moved.push(v);
+        for (v, result) in tried {
+            let next = match result {
+                Some((to, step)) => {
+                    apply(mesh, adj, q, v, to);
+                    moved.push(v);
+                    (2.0 * step).min(FIRST_STEP)
+                }
+                None => FIRST_STEP,
+            };
+            if let Some(s) = steps.as_deref_mut() {
+                s[v as usize] = next;
+            }
         }
     }
     moved
 }
+
+/// Moves vertex `v` and its hexes' live qualities. The vertices of a colour share no hex,
+/// so the other corners of those hexes did not move since the qualities were computed.
+fn apply(mesh: &mut HexMesh, adj: &Adjacency, q: &mut [f64], v: u32, to: Move) {
+    mesh.positions[v as usize] = to.to;
+    for (&(h, _), &s) in adj.of(v as usize).iter().zip(&to.qualities) {
+        q[h as usize] = s;
+    }
+}
+
+/// The first trial step of a vertex, in mean edge lengths.
+const FIRST_STEP: f64 = 0.25;
+/// The last: the trials halve from the first down to this one.
+const LAST_STEP: f64 = FIRST_STEP / 16.0;
 
 /// Hexes with a vertex in `moved`.
 fn hexes_touching(mesh: &HexMesh, moved: &[u32]) -> Vec<bool> {
@@ -1281,6 +1367,7 @@ fn active_changed(
 fn polish(
     mesh: &mut HexMesh,
     adj: &Adjacency,
+    q: &mut [f64],
     classes: &[Vec<u32>],
     active: &[bool],
     freedom: &[Freedom],
@@ -1288,16 +1375,18 @@ fn polish(
 ) -> usize {
     let mut moved = 0;
     for class in classes {
-        let updates: Vec<(u32, DVec3)> = class
+        let live: &[f64] = q;
+        let updates: Vec<(u32, Move)> = class
             .par_iter()
             .filter(|&&v| active[v as usize])
             .filter_map(|&v| {
-                polish_vertex(mesh, adj, v as usize, freedom[v as usize], target).map(|y| (v, y))
+                polish_vertex(mesh, adj, live, v as usize, freedom[v as usize], target)
+                    .map(|to| (v, to))
             })
             .collect();
         moved += updates.len();
-        for (v, y) in updates {
-            mesh.positions[v as usize] = y;
+        for (v, to) in updates {
+            apply(mesh, adj, q, v, to);
         }
     }
     moved
@@ -1306,15 +1395,16 @@ fn polish(
 fn polish_vertex(
     mesh: &HexMesh,
     adj: &Adjacency,
+    q: &[f64],
     v: usize,
     freedom: Freedom,
     target: Option<&dyn Target>,
-) -> Option<DVec3> {
+) -> Option<Move> {
     if freedom == Freedom::Fixed {
         return None;
     }
     let x = mesh.positions[v];
-    let current = local_min_sj(mesh, adj, v, x);
+    let current = live_min(adj, v, q);
     let len = mean_edge(mesh, adj, v);
     let normal = freedom.normal(target, x);
     // The axes, and the descent direction of a high power of the energy (close to max-min).
@@ -1333,6 +1423,7 @@ fn polish_vertex(
         (-g).normalize_or_zero(),
     ];
     let mut best = (current, x);
+    let (mut best_qualities, mut after) = (Vec::new(), Vec::with_capacity(adj.of(v).len()));
     // Steps in edge lengths, the first that raises the local minimum wins; the long one
     // comes last, for a vertex the short ones cannot free (a wall quad stuck as a dart
     // between its hexes' minima: dinopet.skel under a rigid motion, 0.412 without it).
@@ -1343,16 +1434,20 @@ fn polish_vertex(
                 continue;
             }
             let y = freedom.place(target, x + d.normalize() * (h * len));
-            let m = local_min_sj(mesh, adj, v, y);
-            if m > best.0 + 1e-6 && (current > 0.0 || keeps_valid_hexes(mesh, adj, v, x, y)) {
+            let m = qualities_at(mesh, adj, v, y, &mut after);
+            if m > best.0 + 1e-6 && (current > 0.0 || keeps_valid(adj, v, q, &after)) {
                 best = (m, y);
+                std::mem::swap(&mut best_qualities, &mut after);
             }
         }
         if best.1 != x {
             break;
         }
     }
-    (best.1 != x).then_some(best.1)
+    (best.1 != x).then_some(Move {
+        to: best.1,
+        qualities: best_qualities,
+    })
 }
 
 /// What [`fit_boundary`] did.
@@ -1385,7 +1480,7 @@ pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOpti
             .par_iter()
             .filter_map(|&v| {
                 let x = mesh.positions[v as usize];
-                let (q, _) = target.closest(x);
+                let q = target.closest_point(x);
                 let old = local_min_sj(mesh, &adj, v as usize, x);
                 let mut t = 1.0;
                 while t >= 1.0 / 16.0 {
@@ -1843,5 +1938,61 @@ mod tests {
             })
         };
         assert_eq!(run(1), run(3));
+    }
+
+    #[test]
+    fn live_qualities_follow_every_move_bit_for_bit() {
+        // A tangled block: the untangling, quality, finish (with its remembered steps) and
+        // polish sweeps all move vertices; after each, the live array must be what a fresh
+        // pass over the mesh gives.
+        let mut m = block(4);
+        let mut rng = crate::random::XorShift64::new(11u64);
+        let mut rnd = || rng.centered();
+        let boundary: std::collections::HashSet<u32> =
+            m.boundary_quads.iter().flatten().copied().collect();
+        for (v, p) in m.positions.iter_mut().enumerate() {
+            if !boundary.contains(&(v as u32)) {
+                *p += 0.35 * DVec3::new(rnd(), rnd(), rnd());
+            }
+        }
+        // One vertex pushed through its neighbours: several hexes invert.
+        m.positions[1 + 5 * (1 + 5)] += DVec3::new(1.4, 0.9, 0.0);
+        let adj = Adjacency::new(&m, Judge::Verdict);
+        let freedom = freedoms(&m, None, &OptimizeOptions::DEFAULT);
+        let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
+        let classes = colour(&m, &adj, &movable);
+        let mut q = adj.qualities(&m);
+        assert!(
+            q.iter().any(|&s| s <= 0.0),
+            "the block should start tangled"
+        );
+        let all = vec![true; m.positions.len()];
+        let mut steps = vec![FIRST_STEP; m.positions.len()];
+        let mut moves = 0;
+        let phases = [
+            (Energy::untangling(0.1), true, None),
+            (Energy::quality(CornerMeasure::MeanRatio), false, None),
+            (
+                Energy::quality(CornerMeasure::InverseScaledJacobian),
+                false,
+                Some(()),
+            ),
+        ];
+        for (energy, untangling, remember) in phases {
+            for _ in 0..3 {
+                let steps = remember.map(|()| &mut steps[..]);
+                let moved = sweep(
+                    &mut m, &adj, &mut q, &classes, &all, &freedom, None, energy, untangling, 0.7,
+                    steps,
+                );
+                moves += moved.len();
+                assert_eq!(q, adj.qualities(&m));
+            }
+        }
+        moves += polish(&mut m, &adj, &mut q, &classes, &all, &freedom, None);
+        assert_eq!(q, adj.qualities(&m));
+        assert!(moves > 0);
+        // The finish remembered steps: some below the first one.
+        assert!(steps.iter().any(|&s| s < FIRST_STEP));
     }
 }
