@@ -9,8 +9,8 @@ use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget, boundary_di
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::optimize::{
-    CornerMeasure, FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians,
-    fit_boundary, optimize_until,
+    CornerMeasure, FitStats, INTERMEDIATE_QUALITY_SWEEPS, OptimizeOptions, OptimizeStats,
+    children_scaled_jacobians, fit_boundary, optimize_until,
 };
 use crate::quality::{
     QualitySummary, min_mean_inverted, min_scaled_jacobian, scaled_jacobians, summarize,
@@ -489,6 +489,7 @@ fn mesh_with_target(
         hold_creases: false,
         refinish_sweeps: 0,
         remember_steps: false,
+        quality_sweeps: INTERMEDIATE_QUALITY_SWEEPS,
         ..opts.optimization
     };
     if let Some(target) = target {
@@ -513,6 +514,7 @@ fn mesh_with_target(
                 untangle_sweeps: o.untangle_sweeps / 2,
                 quality_sweeps: o.quality_sweeps / 2,
                 polish_sweeps: o.polish_sweeps / 2,
+                finish_sweeps: o.finish_sweeps / 2,
                 ..*o
             };
             stats = optimize_until(&mut mesh, Some(target), &coarse, &|| observer.canceled());

@@ -2014,9 +2014,10 @@ async fn api_surface_jobs() {
 
     // The tube jobs: no extraction, the given skeleton served back. The mesh of a skeleton
     // tube ends in disks at the skeleton's ends; surface jobs pad them and let them slide on
-    // the surface, which rounds the closed cylinder's sharp rims (measured 0.19 r, 2.3 % of
-    // the diagonal) and cannot push them into the capsule's hemispheres: those stay
-    // uncovered, about one radius from the disk's centre (measured 0.89 r).
+    // the surface, which rounds the closed cylinder's sharp rims (measured 0.21 r, 2.5 % of
+    // the diagonal) and pushes them into the capsule's hemispheres, step by step (a sliding
+    // vertex approaches the surface by at most its step): the tips stay uncovered by 0.27 r
+    // (0.89 r when every trial jumped onto the surface at once and the caps stayed put).
     for (flat, id) in &tube_ids {
         let doc = s.wait(id).await;
         let q = check_result(&s, id, &doc).await;
@@ -2041,7 +2042,7 @@ async fn api_surface_jobs() {
             );
         } else {
             let h = d["hausdorff"].as_f64().unwrap();
-            assert!((0.8..=1.05).contains(&h), "capsule: {d}");
+            assert!(h <= 0.3, "capsule: {d}");
             // Away from the caps the fit holds: the mean stays small.
             assert!(d["mean_relative"].as_f64().unwrap() <= 0.02, "capsule: {d}");
         }

@@ -73,7 +73,11 @@ const INVOLVED: [[(usize, usize); 4]; 8] = {
 pub struct OptimizeOptions {
     /// Maximum untangling sweeps. Default value: 100.
     pub untangle_sweeps: usize,
-    /// Maximum quality sweeps. Default value: 40.
+    /// Maximum sweeps of the quality phase (the mean ratio, before the polish and the
+    /// finish). Default value: 5: on a mesh that is final the finish raises the mean anyway,
+    /// and on the 54 shared and self-made skeletons 5 sweeps instead of up to 40 cut the
+    /// optimizer's time by a quarter (dinopet.skel by a third) at the same floors; the
+    /// pipeline's intermediate meshes take [`INTERMEDIATE_QUALITY_SWEEPS`].
     pub quality_sweeps: usize,
     /// A step may lower a vertex's local minimum scaled Jacobian, but never below this.
     /// Default value: 0.7.
@@ -88,6 +92,8 @@ pub struct OptimizeOptions {
     pub fit_caps: bool,
     /// Maximum max-min polish sweeps on the worst hexes. Default value: 20.
     pub polish_sweeps: usize,
+    /// Maximum sweeps of the finish (the first round's). Default value: 20.
+    pub finish_sweeps: usize,
     /// Judge each hex by the 8 children one 1 → 8 subdivision would make of it, and let the
     /// energy see them: a hex valid at its corners and centre can still fold inside, and
     /// then some children are inverted. For a mesh that will be subdivided. Default value:
@@ -111,6 +117,10 @@ pub struct OptimizeOptions {
     pub remember_steps: bool,
 }
 
+/// The quality sweeps of a mesh that will be subdivided or padded: those stages want
+/// near-isotropic hexes, which the mean ratio shapes and the finish does not.
+pub const INTERMEDIATE_QUALITY_SWEEPS: usize = 40;
+
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -127,12 +137,13 @@ impl OptimizeOptions {
     /// The defaults.
     pub const DEFAULT: OptimizeOptions = OptimizeOptions {
         untangle_sweeps: 100,
-        quality_sweeps: 40,
+        quality_sweeps: 5,
         keep_threshold: 0.7,
         active_below: 0.95,
         slide_boundary: true,
         fit_caps: false,
         polish_sweeps: 20,
+        finish_sweeps: 20,
         judge_children: false,
         finish_measure: CornerMeasure::InverseScaledJacobian,
         hold_creases: false,
@@ -193,10 +204,22 @@ impl Freedom {
         }
     }
 
-    /// The trial point `y` brought back onto the target (a sliding vertex).
-    fn place(self, target: Option<&dyn Target>, y: DVec3) -> DVec3 {
+    /// The trial point `y` of a step of length `reach` brought back onto the target (a
+    /// sliding vertex), or towards it by at most `reach`: a vertex the fit left off the
+    /// surface (its full move would have hurt its hexes) then still makes small moves, and
+    /// closes the gap over the sweeps, where a full projection of every trial would be the
+    /// same large jump each time and keep it stuck where it is.
+    fn place(self, target: Option<&dyn Target>, y: DVec3, reach: f64) -> DVec3 {
         match (self, target) {
-            (Freedom::Slide, Some(t)) => t.closest_point(y),
+            (Freedom::Slide, Some(t)) => {
+                let c = t.closest_point(y);
+                let gap = (c - y).length();
+                if gap <= reach {
+                    c
+                } else {
+                    y + (c - y) * (reach / gap)
+                }
+            }
             _ => y,
         }
     }
@@ -907,7 +930,7 @@ fn try_move(
     let mut fraction = start;
     while fraction >= LAST_STEP {
         let step = fraction * len;
-        let y = freedom.place(target, x + dir * step);
+        let y = freedom.place(target, x + dir * step, step);
         let e1 = vertex_value(mesh, adj, v, y, energy);
         if e1 < e0 && e1.is_finite() {
             let least = qualities_at(mesh, adj, v, y, &mut after);
@@ -1173,7 +1196,7 @@ pub fn optimize_until(
         mesh,
         &mut q,
         keep,
-        opts.quality_sweeps / 2,
+        opts.finish_sweeps,
         &mut finish_steps,
         &mut stats,
     );
@@ -1433,7 +1456,7 @@ fn polish_vertex(
             if d.length_squared() < 1e-12 {
                 continue;
             }
-            let y = freedom.place(target, x + d.normalize() * (h * len));
+            let y = freedom.place(target, x + d.normalize() * (h * len), h * len);
             let m = qualities_at(mesh, adj, v, y, &mut after);
             if m > best.0 + 1e-6 && (current > 0.0 || keeps_valid(adj, v, q, &after)) {
                 best = (m, y);

@@ -195,6 +195,8 @@ fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
         ("untangle_sweeps", o.untangle_sweeps),
         ("quality_sweeps", o.quality_sweeps),
         ("polish_sweeps", o.polish_sweeps),
+        ("finish_sweeps", o.finish_sweeps),
+        ("refinish_sweeps", o.refinish_sweeps),
     ] {
         if v > MAX_SWEEPS {
             return Err(ApiError::Unprocessable(format!(
