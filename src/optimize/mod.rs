@@ -1830,6 +1830,27 @@ mod tests {
         }
     }
 
+    /// A sliding trial point lands on the target when it is within the step's reach, and
+    /// otherwise moves towards its closest point by the reach, no further; other freedoms
+    /// keep the point.
+    #[test]
+    fn a_sliding_trial_approaches_the_target_by_at_most_its_reach() {
+        let target = BoxSurface(4.0);
+        let near = DVec3::new(2.0, 2.0, 4.1);
+        assert_eq!(
+            Freedom::Slide.place(Some(&target), near, 0.25),
+            DVec3::new(2.0, 2.0, 4.0)
+        );
+        let far = DVec3::new(2.0, 2.0, 5.0);
+        let placed = Freedom::Slide.place(Some(&target), far, 0.25);
+        assert!(
+            (placed - DVec3::new(2.0, 2.0, 4.75)).length() < 1e-12,
+            "{placed}"
+        );
+        assert_eq!(Freedom::Free.place(Some(&target), far, 0.25), far);
+        assert_eq!(Freedom::Slide.place(None, far, 0.25), far);
+    }
+
     /// On a box's surface the vertices along its edges are held in the finish, those in the
     /// middle of a face slide.
     #[test]
