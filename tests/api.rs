@@ -722,6 +722,14 @@ async fn api_bad_inputs_get_the_right_4xx() {
             json!({"skeleton": y_skeleton(), "options": {"optimization": {"quality_sweeps": 1000000}}}),
             "options.optimization.quality_sweeps",
         ),
+        (
+            json!({"skeleton": y_skeleton(), "options": {"optimization": {"finish_sweeps": 5000}}}),
+            "options.optimization.finish_sweeps = 5000",
+        ),
+        (
+            json!({"skeleton": y_skeleton(), "options": {"optimization": {"refinish_sweeps": 1001}}}),
+            "options.optimization.refinish_sweeps = 1001",
+        ),
     ];
     for (body, expected) in cases {
         let resp = s.post("/v1/jobs").json(&body).send().await.unwrap();
