@@ -18,7 +18,7 @@ use crate::quality::{
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
-    split_junctions,
+    split_junctions_with,
 };
 use crate::surface::{SurfaceError, TriangleSurface};
 use glam::DVec3;
@@ -446,7 +446,8 @@ fn mesh_with_target(
         return Err(PipelineError::EmptySkeleton);
     }
     clock.start("junctions")?;
-    let (split, junction_splits) = split_junctions(input, &opts.junctions);
+    let fits_template = |dirs: &[DVec3]| connection::fits_template(dirs, &opts.connection);
+    let (split, junction_splits) = split_junctions_with(input, &opts.junctions, &fits_template);
     clock.start("resample")?;
     let skeleton = if opts.resample {
         resample(&split, &opts.resampling)

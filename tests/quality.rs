@@ -165,10 +165,10 @@ const SHARED_AT_MIN_FLOOR: [&str; 30] = [
     "stickwoman.cg",
 ];
 
-/// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: inter4's
-/// degree-4 cube junction fills most of its small mesh (0.875), tree1's leaves lie inside
-/// their neighbours' tubes (0.894).
-const SHARED_BELOW_MEAN_FLOOR: [&str; 2] = ["inter4.cgr", "tree1.cgr"];
+/// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: tree1's
+/// leaves lie inside their neighbours' tubes (0.896). inter4 reaches it since its tetrahedral
+/// 4-way junction, which no template fits, is split into two 3-way ones (0.875 → 0.924).
+const SHARED_BELOW_MEAN_FLOOR: [&str; 1] = ["tree1.cgr"];
 
 /// The default pipeline on every file of `../shared/data/skeletons` and `../shared/data/graphs`
 /// (`--radius 0.05` where a file gives none): a valid mesh without a single inverted hex, and

@@ -148,6 +148,13 @@ impl Default for ConnectionOptions {
     }
 }
 
+/// Whether one of the two templates fits the branch directions `dirs` (unit vectors): the
+/// subdivided cube (orthogonal or aligned branches) or the orange slice (flat ones).
+pub fn fits_template(dirs: &[DVec3], opts: &ConnectionOptions) -> bool {
+    fit_cube(dirs, opts.cube_angle_deg.to_radians()).is_some()
+        || best_plane(dirs).1 <= opts.flat_threshold
+}
+
 /// The applicable connections for a vertex with branch directions `dirs` (unit vectors, in
 /// incident-edge order), in the paper's priority order. Never empty for `dirs.len() >= 1`.
 pub fn candidates(dirs: &[DVec3], opts: &ConnectionOptions) -> Vec<Connection> {

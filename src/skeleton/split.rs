@@ -45,6 +45,14 @@ pub struct SplitOptions {
     /// sub-centre of their own) when two of their branches are closer than this angle
     /// (degrees). Default value: 18.
     pub tight_angle_deg_degree_3: f64,
+    /// Degree-4 branching points that no template fits (neither the cube nor the orange
+    /// slice: the tetrahedral 4-way of inter4.cgr) are split into two of degree 3 when all
+    /// their branches are at least this far apart (degrees; above 180: never). Such a point
+    /// would get the sphere partition, whose 16 corners at the centre cap the scaled Jacobian
+    /// near 0.85, against 0.94 for degree 3 (inter4.cgr's mean 0.875 → 0.924). Closer
+    /// branches are left alone: on the thin trees (31°–65°) the sub-centres crowd the
+    /// neighbouring tubes (tree2.cgr's minimum 0.22 → 0.009). Default value: 70.
+    pub wide_angle_deg_degree_4: f64,
 }
 
 impl SplitOptions {
@@ -53,6 +61,7 @@ impl SplitOptions {
         min_degree: 5,
         tight_angle_deg: 30.0,
         tight_angle_deg_degree_3: 18.0,
+        wide_angle_deg_degree_4: 70.0,
     };
 
     /// No splitting.
@@ -60,6 +69,7 @@ impl SplitOptions {
         min_degree: 0,
         tight_angle_deg: 0.0,
         tight_angle_deg_degree_3: 0.0,
+        wide_angle_deg_degree_4: f64::INFINITY,
     };
 }
 
@@ -141,12 +151,24 @@ struct Candidate {
 /// skeleton and what was split. Vertices that stay keep their order, the sub-centres come
 /// last.
 pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, Vec<JunctionSplit>) {
+    split_junctions_with(skeleton, opts, &|_| true)
+}
+
+/// [`split_junctions`], told by `fits_template` (given a branching point's unit branch
+/// directions) whether a connection template fits it: the wide degree-4 points it rejects are
+/// split too ([`SplitOptions::wide_angle_deg_degree_4`]). The pipeline asks the connection
+/// stage's own test, with its thresholds.
+pub fn split_junctions_with(
+    skeleton: &Skeleton,
+    opts: &SplitOptions,
+    fits_template: &(dyn Fn(&[DVec3]) -> bool + Sync),
+) -> (Skeleton, Vec<JunctionSplit>) {
     if opts.min_degree < 3 {
         return (skeleton.clone(), Vec::new());
     }
-    let (mut out, mut all) = split_pass(skeleton, opts, 0);
+    let (mut out, mut all) = split_pass(skeleton, opts, fits_template, 0);
     for pass in 1..MAX_PASSES {
-        let (next, more) = split_pass(&out, opts, pass);
+        let (next, more) = split_pass(&out, opts, fits_template, pass);
         if more.is_empty() {
             break;
         }
@@ -160,6 +182,7 @@ pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, V
 fn split_pass(
     skeleton: &Skeleton,
     opts: &SplitOptions,
+    fits_template: &(dyn Fn(&[DVec3]) -> bool + Sync),
     pass: usize,
 ) -> (Skeleton, Vec<JunctionSplit>) {
     let incident = skeleton.incident_edges();
@@ -174,6 +197,13 @@ fn split_pass(
             .map(|&e| skeleton.positions[other(e, v) as usize]);
         min_angle_at(skeleton.positions[v as usize], ends)
     };
+    let directions = |v: u32| -> Vec<DVec3> {
+        let x = skeleton.positions[v as usize];
+        incident[v as usize]
+            .iter()
+            .map(|&e| (skeleton.positions[other(e, v) as usize] - x).normalize_or_zero())
+            .collect()
+    };
     let mut order: Vec<u32> = (0..n as u32)
         .into_par_iter()
         .with_min_len(4096)
@@ -182,6 +212,9 @@ fn split_pass(
             d <= MAX_SPLIT_DEGREE
                 && (d >= opts.min_degree
                     || (d >= 4 && neighbour_angle(v) < opts.tight_angle_deg)
+                    || (d == 4
+                        && neighbour_angle(v) >= opts.wide_angle_deg_degree_4
+                        && !fits_template(&directions(v)))
                     || (d == 3 && neighbour_angle(v) < opts.tight_angle_deg_degree_3))
         })
         .collect();
@@ -629,6 +662,80 @@ mod tests {
         // Arms too short for any offset: nothing to split.
         let short = star(&fibonacci(12), 2);
         assert!(split_junctions(&short, &SplitOptions::DEFAULT).1.is_empty());
+    }
+
+    /// A degree-4 point whose branches are all wide apart and that no template fits (the
+    /// tetrahedral 4-way) becomes two 3-way points; a plus (the cube fits it), a wide point
+    /// the caller's templates fit, and one with branches 50° apart are left alone.
+    #[test]
+    fn a_wide_degree_4_junction_no_template_fits_becomes_two_3_way_ones() {
+        use crate::connection::{ConnectionOptions, fits_template};
+        let fits = |dirs: &[DVec3]| fits_template(dirs, &ConnectionOptions::DEFAULT);
+        let tetrahedral = [
+            DVec3::new(1.0, -1.0, -1.0),
+            DVec3::new(1.0, 1.0, 1.0),
+            DVec3::new(-1.0, -1.0, 1.0),
+            DVec3::new(-1.0, 1.0, -1.0),
+        ];
+        // One edge per arm, 8 radii long (inter4.cgr's shape): nothing to drop on re-attaching.
+        let long_arms = |dirs: &[DVec3]| {
+            let mut s = star(dirs, 1);
+            for p in &mut s.positions {
+                *p *= 8.0;
+            }
+            s
+        };
+        let tet = long_arms(&tetrahedral);
+        let (out, splits) = split_junctions_with(&tet, &SplitOptions::DEFAULT, &fits);
+        assert_eq!(splits.len(), 1, "{splits:?}");
+        let mut groups = splits[0].group_sizes.clone();
+        groups.sort();
+        assert_eq!(groups, vec![2, 2]);
+        let degrees = out.degrees();
+        assert_eq!(
+            degrees.iter().filter(|&&d| d == 3).count(),
+            2,
+            "{degrees:?}"
+        );
+        assert!(degrees.iter().all(|&d| d <= 3), "{degrees:?}");
+        // Without the connection stage's test (every template "fits") or with the rule off,
+        // nothing is split.
+        assert!(split_junctions(&tet, &SplitOptions::DEFAULT).1.is_empty());
+        let off = SplitOptions {
+            wide_angle_deg_degree_4: f64::INFINITY,
+            ..SplitOptions::DEFAULT
+        };
+        assert!(split_junctions_with(&tet, &off, &fits).1.is_empty());
+        let plus = star(&[DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y], 8);
+        assert!(
+            split_junctions_with(&plus, &SplitOptions::DEFAULT, &fits)
+                .1
+                .is_empty()
+        );
+        // Two branches 50° apart, out of any plane and off the cube's axes: not wide.
+        let a = 50f64.to_radians();
+        let near = [
+            DVec3::new(1.0, 0.0, 0.2),
+            DVec3::new(a.cos(), a.sin(), -0.2),
+            DVec3::new(-1.0, 0.3, 0.6),
+            DVec3::new(-0.2, -1.0, -0.7),
+        ];
+        let near = long_arms(&near);
+        assert!(!fits(&near_dirs(&near)));
+        assert!(
+            split_junctions_with(&near, &SplitOptions::DEFAULT, &fits)
+                .1
+                .is_empty()
+        );
+    }
+
+    /// The unit directions of a star's arms from its centre (vertex 0).
+    fn near_dirs(s: &Skeleton) -> Vec<DVec3> {
+        s.edges
+            .iter()
+            .filter(|e| e[0] == 0)
+            .map(|e| s.positions[e[1] as usize].normalize())
+            .collect()
     }
 
     #[test]
