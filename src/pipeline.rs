@@ -9,8 +9,8 @@ use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget, boundary_di
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::optimize::{
-    CornerMeasure, FitStats, INTERMEDIATE_QUALITY_SWEEPS, OptimizeOptions, OptimizeStats,
-    children_scaled_jacobians, fit_boundary, optimize_until,
+    CornerMeasure, FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians,
+    fit_boundary, optimize_until,
 };
 use crate::quality::{
     QualitySummary, min_mean_inverted, min_scaled_jacobian, scaled_jacobians, summarize,
@@ -18,7 +18,7 @@ use crate::quality::{
 use crate::refine::{PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
-    split_junctions_with,
+    split_junctions,
 };
 use crate::surface::{SurfaceError, TriangleSurface};
 use glam::DVec3;
@@ -241,6 +241,10 @@ pub struct Attempt {
 /// Density factors of the retries, in order (see [`MeshOptions::retries`]).
 const RETRY_SAMPLING: [f64; 3] = [0.8, 1.5, 0.65];
 
+/// The quality sweeps of a mesh that will be subdivided or padded: those stages want
+/// near-isotropic hexes, which the mean ratio shapes and the finish does not.
+const INTERMEDIATE_QUALITY_SWEEPS: usize = 40;
+
 /// The result of a run.
 #[derive(Debug, Clone)]
 pub struct MeshOutput {
@@ -447,7 +451,7 @@ fn mesh_with_target(
     }
     clock.start("junctions")?;
     let fits_template = |dirs: &[DVec3]| connection::fits_template(dirs, &opts.connection);
-    let (split, junction_splits) = split_junctions_with(input, &opts.junctions, &fits_template);
+    let (split, junction_splits) = split_junctions(input, &opts.junctions, &fits_template);
     clock.start("resample")?;
     let skeleton = if opts.resample {
         resample(&split, &opts.resampling)
@@ -485,6 +489,9 @@ fn mesh_with_target(
     // round of polish and finish is enough for them. Their finish tries the long steps
     // every time: remembered steps there cost dinopet.skel, under one of the tests' rigid
     // motions, a padding hex the last polish could no longer free (0.412).
+    // Their quality phase runs to convergence (at most INTERMEDIATE_QUALITY_SWEEPS); the last
+    // mesh's takes `optimization.quality_sweeps` (5 by default), as the finish raises the mean
+    // anyway.
     let intermediate = OptimizeOptions {
         finish_measure: CornerMeasure::MeanRatio,
         hold_creases: false,

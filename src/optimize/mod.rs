@@ -77,7 +77,7 @@ pub struct OptimizeOptions {
     /// finish). Default value: 5: on a mesh that is final the finish raises the mean anyway,
     /// and on the 54 shared and self-made skeletons 5 sweeps instead of up to 40 cut the
     /// optimizer's time by a quarter (dinopet.skel by a third) at the same floors; the
-    /// pipeline's intermediate meshes take [`INTERMEDIATE_QUALITY_SWEEPS`].
+    /// pipeline's intermediate meshes, which subdivision and padding build on, take 40.
     pub quality_sweeps: usize,
     /// A step may lower a vertex's local minimum scaled Jacobian, but never below this.
     /// Default value: 0.7.
@@ -116,10 +116,6 @@ pub struct OptimizeOptions {
     /// Default value: true; the pipeline's intermediate meshes turn it off.
     pub remember_steps: bool,
 }
-
-/// The quality sweeps of a mesh that will be subdivided or padded: those stages want
-/// near-isotropic hexes, which the mean ratio shapes and the finish does not.
-pub const INTERMEDIATE_QUALITY_SWEEPS: usize = 40;
 
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -213,11 +209,12 @@ impl Freedom {
         match (self, target) {
             (Freedom::Slide, Some(t)) => {
                 let c = t.closest_point(y);
-                let gap = (c - y).length();
+                let to_target = c - y;
+                let gap = to_target.length();
                 if gap <= reach {
                     c
                 } else {
-                    y + (c - y) * (reach / gap)
+                    y + to_target * (reach / gap)
                 }
             }
             _ => y,
@@ -1307,10 +1304,9 @@ fn sweep(
     energy: Energy,
     untangling: bool,
     keep: f64,
-    steps: Option<&mut [f64]>,
+    mut steps: Option<&mut [f64]>,
 ) -> Vec<u32> {
     let mut moved = Vec::new();
-    let mut steps = steps;
     for class in classes {
         let live: &[f64] = q;
         let tried: Vec<(u32, Option<(Move, f64)>)> = class
@@ -1902,18 +1898,24 @@ mod tests {
         assert!(min_sj(&m) > 0.5, "{}", min_sj(&m));
     }
 
-    #[test]
-    fn quality_never_lowers_the_minimum_of_a_valid_mesh() {
-        let mut m = block(4);
-        let mut rng = crate::random::XorShift64::new(3u64);
+    /// [`block`] with its interior vertices moved at random by up to `amount` per axis.
+    fn jittered_block(n: usize, seed: u64, amount: f64) -> HexMesh {
+        let mut m = block(n);
+        let mut rng = crate::random::XorShift64::new(seed);
         let mut rnd = || rng.centered();
         let boundary: std::collections::HashSet<u32> =
             m.boundary_quads.iter().flatten().copied().collect();
         for (v, p) in m.positions.iter_mut().enumerate() {
             if !boundary.contains(&(v as u32)) {
-                *p += 0.35 * DVec3::new(rnd(), rnd(), rnd());
+                *p += amount * DVec3::new(rnd(), rnd(), rnd());
             }
         }
+        m
+    }
+
+    #[test]
+    fn quality_never_lowers_the_minimum_of_a_valid_mesh() {
+        let mut m = jittered_block(4, 3, 0.35);
         let before = min_sj(&m);
         assert!(before > 0.0);
         let stats = optimize(&mut m, None, &OptimizeOptions::DEFAULT);
@@ -1989,16 +1991,7 @@ mod tests {
         // A tangled block: the untangling, quality, finish (with its remembered steps) and
         // polish sweeps all move vertices; after each, the live array must be what a fresh
         // pass over the mesh gives.
-        let mut m = block(4);
-        let mut rng = crate::random::XorShift64::new(11u64);
-        let mut rnd = || rng.centered();
-        let boundary: std::collections::HashSet<u32> =
-            m.boundary_quads.iter().flatten().copied().collect();
-        for (v, p) in m.positions.iter_mut().enumerate() {
-            if !boundary.contains(&(v as u32)) {
-                *p += 0.35 * DVec3::new(rnd(), rnd(), rnd());
-            }
-        }
+        let mut m = jittered_block(4, 11, 0.35);
         // One vertex pushed through its neighbours: several hexes invert.
         m.positions[1 + 5 * (1 + 5)] += DVec3::new(1.4, 0.9, 0.0);
         let adj = Adjacency::new(&m, Judge::Verdict);

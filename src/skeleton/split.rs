@@ -146,19 +146,14 @@ struct Candidate {
     score: f64,
 }
 
-/// Splits every branching point of degree ≥ `opts.min_degree`, and the tight ones of degree 3
-/// and 4 (see the module documentation), in up to [`MAX_PASSES`] passes; returns the new
-/// skeleton and what was split. Vertices that stay keep their order, the sub-centres come
-/// last.
-pub fn split_junctions(skeleton: &Skeleton, opts: &SplitOptions) -> (Skeleton, Vec<JunctionSplit>) {
-    split_junctions_with(skeleton, opts, &|_| true)
-}
-
-/// [`split_junctions`], told by `fits_template` (given a branching point's unit branch
-/// directions) whether a connection template fits it: the wide degree-4 points it rejects are
-/// split too ([`SplitOptions::wide_angle_deg_degree_4`]). The pipeline asks the connection
-/// stage's own test, with its thresholds.
-pub fn split_junctions_with(
+/// Splits every branching point of degree ≥ `opts.min_degree`, the tight ones of degree 3
+/// and 4, and the wide degree-4 ones `fits_template` rejects (see the module documentation
+/// and [`SplitOptions::wide_angle_deg_degree_4`]), in up to [`MAX_PASSES`] passes; returns the
+/// new skeleton and what was split. `fits_template` tells from a branching point's unit
+/// branch directions whether a connection template fits it: the pipeline asks the connection
+/// stage's own test, with its thresholds. Vertices that stay keep their order, the
+/// sub-centres come last.
+pub fn split_junctions(
     skeleton: &Skeleton,
     opts: &SplitOptions,
     fits_template: &(dyn Fn(&[DVec3]) -> bool + Sync),
@@ -191,31 +186,31 @@ fn split_pass(
         let [a, b] = skeleton.edges[e as usize];
         if a == v { b } else { a }
     };
-    let neighbour_angle = |v: u32| {
-        let ends = incident[v as usize]
-            .iter()
-            .map(|&e| skeleton.positions[other(e, v) as usize]);
-        min_angle_at(skeleton.positions[v as usize], ends)
-    };
-    let directions = |v: u32| -> Vec<DVec3> {
-        let x = skeleton.positions[v as usize];
-        incident[v as usize]
-            .iter()
-            .map(|&e| (skeleton.positions[other(e, v) as usize] - x).normalize_or_zero())
-            .collect()
-    };
     let mut order: Vec<u32> = (0..n as u32)
         .into_par_iter()
         .with_min_len(4096)
         .filter(|&v| {
             let d = incident[v as usize].len();
-            d <= MAX_SPLIT_DEGREE
-                && (d >= opts.min_degree
-                    || (d >= 4 && neighbour_angle(v) < opts.tight_angle_deg)
-                    || (d == 4
-                        && neighbour_angle(v) >= opts.wide_angle_deg_degree_4
-                        && !fits_template(&directions(v)))
-                    || (d == 3 && neighbour_angle(v) < opts.tight_angle_deg_degree_3))
+            if !(3..=MAX_SPLIT_DEGREE).contains(&d) {
+                return false;
+            }
+            if d >= opts.min_degree {
+                return true;
+            }
+            let x = skeleton.positions[v as usize];
+            let dirs: Vec<DVec3> = incident[v as usize]
+                .iter()
+                .map(|&e| (skeleton.positions[other(e, v) as usize] - x).normalize_or_zero())
+                .collect();
+            let angle = min_angle_between(&dirs);
+            match d {
+                3 => angle < opts.tight_angle_deg_degree_3,
+                4 => {
+                    angle < opts.tight_angle_deg
+                        || (angle >= opts.wide_angle_deg_degree_4 && !fits_template(&dirs))
+                }
+                _ => angle < opts.tight_angle_deg,
+            }
         })
         .collect();
     if order.is_empty() {
@@ -478,6 +473,12 @@ fn dropped_inside(
 /// Smallest angle (degrees) at `at` between the directions to `ends`; 180 with fewer than two.
 fn min_angle_at(at: DVec3, ends: impl Iterator<Item = DVec3>) -> f64 {
     let dirs: Vec<DVec3> = ends.map(|p| (p - at).normalize_or_zero()).collect();
+    min_angle_between(&dirs)
+}
+
+/// The smallest angle between two of the unit vectors `dirs`, in degrees (180 for fewer
+/// than two).
+fn min_angle_between(dirs: &[DVec3]) -> f64 {
     let mut best = 180.0f64;
     for i in 0..dirs.len() {
         for j in i + 1..dirs.len() {
@@ -568,6 +569,16 @@ mod tests {
     use proptest::test_runner::TestCaseError;
 
     /// A star: `dirs.len()` straight arms of `segments` unit edges from the origin, radius 1.
+    /// Whether a template fits, by the connection stage's test with its default thresholds.
+    fn fits_defaults(dirs: &[DVec3]) -> bool {
+        crate::connection::fits_template(dirs, &crate::connection::ConnectionOptions::DEFAULT)
+    }
+
+    /// [`split_junctions`] as the default pipeline calls it.
+    fn split(s: &Skeleton, opts: &SplitOptions) -> (Skeleton, Vec<JunctionSplit>) {
+        split_junctions(s, opts, &fits_defaults)
+    }
+
     fn star(dirs: &[DVec3], segments: usize) -> Skeleton {
         let mut s = Skeleton {
             positions: vec![DVec3::ZERO],
@@ -602,7 +613,7 @@ mod tests {
     #[test]
     fn a_degree_12_star_becomes_a_cluster_of_low_degree_junctions() {
         let input = star(&fibonacci(12), 8);
-        let (out, splits) = split_junctions(&input, &SplitOptions::DEFAULT);
+        let (out, splits) = split(&input, &SplitOptions::DEFAULT);
         assert_eq!(splits.len(), 1);
         let s = &splits[0];
         assert_eq!((s.vertex, s.degree), (0, 12));
@@ -642,26 +653,22 @@ mod tests {
     #[test]
     fn low_degree_junctions_cycles_and_disabled_splitting_are_left_alone() {
         let plus = star(&[DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y], 8);
-        assert!(split_junctions(&plus, &SplitOptions::DEFAULT).1.is_empty());
+        assert!(split(&plus, &SplitOptions::DEFAULT).1.is_empty());
         // The same with two branches 30° apart is split, and those two are separated.
         let close = DVec3::new(30f64.to_radians().cos(), 30f64.to_radians().sin(), 0.0);
         let tight = star(&[DVec3::X, close, -DVec3::X, -DVec3::Y], 8);
-        let (out, splits) = split_junctions(&tight, &SplitOptions::DEFAULT);
+        let (out, splits) = split(&tight, &SplitOptions::DEFAULT);
         assert_eq!(splits.len(), 1, "{splits:?}");
         assert!(splits[0].min_angle_after_deg > 30.0, "{splits:?}");
         assert_eq!(out.degrees().iter().filter(|&&d| d == 1).count(), 4);
         let twelve = star(&fibonacci(12), 8);
-        assert_eq!(split_junctions(&twelve, &SplitOptions::OFF).0, twelve);
+        assert_eq!(split(&twelve, &SplitOptions::OFF).0, twelve);
         // Beyond the degree the search is bounded for, nothing is split.
         let hundred = star(&fibonacci(100), 8);
-        assert!(
-            split_junctions(&hundred, &SplitOptions::DEFAULT)
-                .1
-                .is_empty()
-        );
+        assert!(split(&hundred, &SplitOptions::DEFAULT).1.is_empty());
         // Arms too short for any offset: nothing to split.
         let short = star(&fibonacci(12), 2);
-        assert!(split_junctions(&short, &SplitOptions::DEFAULT).1.is_empty());
+        assert!(split(&short, &SplitOptions::DEFAULT).1.is_empty());
     }
 
     /// A degree-4 point whose branches are all wide apart and that no template fits (the
@@ -669,8 +676,6 @@ mod tests {
     /// the caller's templates fit, and one with branches 50° apart are left alone.
     #[test]
     fn a_wide_degree_4_junction_no_template_fits_becomes_two_3_way_ones() {
-        use crate::connection::{ConnectionOptions, fits_template};
-        let fits = |dirs: &[DVec3]| fits_template(dirs, &ConnectionOptions::DEFAULT);
         let tetrahedral = [
             DVec3::new(1.0, -1.0, -1.0),
             DVec3::new(1.0, 1.0, 1.0),
@@ -686,7 +691,7 @@ mod tests {
             s
         };
         let tet = long_arms(&tetrahedral);
-        let (out, splits) = split_junctions_with(&tet, &SplitOptions::DEFAULT, &fits);
+        let (out, splits) = split(&tet, &SplitOptions::DEFAULT);
         assert_eq!(splits.len(), 1, "{splits:?}");
         let mut groups = splits[0].group_sizes.clone();
         groups.sort();
@@ -700,18 +705,18 @@ mod tests {
         assert!(degrees.iter().all(|&d| d <= 3), "{degrees:?}");
         // Without the connection stage's test (every template "fits") or with the rule off,
         // nothing is split.
-        assert!(split_junctions(&tet, &SplitOptions::DEFAULT).1.is_empty());
+        assert!(
+            split_junctions(&tet, &SplitOptions::DEFAULT, &|_| true)
+                .1
+                .is_empty()
+        );
         let off = SplitOptions {
             wide_angle_deg_degree_4: f64::INFINITY,
             ..SplitOptions::DEFAULT
         };
-        assert!(split_junctions_with(&tet, &off, &fits).1.is_empty());
-        let plus = star(&[DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y], 8);
-        assert!(
-            split_junctions_with(&plus, &SplitOptions::DEFAULT, &fits)
-                .1
-                .is_empty()
-        );
+        assert!(split(&tet, &off).1.is_empty());
+        let plus = long_arms(&[DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y]);
+        assert!(split(&plus, &SplitOptions::DEFAULT).1.is_empty());
         // Two branches 50° apart, out of any plane and off the cube's axes: not wide.
         let a = 50f64.to_radians();
         let near = [
@@ -721,16 +726,18 @@ mod tests {
             DVec3::new(-0.2, -1.0, -0.7),
         ];
         let near = long_arms(&near);
-        assert!(!fits(&near_dirs(&near)));
-        assert!(
-            split_junctions_with(&near, &SplitOptions::DEFAULT, &fits)
-                .1
-                .is_empty()
-        );
+        assert!(!fits_defaults(&arm_directions(&near)));
+        assert!(split(&near, &SplitOptions::DEFAULT).1.is_empty());
+        // The angle is what holds it: with a lower bound it is split.
+        let lower = SplitOptions {
+            wide_angle_deg_degree_4: 45.0,
+            ..SplitOptions::DEFAULT
+        };
+        assert_eq!(split(&near, &lower).1.len(), 1);
     }
 
     /// The unit directions of a star's arms from its centre (vertex 0).
-    fn near_dirs(s: &Skeleton) -> Vec<DVec3> {
+    fn arm_directions(s: &Skeleton) -> Vec<DVec3> {
         s.edges
             .iter()
             .filter(|e| e[0] == 0)
@@ -747,7 +754,7 @@ mod tests {
             DVec3::new(half.cos(), -half.sin(), 0.0),
             -DVec3::X,
         ];
-        let (out, splits) = split_junctions(&star(&dirs, 20), &SplitOptions::DEFAULT);
+        let (out, splits) = split(&star(&dirs, 20), &SplitOptions::DEFAULT);
         assert!(!splits.is_empty());
         assert_eq!((splits[0].pass, splits[0].degree), (0, 3));
         assert!(splits[0].min_angle_after_deg > 20.0, "{splits:?}");
@@ -759,11 +766,7 @@ mod tests {
             DVec3::new(wide.cos(), -wide.sin(), 0.0),
             -DVec3::X,
         ];
-        assert!(
-            split_junctions(&star(&dirs, 20), &SplitOptions::DEFAULT)
-                .1
-                .is_empty()
-        );
+        assert!(split(&star(&dirs, 20), &SplitOptions::DEFAULT).1.is_empty());
     }
 
     #[test]
@@ -773,7 +776,7 @@ mod tests {
         // most 4; such candidates are skipped).
         for n in 5..=40 {
             let input = star(&fibonacci(n), 12);
-            let (out, splits) = split_junctions(&input, &SplitOptions::DEFAULT);
+            let (out, splits) = split(&input, &SplitOptions::DEFAULT);
             let leaves = out.degrees().iter().filter(|&&d| d == 1).count();
             assert_eq!(leaves, n, "star{n}: {splits:?}");
             for s in &splits {
@@ -851,7 +854,7 @@ mod tests {
                 s.radii.push(0.3);
                 s.edges.push([hub, s.positions.len() as u32 - 1]);
             }
-            let (out, splits) = split_junctions(&s, &SplitOptions::DEFAULT);
+            let (out, splits) = split(&s, &SplitOptions::DEFAULT);
             assert_still_valid(&s, &out)?;
             for sp in &splits {
                 prop_assert_eq!(sp.group_sizes.iter().sum::<usize>(), sp.degree);
