@@ -27,6 +27,7 @@ pub mod fit;
 pub mod frames;
 pub mod hexmesh;
 pub mod io;
+mod kdtree;
 mod lanes;
 pub mod optimize;
 pub mod pipeline;

@@ -2,7 +2,7 @@
 //! with inward normal n, the largest ball touching p whose centre is on p + r·n and that holds
 //! no surface sample. The contraction pulls each vertex toward its medial point.
 
-use super::kdtree::KdTree;
+use crate::kdtree::KdTree;
 use glam::DVec3;
 use rayon::prelude::*;
 

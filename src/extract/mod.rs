@@ -18,7 +18,6 @@
 mod clean;
 mod contract;
 mod curve;
-mod kdtree;
 mod medial;
 mod mesh;
 mod query;

@@ -3,8 +3,8 @@
 //! [`SurfaceTarget`] (a BVH over the triangles: exact, where the faces round the nearest
 //! vertex miss the closest one by a lot on coarse surfaces).
 
-use super::kdtree::KdTree;
 use crate::fit::SurfaceTarget;
+use crate::kdtree::KdTree;
 use glam::DVec3;
 
 pub(crate) struct SurfaceQuery<'a> {

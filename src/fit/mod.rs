@@ -28,6 +28,12 @@ pub trait Target: Sync {
     fn normal(&self, p: DVec3) -> DVec3 {
         self.closest(p).1
     }
+    /// Points spread over the surface, each with the area it stands for: the fit pulls the
+    /// wall towards the parts of the surface that no wall vertex is near (see
+    /// `optimize::fit_boundary`). Empty (the default) when the target has none to offer.
+    fn coverage_samples(&self) -> &[(DVec3, f64)] {
+        &[]
+    }
     /// Signed distance to the surface (negative inside), where defined.
     fn signed_distance(&self, p: DVec3) -> f64 {
         let (q, n) = self.closest(p);

@@ -38,6 +38,8 @@ pub struct SurfaceTarget {
     /// Per triangle, the pseudo-normals of its edges corner k → k + 1.
     edge_normals: Vec<[DVec3; 3]>,
     vertex_normals: Vec<DVec3>,
+    /// Triangle centroids and areas ([`Target::coverage_samples`]).
+    samples: Vec<(DVec3, f64)>,
 }
 
 impl std::fmt::Debug for SurfaceTarget {
@@ -100,6 +102,15 @@ impl SurfaceTarget {
                 }
             }
         }
+        let samples = surface
+            .triangles
+            .iter()
+            .map(|&[a, b, c]| {
+                let area = 0.5 * (p(b) - p(a)).cross(p(c) - p(a)).length();
+                ((p(a) + p(b) + p(c)) / 3.0, area)
+            })
+            .filter(|(c, area)| c.is_finite() && area.is_finite() && *area > 0.0)
+            .collect();
         let mesh = TriMesh::new(surface.positions.clone(), surface.triangles.clone())
             .map_err(|_| SurfaceError::NoFaces { dropped: 0 })?;
         Ok(SurfaceTarget {
@@ -108,6 +119,7 @@ impl SurfaceTarget {
             face_normals,
             edge_normals,
             vertex_normals,
+            samples,
         })
     }
 
@@ -199,6 +211,10 @@ impl Target for SurfaceTarget {
 
     fn signed_distance(&self, p: DVec3) -> f64 {
         self.project(p).signed_distance
+    }
+
+    fn coverage_samples(&self) -> &[(DVec3, f64)] {
+        &self.samples
     }
 }
 

@@ -115,6 +115,18 @@ pub struct OptimizeOptions {
     /// most finish moves are short, and the long trials cost evaluations for nothing.
     /// Default value: true; the pipeline's intermediate meshes turn it off.
     pub remember_steps: bool,
+    /// Before the wall vertices are projected one by one, move the whole mesh with them:
+    /// the wall's moves onto the target, carried into the interior as a harmonic field
+    /// (see `fit_boundary`). Default value: `None`, which the pipeline makes `true` for
+    /// surface jobs and `false` for skeleton jobs: on the skeletons' own tubes it lowered the
+    /// thin trees' minima (tree6.cgr 0.20 → 0.04, tree5_1.cgr 0.62 → 0.22) more than it
+    /// raised the graphs'.
+    pub carry_interior: Option<bool>,
+    /// In that carried move, aim each wall vertex at the centroid of the target's samples
+    /// nearest to it (brought onto the target) instead of its own closest point, so that the
+    /// wall covers bulges the tube does not reach. Only targets with coverage samples
+    /// (triangle surfaces) have any. Default value: true.
+    pub cover_target: bool,
 }
 
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
@@ -145,6 +157,8 @@ impl OptimizeOptions {
         hold_creases: false,
         refinish_sweeps: 5,
         remember_steps: true,
+        carry_interior: None,
+        cover_target: true,
     };
 }
 
@@ -1469,67 +1483,11 @@ fn polish_vertex(
     })
 }
 
-/// What [`fit_boundary`] did.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct FitStats {
-    /// Wall vertices.
-    pub wall_vertices: usize,
-    /// Moved all the way onto the target.
-    pub projected: usize,
-    /// Moved part of the way (a full move would have lowered the quality too much).
-    pub partial: usize,
-    /// Largest distance from a wall vertex to the target afterwards.
-    pub max_distance: f64,
-}
-
-/// Moves wall vertices onto the target, each by the largest of 1, ½, ¼, … ¹⁄₁₆ of the way
-/// that keeps the hexes around it at a scaled Jacobian ≥ min(their old minimum, 0.2) — so
-/// the projection never inverts a hex (padding layers are thin; optimization.md pitfall 2).
-pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOptions) -> FitStats {
-    let adj = Adjacency::new(mesh, Judge::of(opts));
-    let freedom = freedoms(mesh, Some(target), opts);
-    let movable: Vec<bool> = freedom.iter().map(|f| *f == Freedom::Slide).collect();
-    let classes = colour(mesh, &adj, &movable);
-    let mut stats = FitStats {
-        wall_vertices: movable.iter().filter(|m| **m).count(),
-        ..FitStats::default()
-    };
-    for class in &classes {
-        let updates: Vec<(u32, DVec3, bool)> = class
-            .par_iter()
-            .filter_map(|&v| {
-                let x = mesh.positions[v as usize];
-                let q = target.closest_point(x);
-                let old = local_min_sj(mesh, &adj, v as usize, x);
-                let mut t = 1.0;
-                while t >= 1.0 / 16.0 {
-                    let y = x + (q - x) * t;
-                    if local_min_sj(mesh, &adj, v as usize, y) >= old.min(0.2) {
-                        return Some((v, y, t == 1.0));
-                    }
-                    t *= 0.5;
-                }
-                None
-            })
-            .collect();
-        for (v, y, full) in updates {
-            mesh.positions[v as usize] = y;
-            if full {
-                stats.projected += 1;
-            } else {
-                stats.partial += 1;
-            }
-        }
-    }
-    stats.max_distance = (0..mesh.positions.len())
-        .filter(|&v| movable[v])
-        .map(|v| target.signed_distance(mesh.positions[v]).abs())
-        .fold(0.0, f64::max);
-    stats
-}
-
+mod fit;
 #[cfg(test)]
 mod scalar;
+
+pub use fit::{FitStats, fit_boundary};
 
 #[cfg(test)]
 mod tests {
@@ -1824,6 +1782,90 @@ mod tests {
                 .unwrap_or((0.0, DVec3::Z));
             (p - normal * -d, normal)
         }
+    }
+
+    /// The boundary of the block [0, n]³ moved by a vector, as far as the fit asks: a point of
+    /// the block's boundary has that point moved as its closest point, and any other point
+    /// (the wall once moved) is taken to lie on the target.
+    struct Translated(DVec3, f64);
+
+    impl Target for Translated {
+        fn closest(&self, p: DVec3) -> (DVec3, DVec3) {
+            let on_block = p
+                .to_array()
+                .iter()
+                .any(|&c| c.abs() < 1e-9 || (c - self.1).abs() < 1e-9);
+            (if on_block { p + self.0 } else { p }, DVec3::Z)
+        }
+    }
+
+    /// A wall that must move by one and a half cells: vertex by vertex, the bottom wall
+    /// would have to pass the layer above it, which the fit refuses; carried, the whole
+    /// block moves with its wall, every hex keeps its shape and the wall reaches the target.
+    #[test]
+    fn the_carried_fit_moves_the_interior_with_the_wall() {
+        let shift = DVec3::new(0.3, -0.2, 1.5);
+        let target = Translated(shift, 4.0);
+        let before = block(4);
+        let mut alone = before.clone();
+        let opts = OptimizeOptions::default();
+        assert_eq!(opts.carry_interior, None, "the pipeline chooses");
+        let stats = fit_boundary(&mut alone, &target, &opts);
+        assert!(stats.partial > 0, "{stats:?}");
+        let farthest_off = |m: &HexMesh| {
+            m.positions
+                .iter()
+                .zip(&before.positions)
+                .map(|(a, b)| (*a - (*b + shift)).length())
+                .fold(0.0, f64::max)
+        };
+        assert!(farthest_off(&alone) > 1.0);
+        assert!(min_sj(&alone) > 0.0);
+
+        let mut carried = before.clone();
+        let carry = OptimizeOptions {
+            carry_interior: Some(true),
+            ..opts
+        };
+        let stats = fit_boundary(&mut carried, &target, &carry);
+        assert_eq!(stats.carried, before.positions.len(), "{stats:?}");
+        assert_eq!(stats.partial, 0, "{stats:?}");
+        assert!(farthest_off(&carried) < 1e-6);
+        assert!(min_sj(&carried) > 1.0 - 1e-9);
+    }
+
+    /// A cube inside a prolate ellipsoid: the closest-point fit sends the cube's top and
+    /// bottom to the ellipsoid's waist and leaves its tips uncovered; aimed at the centroids
+    /// of the surface samples nearest to them, those wall vertices move out towards the tips.
+    #[test]
+    fn covering_the_target_reaches_the_tips_the_closest_points_leave_bare() {
+        let mut ellipsoid = crate::surface::TriangleSurface::icosphere(DVec3::ZERO, 1.0, 3);
+        for p in &mut ellipsoid.positions {
+            p.z *= 2.0;
+        }
+        let target = crate::fit::SurfaceTarget::new(&ellipsoid).unwrap();
+        let mut cube = block(4);
+        for p in &mut cube.positions {
+            *p = (*p - DVec3::splat(2.0)) * 0.25;
+        }
+        let cover = OptimizeOptions {
+            carry_interior: Some(true),
+            ..OptimizeOptions::default()
+        };
+        assert!(cover.cover_target);
+        let carry = OptimizeOptions {
+            cover_target: false,
+            ..cover
+        };
+        let (mut closest, mut covered) = (cube.clone(), cube.clone());
+        fit_boundary(&mut closest, &target, &carry);
+        fit_boundary(&mut covered, &target, &cover);
+        let bare = crate::fit::boundary_distance(&closest, &ellipsoid).surface_to_mesh;
+        let reached = crate::fit::boundary_distance(&covered, &ellipsoid).surface_to_mesh;
+        let top = |m: &HexMesh| m.positions.iter().map(|p| p.z).fold(f64::MIN, f64::max);
+        assert!(reached < 0.75 * bare, "{reached} vs {bare}");
+        assert!(top(&covered) > top(&closest) + 0.25);
+        assert!(min_sj(&covered) > 0.0 && min_sj(&closest) > 0.0);
     }
 
     /// A sliding trial point lands on the target when it is within the step's reach, and

@@ -1,4 +1,5 @@
-//! A static 3-d tree over points for nearest-neighbour queries (shrinking balls, distances).
+//! A static 3-d tree over points for nearest-neighbour queries (the extraction's shrinking
+//! balls and distances, the fit's coverage of the target).
 
 use glam::DVec3;
 

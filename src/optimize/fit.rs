@@ -1,0 +1,251 @@
+//! The fit: the mesh's wall brought onto the target before the optimizer runs, with the
+//! interior carried along ([`OptimizeOptions::carry_interior`]) and each wall vertex then
+//! projected as far as its hexes allow.
+
+use super::{Adjacency, Freedom, Judge, OptimizeOptions, colour, freedoms, local_min_sj};
+use crate::fit::Target;
+use crate::hexmesh::HexMesh;
+use crate::kdtree::KdTree;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// What [`fit_boundary`] did.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct FitStats {
+    /// Wall vertices.
+    pub wall_vertices: usize,
+    /// Vertices (wall and interior) the carried move displaced, in full or in part.
+    pub carried: usize,
+    /// Moved all the way onto the target.
+    pub projected: usize,
+    /// Moved part of the way (a full move would have lowered the quality too much).
+    pub partial: usize,
+    /// Largest distance from a wall vertex to the target afterwards.
+    pub max_distance: f64,
+}
+
+/// A hex may fall to this scaled Jacobian when the fit moves its vertices (or stay at what it
+/// had, when that was less): low enough that thin padding hexes can follow a curved wall,
+/// high enough that nothing inverts (optimization.md, pitfall 2).
+const FIT_FLOOR: f64 = 0.2;
+
+/// Moves wall vertices onto the target. First, with [`OptimizeOptions::carry_interior`]
+/// (`None` counts as off here: the pipeline decides it), the whole mesh follows the wall
+/// (`carry_wall_moves`). Then each wall vertex moves by the largest of 1, ½, ¼, … ¹⁄₁₆ of the
+/// way left that keeps the hexes around it at a scaled Jacobian ≥ min(their old minimum, 0.2)
+/// — so the projection never inverts a hex (padding layers are thin; optimization.md
+/// pitfall 2).
+pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOptions) -> FitStats {
+    let adj = Adjacency::new(mesh, Judge::of(opts));
+    let freedom = freedoms(mesh, Some(target), opts);
+    let movable: Vec<bool> = freedom.iter().map(|f| *f == Freedom::Slide).collect();
+    let mut stats = FitStats {
+        wall_vertices: movable.iter().filter(|m| **m).count(),
+        ..FitStats::default()
+    };
+    if opts.carry_interior == Some(true) {
+        stats.carried = carry_wall_moves(mesh, &adj, target, &freedom, opts);
+    }
+    let classes = colour(mesh, &adj, &movable);
+    for class in &classes {
+        let updates: Vec<(u32, DVec3, bool)> = class
+            .par_iter()
+            .filter_map(|&v| {
+                let x = mesh.positions[v as usize];
+                let q = target.closest_point(x);
+                let old = local_min_sj(mesh, &adj, v as usize, x);
+                let mut t = 1.0;
+                while t >= 1.0 / 16.0 {
+                    let y = x + (q - x) * t;
+                    if local_min_sj(mesh, &adj, v as usize, y) >= old.min(FIT_FLOOR) {
+                        return Some((v, y, t == 1.0));
+                    }
+                    t *= 0.5;
+                }
+                None
+            })
+            .collect();
+        for (v, y, full) in updates {
+            mesh.positions[v as usize] = y;
+            if full {
+                stats.projected += 1;
+            } else {
+                stats.partial += 1;
+            }
+        }
+    }
+    stats.max_distance = (0..mesh.positions.len())
+        .filter(|&v| movable[v])
+        .map(|v| target.signed_distance(mesh.positions[v]).abs())
+        .fold(0.0, f64::max);
+    stats
+}
+
+/// Jacobi sweeps of the carried field: enough to reach the centre of a padded, subdivided
+/// section (a handful of edges from the wall) many times over.
+const CARRY_SWEEPS: usize = 60;
+
+/// Moves every vertex with the wall: each sliding vertex by its move onto the target, each
+/// free vertex by the discrete harmonic extension of those moves (the average of its
+/// neighbours' along the hexes' edges, by Jacobi sweeps), held vertices not at all. Where the
+/// wall must move by more than its padding layer is thick — a section off-centre in the
+/// surface, a saddle the tube bridges — moving the wall alone flattens or inverts the
+/// padding hexes, and the vertex-by-vertex fit refuses; moved together, the layers keep
+/// their shape. A hex the move would bring below min(its scaled Jacobian, 0.2) halves the
+/// move of its vertices, again until none is left below (after four halvings a vertex stays
+/// put, which gives the hex back its old shape once all its vertices do). Returns how many
+/// vertices moved.
+fn carry_wall_moves(
+    mesh: &mut HexMesh,
+    adj: &Adjacency,
+    target: &dyn Target,
+    freedom: &[Freedom],
+    opts: &OptimizeOptions,
+) -> usize {
+    let n = mesh.positions.len();
+    let neighbours = edge_neighbours(mesh);
+    let aims = wall_aims(mesh, target, freedom, opts);
+    let mut moves: Vec<DVec3> = (0..n)
+        .into_par_iter()
+        .map(|v| match aims[v] {
+            Some(aim) if (aim - mesh.positions[v]).is_finite() => aim - mesh.positions[v],
+            _ => DVec3::ZERO,
+        })
+        .collect();
+    if moves.iter().all(|d| *d == DVec3::ZERO) {
+        return 0;
+    }
+    for _ in 0..CARRY_SWEEPS {
+        moves = (0..n)
+            .into_par_iter()
+            .map(|v| {
+                let around = &neighbours[v];
+                if freedom[v] != Freedom::Free || around.is_empty() {
+                    return moves[v];
+                }
+                around.iter().map(|&u| moves[u as usize]).sum::<DVec3>() / around.len() as f64
+            })
+            .collect();
+    }
+    let before = adj.qualities(mesh);
+    let start = mesh.positions.clone();
+    let mut scale = vec![1.0f64; n];
+    loop {
+        mesh.positions = start
+            .iter()
+            .zip(&moves)
+            .zip(&scale)
+            .map(|((&x, &d), &s)| x + d * s)
+            .collect();
+        let after = adj.qualities(mesh);
+        let mut shrink = vec![false; n];
+        let mut any = false;
+        for (h, hex) in mesh.hexes.iter().enumerate() {
+            // NaN (a degenerate hex) counts as below.
+            let kept = after[h] >= before[h].min(FIT_FLOOR);
+            if !kept {
+                for &v in hex {
+                    if scale[v as usize] > 0.0 {
+                        shrink[v as usize] = true;
+                        any = true;
+                    }
+                }
+            }
+        }
+        if !any {
+            break;
+        }
+        for (s, _) in scale.iter_mut().zip(&shrink).filter(|(_, s)| **s) {
+            *s = if *s > 1.0 / 16.0 { *s * 0.5 } else { 0.0 };
+        }
+    }
+    (0..n)
+        .filter(|&v| scale[v] > 0.0 && moves[v] != DVec3::ZERO)
+        .count()
+}
+
+/// Where each sliding vertex should go (`None` for the others): the closest point of the
+/// target — or, with [`OptimizeOptions::cover_target`] and a target that offers coverage
+/// samples, the closest point to the area-weighted centroid of the samples nearer to this
+/// wall vertex than to any other (its cell). Where the wall covers the surface, a cell is the
+/// patch around the vertex's closest point and its centroid is near it. A bulge the tube
+/// does not reach (santa's belly, two radii from the skeleton) has no wall vertex near it:
+/// the closest-point map sends every wall vertex around it to the bulge's rim, while the
+/// bulge's samples fall into the cells of the vertices below it and pull them out onto it.
+fn wall_aims(
+    mesh: &HexMesh,
+    target: &dyn Target,
+    freedom: &[Freedom],
+    opts: &OptimizeOptions,
+) -> Vec<Option<DVec3>> {
+    let n = mesh.positions.len();
+    let wall: Vec<u32> = (0..n as u32)
+        .filter(|&v| freedom[v as usize] == Freedom::Slide)
+        .collect();
+    let samples = target.coverage_samples();
+    let mut centroids: Vec<(DVec3, f64)> = Vec::new();
+    if opts.cover_target && !samples.is_empty() && !wall.is_empty() {
+        let points: Vec<DVec3> = wall.iter().map(|&v| mesh.positions[v as usize]).collect();
+        let tree = KdTree::new(&points);
+        let cells: Vec<Option<u32>> = samples
+            .par_iter()
+            .map(|&(s, _)| tree.nearest(s, u32::MAX).map(|(i, _)| i))
+            .collect();
+        centroids = vec![(DVec3::ZERO, 0.0); wall.len()];
+        for (&(s, area), cell) in samples.iter().zip(&cells) {
+            if let Some(i) = cell {
+                let c = &mut centroids[*i as usize];
+                c.0 += s * area;
+                c.1 += area;
+            }
+        }
+    }
+    let mut aims = vec![None; n];
+    let found: Vec<(u32, DVec3)> = wall
+        .par_iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let from = match centroids.get(i) {
+                Some(&(sum, area)) if area > 0.0 => sum / area,
+                _ => mesh.positions[v as usize],
+            };
+            (v, target.closest_point(from))
+        })
+        .collect();
+    for (v, aim) in found {
+        aims[v as usize] = Some(aim);
+    }
+    aims
+}
+
+/// The vertices joined to each vertex by an edge of a hex.
+fn edge_neighbours(mesh: &HexMesh) -> Vec<Vec<u32>> {
+    const EDGES: [(usize, usize); 12] = [
+        (0, 1),
+        (1, 2),
+        (2, 3),
+        (3, 0),
+        (4, 5),
+        (5, 6),
+        (6, 7),
+        (7, 4),
+        (0, 4),
+        (1, 5),
+        (2, 6),
+        (3, 7),
+    ];
+    let mut neighbours = vec![Vec::new(); mesh.positions.len()];
+    for hex in &mesh.hexes {
+        for (a, b) in EDGES {
+            let (a, b) = (hex[a], hex[b]);
+            neighbours[a as usize].push(b);
+            neighbours[b as usize].push(a);
+        }
+    }
+    for list in &mut neighbours {
+        list.sort_unstable();
+        list.dedup();
+    }
+    neighbours
+}
