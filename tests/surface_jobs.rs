@@ -96,7 +96,7 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 2.7–5.0 % of the diagonal and min/mean SJ below the paper \
+#[ignore = "not met yet: Hausdorff 2.7–5.1 % of the diagonal and min/mean SJ below the paper \
             (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {
