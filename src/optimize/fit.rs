@@ -131,6 +131,18 @@ fn carry_wall_moves(
     let before = adj.qualities(mesh);
     let start = mesh.positions.clone();
     let mut scale = vec![1.0f64; n];
+    // An inverted hex bounds nothing (any move keeps it above its own value): its vertices
+    // are left to the untangler. Carried across a coarse mesh's inverted hexes, a rotated
+    // fertility's wall went 46 % of the diagonal off the surface.
+    for (hex, &q) in mesh.hexes.iter().zip(&before) {
+        // NaN (a degenerate hex) counts as inverted.
+        let valid = q > 0.0;
+        if !valid {
+            for &v in hex {
+                scale[v as usize] = 0.0;
+            }
+        }
+    }
     loop {
         mesh.positions = start
             .iter()

@@ -1834,6 +1834,43 @@ mod tests {
         assert!(min_sj(&carried) > 1.0 - 1e-9);
     }
 
+    /// An inverted hex bounds nothing (any move keeps it above its own negative value), so
+    /// the carried move leaves its vertices where they are, for the untangler.
+    #[test]
+    fn the_carried_fit_leaves_the_vertices_of_inverted_hexes_alone() {
+        let shift = DVec3::new(0.0, 0.0, 0.5);
+        let mut mesh = block(3);
+        // The interior vertex (1, 1, 1) pushed through the top of its lower hexes.
+        let centre = 1 + 4 * (1 + 4);
+        mesh.positions[centre] = DVec3::new(1.0, 1.0, 2.6);
+        let inverted: Vec<bool> = crate::quality::scaled_jacobians(&mesh)
+            .iter()
+            .map(|&q| q <= 0.0)
+            .collect();
+        assert!(inverted.iter().any(|&i| i));
+        let held: Vec<bool> = (0..mesh.positions.len() as u32)
+            .map(|v| {
+                mesh.hexes
+                    .iter()
+                    .zip(&inverted)
+                    .any(|(h, &i)| i && h.contains(&v))
+            })
+            .collect();
+        let before = mesh.positions.clone();
+        let carry = OptimizeOptions {
+            carry_interior: Some(true),
+            ..OptimizeOptions::default()
+        };
+        let stats = fit_boundary(&mut mesh, &Translated(shift, 3.0), &carry);
+        assert!(stats.carried > 0, "{stats:?}");
+        for v in 0..before.len() {
+            let free = !mesh.boundary_quads.iter().any(|q| q.contains(&(v as u32)));
+            if held[v] && free {
+                assert_eq!(mesh.positions[v], before[v], "vertex {v}");
+            }
+        }
+    }
+
     /// A cube inside a prolate ellipsoid: the closest-point fit sends the cube's top and
     /// bottom to the ellipsoid's waist and leaves its tips uncovered; aimed at the centroids
     /// of the surface samples nearest to them, those wall vertices move out towards the tips.
