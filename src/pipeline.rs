@@ -372,8 +372,8 @@ pub fn mesh_surface(
     // Unless told otherwise, the fit carries the interior with the wall and aims the wall at
     // the parts of the surface nearest to it, not only at its closest points: a round tube in
     // a section that is not round, or under a bulge, then covers it (16 surface runs, the
-    // shared models and two rigid motions of each: the mean distance fell on 15, by 16 %
-    // summed).
+    // shared models and two rigid motions of each: the mean distance fell on 15 and stayed
+    // on one, by 17 % summed).
     opts.optimization.carry_interior.get_or_insert(true);
     let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
     out.report.extraction = stats;

@@ -56,7 +56,7 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
 /// it, brings the boundary nearer to the surface than projecting the wall vertex by vertex:
 /// on average on santa and vessel, and at its farthest on santa, whose belly bulges two radii
 /// from the skeleton (measured: mean 0.19 → 0.15 % and 0.13 → 0.10 % of the diagonal,
-/// Hausdorff 4.3 → 2.9 %).
+/// Hausdorff 4.3 → 2.6 %).
 #[test]
 fn the_carried_covering_fit_lies_nearer_to_the_surface() {
     let Some(dir) = shared_data("surfaces") else {
@@ -96,7 +96,7 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 2.7–5.1 % of the diagonal and min/mean SJ below the paper \
+#[ignore = "not met yet: Hausdorff 2.6–6.5 % of the diagonal and min/mean SJ below the paper \
             (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {

@@ -132,8 +132,9 @@ fn carry_wall_moves(
     let start = mesh.positions.clone();
     let mut scale = vec![1.0f64; n];
     // An inverted hex bounds nothing (any move keeps it above its own value): its vertices
-    // are left to the untangler. Carried across a coarse mesh's inverted hexes, a rotated
-    // fertility's wall went 46 % of the diagonal off the surface.
+    // are left to the untangler. Carried across a coarse mesh's inverted hexes, the wall of
+    // a rotated fertility (extracted at another scale, in an experiment) went 46 % of the
+    // diagonal off the surface.
     for (hex, &q) in mesh.hexes.iter().zip(&before) {
         // NaN (a degenerate hex) counts as inverted.
         let valid = q > 0.0;
