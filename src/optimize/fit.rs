@@ -104,7 +104,6 @@ fn carry_wall_moves(
     opts: &OptimizeOptions,
 ) -> usize {
     let n = mesh.positions.len();
-    let neighbours = edge_neighbours(mesh);
     let aims = wall_aims(mesh, target, freedom, opts);
     let mut moves: Vec<DVec3> = (0..n)
         .into_par_iter()
@@ -116,18 +115,7 @@ fn carry_wall_moves(
     if moves.iter().all(|d| *d == DVec3::ZERO) {
         return 0;
     }
-    for _ in 0..CARRY_SWEEPS {
-        moves = (0..n)
-            .into_par_iter()
-            .map(|v| {
-                let around = &neighbours[v];
-                if freedom[v] != Freedom::Free || around.is_empty() {
-                    return moves[v];
-                }
-                around.iter().map(|&u| moves[u as usize]).sum::<DVec3>() / around.len() as f64
-            })
-            .collect();
-    }
+    extend_harmonically(&mut moves, &edge_neighbours(mesh), freedom);
     let before = adj.qualities(mesh);
     let start = mesh.positions.clone();
     let mut scale = vec![1.0f64; n];
@@ -176,6 +164,23 @@ fn carry_wall_moves(
     (0..n)
         .filter(|&v| scale[v] > 0.0 && moves[v] != DVec3::ZERO)
         .count()
+}
+
+/// Replaces the moves of the free vertices by the discrete harmonic extension of the others'
+/// (each the average of its neighbours' along the hexes' edges), by Jacobi sweeps.
+fn extend_harmonically(moves: &mut Vec<DVec3>, neighbours: &[Vec<u32>], freedom: &[Freedom]) {
+    for _ in 0..CARRY_SWEEPS {
+        *moves = (0..moves.len())
+            .into_par_iter()
+            .map(|v| {
+                let around = &neighbours[v];
+                if freedom[v] != Freedom::Free || around.is_empty() {
+                    return moves[v];
+                }
+                around.iter().map(|&u| moves[u as usize]).sum::<DVec3>() / around.len() as f64
+            })
+            .collect();
+    }
 }
 
 /// Where each sliding vertex should go (`None` for the others): the closest point of the
