@@ -92,7 +92,9 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     // The paper's Table 1 gives cactus 0.635 / 0.930 at 2 400 hexes (from its skeleton).
     assert!(r.quality.min >= 0.635, "{:?}", r.quality);
     assert!(r.hex_count <= 2 * 2400, "{}", r.hex_count);
-    assert!(d.hausdorff_relative <= 0.02, "{d:?}");
+    // Issue 5's bound for the shared surfaces (measured 1.29 %; 1.10 and 1.22 % under two
+    // rigid motions).
+    assert!(d.hausdorff_relative <= 0.015, "{d:?}");
 }
 
 #[test]
@@ -130,4 +132,6 @@ fn tree_filtered_skeleton_is_fitted_to_its_surface() {
     assert_valid_topology(&out.mesh, 0, 1);
     let d = r.surface_distance.as_ref().unwrap();
     assert!(d.mean_relative < 0.01, "{d:?}");
+    // Issue 5's bound (measured 1.23 %).
+    assert!(d.hausdorff_relative <= 0.015, "{d:?}");
 }
