@@ -5,7 +5,7 @@ mod build;
 mod topology;
 
 pub use build::{BuildStats, build_hex_mesh};
-pub use topology::{HEX_FACES, TopologyReport, boundary_faces, check_topology};
+pub use topology::{HEX_EDGES, HEX_FACES, TopologyReport, boundary_faces, check_topology};
 
 use glam::DVec3;
 

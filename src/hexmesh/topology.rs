@@ -4,6 +4,22 @@
 use super::HexMesh;
 use std::collections::HashMap;
 
+/// The 12 edges of a hex as local node pairs (VTK order).
+pub const HEX_EDGES: [[usize; 2]; 12] = [
+    [0, 1],
+    [1, 2],
+    [2, 3],
+    [3, 0],
+    [4, 5],
+    [5, 6],
+    [6, 7],
+    [7, 4],
+    [0, 4],
+    [1, 5],
+    [2, 6],
+    [3, 7],
+];
+
 /// The 6 faces of a hex, outward oriented, as local node indices (VTK order).
 pub const HEX_FACES: [[usize; 4]; 6] = [
     [0, 3, 2, 1],

@@ -4,7 +4,7 @@
 
 use super::{Adjacency, Freedom, Judge, OptimizeOptions, colour, freedoms, local_min_sj};
 use crate::fit::Target;
-use crate::hexmesh::HexMesh;
+use crate::hexmesh::{HEX_EDGES, HexMesh};
 use crate::kdtree::KdTree;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -104,18 +104,11 @@ fn carry_wall_moves(
     opts: &OptimizeOptions,
 ) -> usize {
     let n = mesh.positions.len();
-    let aims = wall_aims(mesh, target, freedom, opts);
-    let mut moves: Vec<DVec3> = (0..n)
-        .into_par_iter()
-        .map(|v| match aims[v] {
-            Some(aim) if (aim - mesh.positions[v]).is_finite() => aim - mesh.positions[v],
-            _ => DVec3::ZERO,
-        })
-        .collect();
+    let mut moves = wall_moves(mesh, target, freedom, opts);
     if moves.iter().all(|d| *d == DVec3::ZERO) {
         return 0;
     }
-    extend_harmonically(&mut moves, &edge_neighbours(mesh), freedom);
+    extend_harmonically(&mut moves, &EdgeNeighbours::new(mesh), freedom);
     let before = adj.qualities(mesh);
     let start = mesh.positions.clone();
     let mut scale = vec![1.0f64; n];
@@ -132,33 +125,48 @@ fn carry_wall_moves(
             }
         }
     }
+    for v in 0..n {
+        mesh.positions[v] = start[v] + moves[v] * scale[v];
+    }
+    let mut after = adj.qualities(mesh);
+    // Each round re-judges only the hexes around the vertices whose move it cut.
+    let mut dirty = vec![false; mesh.hexes.len()];
     loop {
-        mesh.positions = start
-            .iter()
-            .zip(&moves)
-            .zip(&scale)
-            .map(|((&x, &d), &s)| x + d * s)
-            .collect();
-        let after = adj.qualities(mesh);
         let mut shrink = vec![false; n];
-        let mut any = false;
         for (h, hex) in mesh.hexes.iter().enumerate() {
             // NaN (a degenerate hex) counts as below.
             let kept = after[h] >= before[h].min(FIT_FLOOR);
             if !kept {
                 for &v in hex {
-                    if scale[v as usize] > 0.0 {
-                        shrink[v as usize] = true;
-                        any = true;
-                    }
+                    shrink[v as usize] |= scale[v as usize] > 0.0;
                 }
             }
         }
-        if !any {
+        let cut: Vec<usize> = (0..n).filter(|&v| shrink[v]).collect();
+        if cut.is_empty() {
             break;
         }
-        for (s, _) in scale.iter_mut().zip(&shrink).filter(|(_, s)| **s) {
+        let mut changed = Vec::new();
+        for &v in &cut {
+            let s = &mut scale[v];
             *s = if *s > 1.0 / 16.0 { *s * 0.5 } else { 0.0 };
+            mesh.positions[v] = start[v] + moves[v] * *s;
+            for &(h, _) in adj.of(v) {
+                if !std::mem::replace(&mut dirty[h as usize], true) {
+                    changed.push(h);
+                }
+            }
+        }
+        let judged: Vec<f64> = changed
+            .par_iter()
+            .map(|&h| {
+                let hex = &mesh.hexes[h as usize];
+                adj.judge.quality(&hex.map(|v| mesh.positions[v as usize]))
+            })
+            .collect();
+        for (&h, q) in changed.iter().zip(judged) {
+            after[h as usize] = q;
+            dirty[h as usize] = false;
         }
     }
     (0..n)
@@ -168,35 +176,35 @@ fn carry_wall_moves(
 
 /// Replaces the moves of the free vertices by the discrete harmonic extension of the others'
 /// (each the average of its neighbours' along the hexes' edges), by Jacobi sweeps.
-fn extend_harmonically(moves: &mut Vec<DVec3>, neighbours: &[Vec<u32>], freedom: &[Freedom]) {
+fn extend_harmonically(moves: &mut Vec<DVec3>, neighbours: &EdgeNeighbours, freedom: &[Freedom]) {
+    let mut next = moves.clone();
     for _ in 0..CARRY_SWEEPS {
-        *moves = (0..moves.len())
-            .into_par_iter()
-            .map(|v| {
-                let around = &neighbours[v];
-                if freedom[v] != Freedom::Free || around.is_empty() {
-                    return moves[v];
-                }
+        next.par_iter_mut().enumerate().for_each(|(v, out)| {
+            let around = neighbours.of(v);
+            *out = if freedom[v] != Freedom::Free || around.is_empty() {
+                moves[v]
+            } else {
                 around.iter().map(|&u| moves[u as usize]).sum::<DVec3>() / around.len() as f64
-            })
-            .collect();
+            };
+        });
+        std::mem::swap(moves, &mut next);
     }
 }
 
-/// Where each sliding vertex should go (`None` for the others): the closest point of the
-/// target — or, with [`OptimizeOptions::cover_target`] and a target that offers coverage
-/// samples, the closest point to the area-weighted centroid of the samples nearer to this
-/// wall vertex than to any other (its cell). Where the wall covers the surface, a cell is the
-/// patch around the vertex's closest point and its centroid is near it. A bulge the tube
-/// does not reach (santa's belly, two radii from the skeleton) has no wall vertex near it:
-/// the closest-point map sends every wall vertex around it to the bulge's rim, while the
+/// How each vertex should move (zero for all but the sliding ones): onto the closest point of
+/// the target — or, with [`OptimizeOptions::cover_target`] and a target that offers coverage
+/// samples, onto the closest point to the area-weighted centroid of the samples nearer to
+/// this wall vertex than to any other (its cell). Where the wall covers the surface, a cell
+/// is the patch around the vertex's closest point and its centroid is near it. A bulge the
+/// tube does not reach (santa's belly, two radii from the skeleton) has no wall vertex near
+/// it: the closest-point map sends every wall vertex around it to the bulge's rim, while the
 /// bulge's samples fall into the cells of the vertices below it and pull them out onto it.
-fn wall_aims(
+fn wall_moves(
     mesh: &HexMesh,
     target: &dyn Target,
     freedom: &[Freedom],
     opts: &OptimizeOptions,
-) -> Vec<Option<DVec3>> {
+) -> Vec<DVec3> {
     let n = mesh.positions.len();
     let wall: Vec<u32> = (0..n as u32)
         .filter(|&v| freedom[v as usize] == Freedom::Slide)
@@ -219,51 +227,56 @@ fn wall_aims(
             }
         }
     }
-    let mut aims = vec![None; n];
-    let found: Vec<(u32, DVec3)> = wall
+    let wall_moves: Vec<DVec3> = wall
         .par_iter()
         .enumerate()
         .map(|(i, &v)| {
+            let x = mesh.positions[v as usize];
             let from = match centroids.get(i) {
                 Some(&(sum, area)) if area > 0.0 => sum / area,
-                _ => mesh.positions[v as usize],
+                _ => x,
             };
-            (v, target.closest_point(from))
+            let d = target.closest_point(from) - x;
+            if d.is_finite() { d } else { DVec3::ZERO }
         })
         .collect();
-    for (v, aim) in found {
-        aims[v as usize] = Some(aim);
+    let mut moves = vec![DVec3::ZERO; n];
+    for (&v, d) in wall.iter().zip(wall_moves) {
+        moves[v as usize] = d;
     }
-    aims
+    moves
 }
 
-/// The vertices joined to each vertex by an edge of a hex.
-fn edge_neighbours(mesh: &HexMesh) -> Vec<Vec<u32>> {
-    const EDGES: [(usize, usize); 12] = [
-        (0, 1),
-        (1, 2),
-        (2, 3),
-        (3, 0),
-        (4, 5),
-        (5, 6),
-        (6, 7),
-        (7, 4),
-        (0, 4),
-        (1, 5),
-        (2, 6),
-        (3, 7),
-    ];
-    let mut neighbours = vec![Vec::new(); mesh.positions.len()];
-    for hex in &mesh.hexes {
-        for (a, b) in EDGES {
-            let (a, b) = (hex[a], hex[b]);
-            neighbours[a as usize].push(b);
-            neighbours[b as usize].push(a);
+/// The vertices joined to each vertex by an edge of a hex, in increasing order (flat, one
+/// range per vertex).
+struct EdgeNeighbours {
+    offsets: Vec<usize>,
+    entries: Vec<u32>,
+}
+
+impl EdgeNeighbours {
+    fn new(mesh: &HexMesh) -> EdgeNeighbours {
+        let mut lists = vec![Vec::new(); mesh.positions.len()];
+        for hex in &mesh.hexes {
+            for [a, b] in HEX_EDGES {
+                let (a, b) = (hex[a], hex[b]);
+                lists[a as usize].push(b);
+                lists[b as usize].push(a);
+            }
         }
+        let mut offsets = Vec::with_capacity(lists.len() + 1);
+        let mut entries = Vec::new();
+        offsets.push(0);
+        for mut list in lists {
+            list.sort_unstable();
+            list.dedup();
+            entries.extend(list);
+            offsets.push(entries.len());
+        }
+        EdgeNeighbours { offsets, entries }
     }
-    for list in &mut neighbours {
-        list.sort_unstable();
-        list.dedup();
+
+    fn of(&self, v: usize) -> &[u32] {
+        &self.entries[self.offsets[v]..self.offsets[v + 1]]
     }
-    neighbours
 }

@@ -10,25 +10,9 @@
 //! Each bucket is sorted; equal keys are one edge (face). Ids run through the buckets in vertex
 //! order, so they depend only on the mesh, never on the thread count.
 
-use crate::hexmesh::HEX_FACES;
+use crate::hexmesh::{HEX_EDGES, HEX_FACES};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU32, Ordering};
-
-/// The 12 edges of a hex as local node pairs (VTK order).
-pub(crate) const HEX_EDGES: [[usize; 2]; 12] = [
-    [0, 1],
-    [1, 2],
-    [2, 3],
-    [3, 0],
-    [4, 5],
-    [5, 6],
-    [6, 7],
-    [7, 4],
-    [0, 4],
-    [1, 5],
-    [2, 6],
-    [3, 7],
-];
 
 /// Vertices per parallel block.
 const BLOCK: usize = 2048;

@@ -10,8 +10,8 @@
 //! (linear time, no hashing), so the new vertices are ordered `old | edges | faces | hexes` and
 //! the result does not depend on the number of threads.
 
-use super::numbering::{EdgeIndex, FaceIndex, HEX_EDGES};
-use crate::hexmesh::{HEX_FACES, HexMesh};
+use super::numbering::{EdgeIndex, FaceIndex};
+use crate::hexmesh::{HEX_EDGES, HEX_FACES, HexMesh};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
