@@ -98,8 +98,22 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 2.6–6.5 % of the diagonal and min/mean SJ below the paper \
-            (README, Status)"]
+fn vessel_surface_is_covered_to_its_thinnest_tips() {
+    // The contraction leaves the curves of vessel's thinnest limbs 4–17 radii short of their
+    // tips; the extremities now march along the tube to them (measured 2.67 % → 0.59 %; 1.66
+    // and 1.08 % under two rigid motions).
+    let Some(out) = mesh("vessel.off") else {
+        return;
+    };
+    let r = &out.report;
+    let d = r.surface_distance.as_ref().unwrap();
+    assert!(d.hausdorff_relative <= 0.015, "{d:?}");
+    assert!(r.hex_count <= 2 * 24592, "{}", r.hex_count);
+}
+
+#[test]
+#[ignore = "not met yet: Hausdorff 3.4–6.6 % of the diagonal on horse, fertility and santa, \
+            and min/mean SJ below the paper (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {
         let Some(out) = mesh(name) else { return };

@@ -68,6 +68,16 @@ impl Work {
             (prev, cur) = (cur, next);
         }
     }
+    /// Adds a node at `at` with radius `radius`, linked to `to`; returns it.
+    fn add(&mut self, to: u32, at: DVec3, radius: f64) -> u32 {
+        let v = self.pos.len() as u32;
+        self.pos.push(at);
+        self.radius.push(radius);
+        self.adj.push(Vec::new());
+        self.alive.push(true);
+        self.link(to, v);
+        v
+    }
     fn alive_vertices(&self) -> impl Iterator<Item = u32> + '_ {
         (0..self.pos.len() as u32).filter(|&v| self.alive[v as usize])
     }
@@ -262,13 +272,6 @@ fn smooth(g: &mut Work, iterations: u32) {
 /// fraction of the limb's. Steps go away from the closest surface point (towards it when
 /// the node is outside), each kept only if the node ends deeper inside.
 fn recenter(g: &mut Work, query: &SurfaceQuery) {
-    // Depth below the surface (negative outside) and the direction it grows in: away from
-    // the closest surface point inside, towards it outside.
-    let depth = |p: DVec3| -> (f64, DVec3) {
-        let (c, signed) = query.closest(p);
-        let away = (p - c).normalize_or_zero();
-        (-signed, if signed <= 0.0 { away } else { -away })
-    };
     let moved: Vec<DVec3> = (0..g.pos.len())
         .into_par_iter()
         .map(|v| {
@@ -295,33 +298,47 @@ fn recenter(g: &mut Work, query: &SurfaceQuery) {
                             .fold(f64::INFINITY, f64::min),
                 ),
             };
-            let (start, mut up) = depth(p0);
-            let (mut best, mut p) = (start, p0);
-            // Steps grow while they succeed (the centre of a bent limb can be many times the
-            // node's own depth away) and halve when they fail.
-            let mut step = 0.5 * g.radius[v];
-            for _ in 0..RECENTER_STEPS {
-                let dir = (up - tangent * tangent.dot(up)).normalize_or_zero();
-                if dir == DVec3::ZERO || step < 1e-3 * best.abs().max(g.radius[v]) {
-                    break;
-                }
-                let q = p + dir * step;
-                let (d, u) = depth(q);
-                // The node stays near the ball it moves to, which keeps it in its own limb:
-                // no farther than twice the new depth plus its old distance to the surface
-                // (a node outside first crosses that).
-                let reach = (2.0 * d.max(0.0) + start.abs()).min(leash);
-                if d > best && q.distance(p0) <= reach {
-                    (best, up, p) = (d, u, q);
-                    step *= 1.5;
-                } else {
-                    step *= 0.5;
-                }
-            }
-            p
+            climb(query, p0, tangent, leash, g.radius[v])
         })
         .collect();
     g.pos = moved;
+}
+
+/// Depth below the surface (negative outside) and the direction it grows in: away from the
+/// closest surface point inside, towards it outside.
+fn depth(query: &SurfaceQuery, p: DVec3) -> (f64, DVec3) {
+    let (c, signed) = query.closest(p);
+    let away = (p - c).normalize_or_zero();
+    (-signed, if signed <= 0.0 { away } else { -away })
+}
+
+/// Climbs the distance to the surface from `p0`, across `tangent` (zero: in every
+/// direction), within `leash` of `p0`; `radius` sets the first step.
+fn climb(query: &SurfaceQuery, p0: DVec3, tangent: DVec3, leash: f64, radius: f64) -> DVec3 {
+    let (start, mut up) = depth(query, p0);
+    let (mut best, mut p) = (start, p0);
+    // Steps grow while they succeed (the centre of a bent limb can be many times the node's
+    // own depth away) and halve when they fail.
+    let mut step = 0.5 * radius;
+    for _ in 0..RECENTER_STEPS {
+        let dir = (up - tangent * tangent.dot(up)).normalize_or_zero();
+        if dir == DVec3::ZERO || step < 1e-3 * best.abs().max(radius) {
+            break;
+        }
+        let q = p + dir * step;
+        let (d, u) = depth(query, q);
+        // The node stays near the ball it moves to, which keeps it in its own limb: no
+        // farther than twice the new depth plus its old distance to the surface (a node
+        // outside first crosses that).
+        let reach = (2.0 * d.max(0.0) + start.abs()).min(leash);
+        if d > best && q.distance(p0) <= reach {
+            (best, up, p) = (d, u, q);
+            step *= 1.5;
+        } else {
+            step *= 0.5;
+        }
+    }
+    p
 }
 
 /// How far a junction may move in [`recenter`], × its shortest edge.
@@ -336,7 +353,46 @@ const PROBE_RING: f64 = 0.7;
 /// How far inside a flat end (× the radius) an extremity extended to it stays.
 const END_MARGIN: f64 = 0.05;
 
-/// Extends each extremity along its end direction up to the surface. Returns how many.
+/// Most nodes [`extend`] marches into a tube beyond an extremity.
+const MARCH_STEPS: usize = 64;
+
+/// [`extend`] marches on while the tube ahead is longer than this × the radius.
+const MARCH_AHEAD: f64 = 2.0;
+
+/// [`extend`] stops marching where its direction would turn by more than this (cosine: 60°).
+const MARCH_TURN_COS: f64 = 0.5;
+
+/// `dir` if the ray from `p` along it meets the surface no nearer than `free`, else the
+/// direction within 40° of `dir` whose ray is the longest, if that one is free that far.
+fn free_direction(query: &SurfaceQuery, p: DVec3, dir: DVec3, free: f64) -> Option<DVec3> {
+    let length = |d: DVec3| query.ray_hit(p, d).unwrap_or(0.0);
+    if length(dir) >= free {
+        return Some(dir);
+    }
+    let (u, w) = dir.any_orthonormal_pair();
+    let (best, longest) = [20.0_f64, 40.0]
+        .iter()
+        .flat_map(|&tilt| {
+            (0..8).map(move |k| {
+                let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                let (s, c) = tilt.to_radians().sin_cos();
+                dir * c + (u * a.cos() + w * a.sin()) * s
+            })
+        })
+        .map(|d| (d, length(d)))
+        .fold((dir, 0.0), |b, c| if c.1 > b.1 { c } else { b });
+    (longest >= free).then_some(best)
+}
+
+/// Extends each extremity up to the surface: first along its tube, then straight to the end.
+/// Returns how many extremities moved.
+///
+/// The contraction leaves the curve of a thin limb short of the limb's end (vessel's tips
+/// 4–17 radii beyond the curve's extremity), often off-centre and pointing into the wall.
+/// So the extremity first moves to the ridge of its section, then marches one radius at a
+/// time into the tube ahead of it, each new node recentred in its normal plane, while the
+/// tube ahead is longer than [`MARCH_AHEAD`] radii. It stops where the march would turn
+/// sharply, leave the surface or enter another branch's ball.
 fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
     let leaves: Vec<u32> = g.alive_vertices().filter(|&v| g.deg(v) == 1).collect();
     let mut added = 0;
@@ -355,41 +411,79 @@ fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
             };
             (prev, cur) = (cur, next);
         }
-        let p = g.pos[l as usize];
-        let Some(dir) = (p - back).try_normalize() else {
+        let leaf = g.pos[l as usize];
+        let Some(leaf_dir) = (leaf - back).try_normalize() else {
             continue;
         };
-        let Some(t) = query.ray_hit(p, dir) else {
-            continue;
-        };
-        // The mesh's cap is a disc of the extremity's radius across the end. Its rim cannot
-        // follow the surface down to a flat end (a base: the rim already touches the wall),
-        // so there the new extremity goes to the end itself; a rounded tip the cap follows
-        // (fit_caps), so there it stays at the tip's centre, one radius short. How flat the
-        // end is: rays along the axis from a ring of 0.7 radius meet the surface as far out
-        // as the axis ray on a flat end, √(1 − 0.7²) ≈ 0.71 as far on a hemisphere.
-        let (u, w) = dir.any_orthonormal_pair();
-        let ring_hit = (0..8)
-            .map(|k| {
-                let a = k as f64 * std::f64::consts::FRAC_PI_4;
-                let q = p + (u * a.cos() + w * a.sin()) * (PROBE_RING * r);
-                query.ray_hit(q, dir).unwrap_or(0.0)
-            })
-            .fold(f64::INFINITY, f64::min);
-        let hemisphere = (1.0 - PROBE_RING * PROBE_RING).sqrt();
-        let flatness = ((ring_hit / t - hemisphere) / (1.0 - hemisphere)).clamp(0.0, 1.0);
-        let reach = (t - r + flatness * r).min(t - END_MARGIN * r);
-        if reach < 0.25 * r {
-            continue;
+        let mut own = g.walk(l, g.adj[l as usize][0]).0;
+        // The march starts from the ridge; an extremity that does not march stays where it
+        // is (on a flat end the ridge is ill-defined).
+        let centred = climb(query, leaf, leaf_dir, r, r);
+        g.pos[l as usize] = centred;
+        let (mut end, mut dir, mut r) = (l, (centred - back).normalize_or(leaf_dir), r);
+        for _ in 0..MARCH_STEPS {
+            let p = g.pos[end as usize];
+            // Steps follow the ball the node is the centre of: the node's radius may be
+            // floored by its neighbour's, and a tube narrows towards a tip.
+            let ball = depth(query, p).0.min(r);
+            if ball <= 0.0 {
+                break;
+            }
+            // Where the tube bends, the wall ahead is near: the march turns towards the
+            // longest free ray within a cone.
+            let Some(ahead) = free_direction(query, p, dir, MARCH_AHEAD * ball) else {
+                break;
+            };
+            let q = climb(query, p + ahead * ball, ahead, ball, ball);
+            let (depth_q, _) = depth(query, q);
+            let Some(next_dir) = (q - p).try_normalize() else {
+                break;
+            };
+            let foreign_ball = g.alive_vertices().any(|w| {
+                g.deg(w) > 0
+                    && !own.contains(&w)
+                    && g.pos[w as usize].distance(q) < g.radius[w as usize]
+            });
+            if depth_q <= 0.0 || next_dir.dot(dir) < MARCH_TURN_COS || foreign_ball {
+                break;
+            }
+            end = g.add(end, q, depth_q.max(0.5 * r));
+            own.push(end);
+            (dir, r) = (next_dir, g.radius[end as usize]);
         }
-        let v = g.pos.len() as u32;
-        // Its radius is copied: the measured one shrinks towards the tip.
-        g.pos.push(p + dir * reach);
-        g.radius.push(r);
-        g.adj.push(Vec::new());
-        g.alive.push(true);
-        g.link(l, v);
-        added += 1;
+        if end == l {
+            g.pos[l as usize] = leaf;
+            dir = leaf_dir;
+        }
+        let p = g.pos[end as usize];
+        if let Some(t) = query.ray_hit(p, dir) {
+            // The mesh's cap is a disc of the extremity's radius across the end. Its rim
+            // cannot follow the surface down to a flat end (a base: the rim already touches
+            // the wall), so there the new extremity goes to the end itself; a rounded tip the
+            // cap follows (fit_caps), so there it stays at the tip's centre, one radius short.
+            // How flat the end is: rays parallel to the axis from a ring of 0.7 radius meet a
+            // flat end as far out as the axis ray, a hemisphere (1 − √(1 − 0.7²))·r ≈ 0.29 r
+            // nearer, wherever along the axis they start.
+            let (u, w) = dir.any_orthonormal_pair();
+            let ring_hit = (0..8)
+                .map(|k| {
+                    let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                    let q = p + (u * a.cos() + w * a.sin()) * (PROBE_RING * r);
+                    query.ray_hit(q, dir).unwrap_or(0.0)
+                })
+                .fold(f64::INFINITY, f64::min);
+            let hemisphere = (1.0 - PROBE_RING * PROBE_RING).sqrt();
+            let shortfall = (t - ring_hit) / ((1.0 - hemisphere) * r);
+            let flatness = (1.0 - shortfall).clamp(0.0, 1.0);
+            let reach = (t - r + flatness * r).min(t - END_MARGIN * r);
+            if reach >= 0.25 * r {
+                // Its radius is copied: the measured one shrinks towards the tip.
+                end = g.add(end, p + dir * reach, r);
+            }
+        }
+        if end != l {
+            added += 1;
+        }
     }
     added
 }

@@ -177,6 +177,36 @@ fn flat_ends_are_reached_and_rounded_tips_are_not_overshot() {
 }
 
 #[test]
+fn extremities_march_round_a_bend_to_the_tip() {
+    // The contraction can leave a thin limb's curve short of its end (vessel's tips, 4–17
+    // radii). Here the curve stops 0.6 before an elbow: a straight extension would run into
+    // the elbow's outer wall, the march follows the tube round it to the far tip.
+    let r = 0.3;
+    let line = l_centreline(2.0, 0.8, 0.05);
+    let s = tube(&line, r, 24);
+    let target = crate::fit::SurfaceTarget::new(&s).unwrap();
+    let query = query::SurfaceQuery::new(&s.positions, &target);
+    let graph = curve::Graph {
+        pos: segment(DVec3::ZERO, DVec3::new(1.4, 0.0, 0.0), 14),
+        edges: (0..14).map(|i| [i, i + 1]).collect(),
+    };
+    let mut counts = CleanCounts::default();
+    let diag = s.bbox_diagonal();
+    let sk = clean::clean(graph, &query, diag, &ExtractOptions::DEFAULT, &mut counts);
+    assert_invariants(&sk);
+    assert_along_l(&sk, &line, r);
+    // A rounded tip: the extremity stops at its hemisphere's centre, the line's end.
+    let tip = line[line.len() - 1];
+    let gap = sk
+        .positions
+        .iter()
+        .map(|p| p.distance(tip))
+        .fold(f64::INFINITY, f64::min);
+    assert!(gap < 0.3 * r, "the skeleton stops {gap} from the tip");
+    assert_eq!(counts.extended_extremities, 1, "{counts:?}");
+}
+
+#[test]
 fn two_tori_give_two_components_with_a_cycle_each() {
     let mut s = torus(1.0, 0.25, 64, 16);
     let other = torus(1.0, 0.25, 64, 16);
