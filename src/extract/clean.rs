@@ -121,6 +121,7 @@ pub(crate) fn clean(
             g.radius[v] = query.distance(g.pos[v]).max(r_min);
         }
     }
+    counts.pruned_branches += prune_crotch_stubs(&mut g, query);
     // A node that ended up on (or just outside) the surface measures a radius near zero, and
     // the resampling, which spaces joints by the radius, would then cut its branch into
     // hundreds of tiny sections: no radius falls below half of a neighbour's.
@@ -212,6 +213,46 @@ fn prune(g: &mut Work, ratio: f64) -> usize {
         }
     }
 }
+
+/// Removes the terminal branches that end on the surface within [`STUB_REACH`] radii of their
+/// junction (straight distance: recentring zigzags a stub's joints), at most one per
+/// junction. The contraction leaves such a stub in the crotch
+/// between two limbs (vessel, rotated: a one-edge branch from a junction of radius 0.023
+/// ending on the surface 0.028 away); its cap is crushed against the surface (scaled
+/// Jacobian 0.22). A real limb's extremity lies inside, a fraction of its radius deep.
+fn prune_crotch_stubs(g: &mut Work, query: &SurfaceQuery) -> usize {
+    let mut taken = vec![false; g.pos.len()];
+    let mut removed = 0;
+    for l in g.alive_vertices().collect::<Vec<_>>() {
+        if g.deg(l) != 1 {
+            continue;
+        }
+        let path = g.walk(l, g.adj[l as usize][0]).0;
+        let j = *path.last().unwrap_or(&l);
+        let r_j = g.radius[j as usize];
+        let reach = g.pos[l as usize].distance(g.pos[j as usize]);
+        let depth = -query.closest(g.pos[l as usize]).1;
+        if g.deg(j) < 3
+            || taken[j as usize]
+            || reach >= STUB_REACH * r_j
+            || depth >= STUB_DEPTH * r_j
+        {
+            continue;
+        }
+        for &v in &path[..path.len() - 1] {
+            g.remove(v);
+        }
+        taken[j as usize] = true;
+        removed += 1;
+    }
+    removed
+}
+
+/// A stub's extremity lies nearer to its junction than this × the junction's radius.
+const STUB_REACH: f64 = 2.0;
+
+/// A stub's extremity lies less deep than this × its junction's radius.
+const STUB_DEPTH: f64 = 0.1;
 
 /// Merges junctions joined by a branch shorter than `ratio` × the larger radius, and drops
 /// loops shorter than that (spurious small cycles). Returns the number of merges.

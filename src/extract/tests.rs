@@ -207,6 +207,47 @@ fn extremities_march_round_a_bend_to_the_tip() {
 }
 
 #[test]
+fn stubs_ending_on_the_surface_near_their_junction_are_pruned() {
+    // A capsule's axis with a branch from its middle to the wall, 1.3 radii long: longer
+    // than the pruning of short branches removes, but its extremity lies on the surface, as
+    // the contraction leaves such stubs in the crotch between two limbs.
+    let r = 0.5;
+    let axis = segment(DVec3::ZERO, DVec3::new(4.0, 0.0, 0.0), 40);
+    let s = tube(&axis, r, 24);
+    let target = crate::fit::SurfaceTarget::new(&s).unwrap();
+    let query = query::SurfaceQuery::new(&s.positions, &target);
+    let mut pos = axis.clone();
+    pos.extend(
+        segment(DVec3::new(2.0, 0.0, 0.0), DVec3::new(2.4, r, 0.0), 3)
+            .into_iter()
+            .skip(1),
+    );
+    let mut edges: Vec<[u32; 2]> = (0..40).map(|i| [i, i + 1]).collect();
+    edges.extend([[20, 41], [41, 42], [42, 43]]);
+    let mut counts = CleanCounts::default();
+    let graph = curve::Graph { pos, edges };
+    let sk = clean::clean(
+        graph,
+        &query,
+        s.bbox_diagonal(),
+        &ExtractOptions::DEFAULT,
+        &mut counts,
+    );
+    assert_invariants(&sk);
+    let degrees = sk.degrees();
+    assert!(
+        degrees.iter().all(|&d| d <= 2),
+        "a junction is left: {counts:?}"
+    );
+    assert_eq!(counts.pruned_branches, 1, "{counts:?}");
+    assert!(
+        sk.positions.iter().all(|p| p.y.abs() < 0.1 * r),
+        "{:?}",
+        sk.positions
+    );
+}
+
+#[test]
 fn two_tori_give_two_components_with_a_cycle_each() {
     let mut s = torus(1.0, 0.25, 64, 16);
     let other = torus(1.0, 0.25, 64, 16);
