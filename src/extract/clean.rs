@@ -68,6 +68,47 @@ impl Work {
             (prev, cur) = (cur, next);
         }
     }
+    /// Whether the ball of radius `ball` around `p` meets the tube of an edge none of whose
+    /// ends is in `own` (its radius interpolated along it: the extraction's edges can be many
+    /// radii long, so the nodes' balls alone leave gaps).
+    fn ball_meets_others(&self, p: DVec3, ball: f64, own: &[u32]) -> bool {
+        self.alive_vertices().filter(|a| !own.contains(a)).any(|a| {
+            // Each edge once, from its smaller end.
+            self.adj[a as usize].iter().any(|&b| {
+                if b < a || own.contains(&b) {
+                    return false;
+                }
+                let (pa, pb) = (self.pos[a as usize], self.pos[b as usize]);
+                let ab = pb - pa;
+                let t =
+                    ((p - pa).dot(ab) / ab.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                let r = self.radius[a as usize] * (1.0 - t) + self.radius[b as usize] * t;
+                p.distance(pa + ab * t) < r + ball
+            })
+        })
+    }
+
+    /// The smallest distance from `p` to an edge none of whose ends is in `own`, in units of
+    /// that edge's radius (interpolated along it): below 1, `p` lies inside its tube.
+    fn depth_in_others(&self, p: DVec3, own: &[u32]) -> f64 {
+        let mut best = f64::INFINITY;
+        for a in self.alive_vertices().filter(|a| !own.contains(a)) {
+            for &b in &self.adj[a as usize] {
+                // Each edge once, from its smaller end.
+                if b < a || own.contains(&b) {
+                    continue;
+                }
+                let (pa, pb) = (self.pos[a as usize], self.pos[b as usize]);
+                let ab = pb - pa;
+                let t =
+                    ((p - pa).dot(ab) / ab.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                let r = self.radius[a as usize] * (1.0 - t) + self.radius[b as usize] * t;
+                best = best.min(p.distance(pa + ab * t) / r);
+            }
+        }
+        best
+    }
+
     /// Adds a node at `at` with radius `radius`, linked to `to`; returns it.
     fn add(&mut self, to: u32, at: DVec3, radius: f64) -> u32 {
         let v = self.pos.len() as u32;
@@ -394,6 +435,13 @@ const PROBE_RING: f64 = 0.7;
 /// How far inside a flat end (× the radius) an extremity extended to it stays.
 const END_MARGIN: f64 = 0.05;
 
+/// A ray across [`extend`]'s march longer than this × the node's depth leaves its tube.
+const MARCH_SECTION: f64 = 3.0;
+
+/// A surface point within this × another branch's radius of its curve is on that branch's
+/// wall: a march stops where its section reaches one.
+const MARCH_SHARE: f64 = 1.25;
+
 /// Most nodes [`extend`] marches into a tube beyond an extremity.
 const MARCH_STEPS: usize = 64;
 
@@ -430,10 +478,13 @@ fn free_direction(query: &SurfaceQuery, p: DVec3, dir: DVec3, free: f64) -> Opti
 ///
 /// The contraction leaves the curve of a thin limb short of the limb's end (vessel's tips
 /// 4–17 radii beyond the curve's extremity), often off-centre and pointing into the wall.
-/// So the extremity first moves to the ridge of its section, then marches one radius at a
-/// time into the tube ahead of it, each new node recentred in its normal plane, while the
-/// tube ahead is longer than [`MARCH_AHEAD`] radii. It stops where the march would turn
-/// sharply, leave the surface or enter another branch's ball.
+/// So the extremity first moves to the ridge of its section, then marches one ball radius
+/// at a time into the tube ahead of it, each new node recentred in its normal plane, while
+/// the tube ahead is longer than [`MARCH_AHEAD`] radii. It stops where the march would turn
+/// sharply or back, leave the surface, reach another branch's tube, or where the section
+/// round the new node is no tube of its own (a ray across longer than [`MARCH_SECTION`]
+/// depths, after the first step, or the surface there on another branch's wall). An
+/// extremity that does not march keeps its place.
 fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
     let leaves: Vec<u32> = g.alive_vertices().filter(|&v| g.deg(v) == 1).collect();
     let mut added = 0;
@@ -462,6 +513,7 @@ fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
         let centred = climb(query, leaf, leaf_dir, r, r);
         g.pos[l as usize] = centred;
         let (mut end, mut dir, mut r) = (l, (centred - back).normalize_or(leaf_dir), r);
+        let first_dir = dir;
         for _ in 0..MARCH_STEPS {
             let p = g.pos[end as usize];
             // Steps follow the ball the node is the centre of: the node's radius may be
@@ -480,12 +532,33 @@ fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
             let Some(next_dir) = (q - p).try_normalize() else {
                 break;
             };
-            let foreign_ball = g.alive_vertices().any(|w| {
-                g.deg(w) > 0
-                    && !own.contains(&w)
-                    && g.pos[w as usize].distance(q) < g.radius[w as usize]
-            });
-            if depth_q <= 0.0 || next_dir.dot(dir) < MARCH_TURN_COS || foreign_ball {
+            let foreign_ball = g.ball_meets_others(q, depth_q, &own);
+            // The march follows tubes: the section round the new node lies within a few
+            // depths of it (on a slab like fertility's base the rays along the slab run far,
+            // and a march there crosses the other limbs' tubes), and none of it is another
+            // branch's wall (else two tubes would both be fitted onto it).
+            let (u, w) = next_dir.any_orthonormal_pair();
+            let (mut wide, mut shared) = (0, false);
+            for k in 0..8 {
+                let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                let across = u * a.cos() + w * a.sin();
+                match query.ray_hit(q, across) {
+                    Some(t) if t <= MARCH_SECTION * depth_q => {
+                        shared |= g.depth_in_others(q + across * t, &own) < MARCH_SHARE;
+                    }
+                    _ => wide += 1,
+                }
+            }
+            // The first step may leave a bulb (vessel's tips): its section is not judged wide.
+            let off_tube = shared || (end != l && wide > 0);
+            // No U-turn: the march would run back along its own limb.
+            let turned_back = next_dir.dot(first_dir) < 0.0;
+            if depth_q <= 0.0
+                || next_dir.dot(dir) < MARCH_TURN_COS
+                || foreign_ball
+                || turned_back
+                || off_tube
+            {
                 break;
             }
             end = g.add(end, q, depth_q.max(0.5 * r));
