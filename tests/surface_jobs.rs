@@ -92,7 +92,7 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     // The paper's Table 1 gives cactus 0.635 / 0.930 at 2 400 hexes (from its skeleton).
     assert!(r.quality.min >= 0.635, "{:?}", r.quality);
     assert!(r.hex_count <= 2 * 2400, "{}", r.hex_count);
-    // Issue 5's bound for the shared surfaces (measured 1.29 %; 1.10 and 1.22 % under two
+    // Issue 5's bound for the shared surfaces (measured 1.32 %; 1.22 and 1.17 % under two
     // rigid motions).
     assert!(d.hausdorff_relative <= 0.015, "{d:?}");
 }
@@ -100,8 +100,8 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
 #[test]
 fn vessel_surface_is_covered_to_its_thinnest_tips() {
     // The contraction leaves the curves of vessel's thinnest limbs 4–17 radii short of their
-    // tips; the extremities now march along the tube to them (measured 2.67 % → 0.59 %; 1.66
-    // and 1.08 % under two rigid motions).
+    // tips; the extremities now march along the tube to them (measured 2.67 % → 0.59 %; 1.54
+    // and 1.12 % under two rigid motions).
     let Some(out) = mesh("vessel.off") else {
         return;
     };
