@@ -46,6 +46,12 @@ fn default_pipeline_on_self_made_skeletons() {
             }
         }
         assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
+        // No self-overlap: no tube runs inside another, also at `tight` (branches 25° apart).
+        assert_eq!(
+            crate::util::boundary_faces_inside_other_hexes(&out.mesh),
+            0,
+            "{name}: boundary faces inside other hexes"
+        );
         assert!(
             q.min >= 0.5 && q.mean >= 0.90,
             "{name}: min {} mean {}",
@@ -180,7 +186,7 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
     let opts = tubehex::skeleton::ReadOptions {
         default_radius: Some(0.05),
     };
-    let (mut seen, mut floors, mut mean_floors) = (0, 0, 0);
+    let (mut seen, mut floors, mut mean_floors, mut overlapped) = (0, 0, 0, 0);
     for sub in ["skeletons", "graphs"] {
         let Some(dir) = crate::util::shared_data(sub) else {
             return;
@@ -215,13 +221,28 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
                 mean_floors += 1;
             }
             assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
+            let overlapping = crate::util::boundary_faces_inside_other_hexes(&out.mesh);
+            eprintln!("{name}: {overlapping} boundary faces inside other hexes");
+            if SHARED_SELF_OVERLAP.contains(&file) {
+                // The check sees it (hexcheck: 6, 39, 29 and 315 faces); once it is gone,
+                // the file leaves the list.
+                assert!(overlapping > 0, "{name}: no overlap any more");
+                overlapped += 1;
+            } else {
+                assert_eq!(overlapping, 0, "{name}: boundary faces inside other hexes");
+            }
             seen += 1;
         }
     }
     assert!(seen >= 40, "only {seen} shared skeletons");
     assert_eq!(floors, SHARED_AT_MIN_FLOOR.len());
     assert_eq!(mean_floors, seen - SHARED_BELOW_MEAN_FLOOR.len());
+    assert_eq!(overlapped, SHARED_SELF_OVERLAP.len());
 }
+
+/// The shared inputs whose tubes still interpenetrate (README, Status: leaves inside a
+/// neighbouring branch's tube on the thin trees); every other one is asserted free of it.
+const SHARED_SELF_OVERLAP: [&str; 4] = ["tree0.cgr", "tree1.cgr", "tree5.cgr", "tree6.cgr"];
 
 /// Three fixed rigid motions with uniform scalings: (rotation, scale, shift).
 fn motions() -> [(glam::DQuat, f64, glam::DVec3); 3] {
@@ -308,4 +329,44 @@ fn dinopet_beats_table_1_under_rigid_motions() {
             q.inverted_count
         );
     }
+}
+
+/// The self-overlap check counts the faces of a cube that lie inside another cube it
+/// interpenetrates, and none of two cubes apart.
+#[test]
+fn self_overlap_check_sees_interpenetrating_cubes() {
+    use glam::DVec3;
+    use tubehex::hexmesh::{BoundaryTag, HexMesh, boundary_faces};
+    let cubes = |shift: DVec3| {
+        let corners = [
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(1.0, 1.0, 0.0),
+            DVec3::new(0.0, 1.0, 0.0),
+            DVec3::new(0.0, 0.0, 1.0),
+            DVec3::new(1.0, 0.0, 1.0),
+            DVec3::new(1.0, 1.0, 1.0),
+            DVec3::new(0.0, 1.0, 1.0),
+        ];
+        let mut mesh = HexMesh {
+            positions: corners
+                .iter()
+                .chain(&corners.map(|c| c + shift))
+                .copied()
+                .collect(),
+            hexes: vec![[0, 1, 2, 3, 4, 5, 6, 7], [8, 9, 10, 11, 12, 13, 14, 15]],
+            boundary_quads: Vec::new(),
+            boundary_tags: Vec::new(),
+            caps: Vec::new(),
+        };
+        mesh.boundary_quads = boundary_faces(&mesh);
+        mesh.boundary_tags = vec![BoundaryTag::Wall; mesh.boundary_quads.len()];
+        mesh
+    };
+    let apart = cubes(DVec3::new(2.0, 0.0, 0.0));
+    assert_eq!(crate::util::boundary_faces_inside_other_hexes(&apart), 0);
+    // Shifted by (0.4, 0.3, 0.2), each cube has three faces whose centres lie inside the
+    // other.
+    let through = cubes(DVec3::new(0.4, 0.3, 0.2));
+    assert_eq!(crate::util::boundary_faces_inside_other_hexes(&through), 6);
 }

@@ -42,6 +42,13 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
         // cycles (fertility: 4).
         assert_valid_topology(&out.mesh, genus, 1);
         assert_eq!(out.extracted.as_ref().map(|s| s.cycle_count()), Some(genus));
+        // No tube runs inside another (fertility had 531 such faces with a first version of
+        // the extremities' march).
+        assert_eq!(
+            crate::util::boundary_faces_inside_other_hexes(&out.mesh),
+            0,
+            "{name}: boundary faces inside other hexes"
+        );
         let d = r.surface_distance.as_ref().unwrap();
         // On average the boundary lies on the surface (measured 0.2–0.7 % of the diagonal).
         assert!(d.mean_relative < 0.01, "{name}: {d:?}");
