@@ -164,14 +164,6 @@ pub fn point_in_mesh(mesh: &HexMesh, p: DVec3) -> bool {
 /// tetrahedra through its centre and face centres: unlike the inversion of the trilinear map,
 /// this cannot converge to a spurious parameter inside a distorted hex.
 pub fn point_in_hex_tets(x: &[DVec3; 8], p: DVec3) -> bool {
-    const FACES: [[usize; 4]; 6] = [
-        [0, 3, 2, 1],
-        [4, 5, 6, 7],
-        [0, 1, 5, 4],
-        [1, 2, 6, 5],
-        [2, 3, 7, 6],
-        [3, 0, 4, 7],
-    ];
     let (lo, hi) = x
         .iter()
         .fold((x[0], x[0]), |(lo, hi), q| (lo.min(*q), hi.max(*q)));
@@ -179,7 +171,7 @@ pub fn point_in_hex_tets(x: &[DVec3; 8], p: DVec3) -> bool {
         return false;
     }
     let centre = x.iter().sum::<DVec3>() / 8.0;
-    FACES.iter().any(|f| {
+    tubehex::hexmesh::HEX_FACES.iter().any(|f| {
         let face = f.iter().map(|&k| x[k]).sum::<DVec3>() / 4.0;
         (0..4).any(|k| {
             let m =
