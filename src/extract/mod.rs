@@ -74,7 +74,9 @@ pub struct ExtractOptions {
     pub merge_ratio: f64,
     /// Laplacian smoothing passes over the curve (degree-2 vertices). Default value: 3.
     pub smoothing_iterations: u32,
-    /// Extend every extremity along its direction up to the surface. Default value: true.
+    /// Extend every extremity up to the surface: along its tube while the tube ahead is one
+    /// of its own (the contraction leaves thin limbs short of their tips), then straight to
+    /// a flat end or a rounded tip's centre. Default value: true.
     pub extend_extremities: bool,
     /// Move every joint of the cleaned curve, within its normal plane, to the ridge of the
     /// distance to the surface (the medial axis of its section), and every junction up that
