@@ -6,21 +6,22 @@ use crate::extract::query::SurfaceQuery;
 use glam::DVec3;
 
 impl Work {
-    /// For each edge none of whose ends is in `own`: the distance from `p` to it and its
-    /// radius there (interpolated along it: the extraction's edges can be many radii long, so
-    /// the nodes' balls alone leave gaps).
+    /// For each edge none of whose ends is `own` (indexed by node; nodes past its end are
+    /// not): the distance from `p` to it and its radius there (interpolated along it: the
+    /// extraction's edges can be many radii long, so the nodes' balls alone leave gaps).
     fn other_tubes<'a>(
         &'a self,
         p: DVec3,
-        own: &'a [u32],
+        own: &'a [bool],
     ) -> impl Iterator<Item = (f64, f64)> + 'a {
+        let foreign = move |v: u32| !own.get(v as usize).copied().unwrap_or(false);
         self.alive_vertices()
-            .filter(|a| !own.contains(a))
+            .filter(move |&a| foreign(a))
             .flat_map(move |a| {
                 // Each edge once, from its smaller end.
                 self.adj[a as usize]
                     .iter()
-                    .filter(move |&&b| b > a && !own.contains(&b))
+                    .filter(move |&&b| b > a && foreign(b))
                     .map(move |&b| {
                         let (pa, pb) = (self.pos[a as usize], self.pos[b as usize]);
                         let ab = pb - pa;
@@ -33,28 +34,17 @@ impl Work {
     }
 
     /// Whether the ball of radius `ball` around `p` meets the tube of an edge none of whose
-    /// ends is in `own`.
-    fn ball_meets_others(&self, p: DVec3, ball: f64, own: &[u32]) -> bool {
+    /// ends is `own`.
+    fn ball_meets_others(&self, p: DVec3, ball: f64, own: &[bool]) -> bool {
         self.other_tubes(p, own).any(|(d, r)| d < r + ball)
     }
 
-    /// The smallest distance from `p` to an edge none of whose ends is in `own`, in units of
+    /// The smallest distance from `p` to an edge none of whose ends is `own`, in units of
     /// that edge's radius: below 1, `p` lies inside its tube.
-    fn depth_in_others(&self, p: DVec3, own: &[u32]) -> f64 {
+    fn depth_in_others(&self, p: DVec3, own: &[bool]) -> f64 {
         self.other_tubes(p, own)
             .map(|(d, r)| d / r)
             .fold(f64::INFINITY, f64::min)
-    }
-
-    /// Adds a node at `at` with radius `radius`, linked to `to`; returns it.
-    fn add(&mut self, to: u32, at: DVec3, radius: f64) -> u32 {
-        let v = self.pos.len() as u32;
-        self.pos.push(at);
-        self.radius.push(radius);
-        self.adj.push(Vec::new());
-        self.alive.push(true);
-        self.link(to, v);
-        v
     }
 }
 
@@ -145,7 +135,12 @@ pub(super) fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
 fn march(g: &mut Work, query: &SurfaceQuery, l: u32, back: DVec3) -> Option<(u32, DVec3)> {
     let leaf = g.pos[l as usize];
     let leaf_dir = (leaf - back).try_normalize()?;
-    let mut own = g.walk(l, g.adj[l as usize][0]).0;
+    // The extremity's own limb, up to its junction, and the nodes the march adds: a mask, as
+    // every step tests each edge of the curve against it.
+    let mut own = vec![false; g.pos.len()];
+    for v in g.walk(l, g.adj[l as usize][0]).0 {
+        own[v as usize] = true;
+    }
     // The march starts from the ridge; an extremity that does not march stays where it is
     // (on a flat end the ridge is ill-defined).
     let mut r = g.radius[l as usize];
@@ -185,7 +180,8 @@ fn march(g: &mut Work, query: &SurfaceQuery, l: u32, back: DVec3) -> Option<(u32
             break;
         }
         end = g.add(end, q, depth_q.max(0.5 * r));
-        own.push(end);
+        own.resize(g.pos.len(), false);
+        own[end as usize] = true;
         (dir, r) = (next_dir, g.radius[end as usize]);
     }
     if end == l {
@@ -206,7 +202,7 @@ fn own_tube(
     q: DVec3,
     dir: DVec3,
     depth: f64,
-    own: &[u32],
+    own: &[bool],
     wide_allowed: bool,
 ) -> bool {
     let (mut wide, mut shared) = (0, false);

@@ -1,6 +1,7 @@
-//! Cleaning of the raw curve: radii from the original surface, pruning of short spurious
-//! branches, merging of junctions closer than their radius, extension of the extremities to
-//! the surface and light smoothing.
+//! Cleaning of the raw curve, in this order: merging of tiny edges, pruning of short spurious
+//! branches, merging of junctions closer than their radius, light smoothing, recentring on
+//! the medial axis, radii from the original surface, pruning of the stubs left in crotches,
+//! and extension of the extremities to the surface ([`extend`]).
 //!
 //! Input: the [`Graph`] left by the collapse. Output: a [`Skeleton`] meeting its invariants.
 
@@ -69,6 +70,16 @@ impl Work {
                 .unwrap_or(prev);
             (prev, cur) = (cur, next);
         }
+    }
+    /// Adds a node at `at` with radius `radius`, linked to `to`; returns it.
+    fn add(&mut self, to: u32, at: DVec3, radius: f64) -> u32 {
+        let v = self.pos.len() as u32;
+        self.pos.push(at);
+        self.radius.push(radius);
+        self.adj.push(Vec::new());
+        self.alive.push(true);
+        self.link(to, v);
+        v
     }
     fn alive_vertices(&self) -> impl Iterator<Item = u32> + '_ {
         (0..self.pos.len() as u32).filter(|&v| self.alive[v as usize])
