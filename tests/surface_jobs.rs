@@ -16,6 +16,15 @@ const TABLE_1: [(&str, usize, f64, f64, usize); 4] = [
     ("vessel.off", 0, 0.615, 0.930, 24592),
 ];
 
+/// Issue 5's bound for the shared surfaces: Hausdorff distance ≤ 1.5 % of the diagonal, at
+/// no more than twice the paper's hex count.
+fn assert_near_the_surface_within_budget(name: &str, out: &MeshOutput, paper_hexes: usize) {
+    let r = &out.report;
+    let d = r.surface_distance.as_ref().unwrap();
+    assert!(d.hausdorff_relative <= 0.015, "{name}: {d:?}");
+    assert!(r.hex_count <= 2 * paper_hexes, "{name}: {}", r.hex_count);
+}
+
 fn mesh(name: &str) -> Option<MeshOutput> {
     let dir = shared_data("surfaces")?;
     let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
@@ -94,14 +103,10 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     let Some(out) = mesh("cactus.obj") else {
         return;
     };
-    let r = &out.report;
-    let d = r.surface_distance.as_ref().unwrap();
     // The paper's Table 1 gives cactus 0.635 / 0.930 at 2 400 hexes (from its skeleton).
-    assert!(r.quality.min >= 0.635, "{:?}", r.quality);
-    assert!(r.hex_count <= 2 * 2400, "{}", r.hex_count);
-    // Issue 5's bound for the shared surfaces (measured 1.32 %; 1.22 and 1.17 % under two
-    // rigid motions).
-    assert!(d.hausdorff_relative <= 0.015, "{d:?}");
+    assert!(out.report.quality.min >= 0.635, "{:?}", out.report.quality);
+    // Measured 1.32 %; 1.22 and 1.17 % under two rigid motions.
+    assert_near_the_surface_within_budget("cactus.obj", &out, 2400);
 }
 
 #[test]
@@ -112,10 +117,7 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
     let Some(out) = mesh("vessel.off") else {
         return;
     };
-    let r = &out.report;
-    let d = r.surface_distance.as_ref().unwrap();
-    assert!(d.hausdorff_relative <= 0.015, "{d:?}");
-    assert!(r.hex_count <= 2 * 24592, "{}", r.hex_count);
+    assert_near_the_surface_within_budget("vessel.off", &out, 24592);
 }
 
 #[test]
@@ -124,10 +126,8 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {
         let Some(out) = mesh(name) else { return };
+        assert_near_the_surface_within_budget(name, &out, paper_hexes);
         let r = &out.report;
-        let d = r.surface_distance.as_ref().unwrap();
-        assert!(d.hausdorff_relative <= 0.015, "{name}: {d:?}");
-        assert!(r.hex_count <= 2 * paper_hexes, "{name}: {}", r.hex_count);
         assert!(
             r.quality.min >= min && r.quality.mean >= mean,
             "{name}: {:?}",
