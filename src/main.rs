@@ -82,6 +82,15 @@ struct MeshArgs {
     /// Global 1 → 8 subdivision levels after the coarse mesh [default: 1].
     #[arg(long)]
     subdivide: Option<u32>,
+    /// Refine these branches of the input skeleton 3 × 3 × 3 (comma-separated or repeated;
+    /// for a surface, of the extracted skeleton `--save-skeleton` writes). Branches are the
+    /// paths between vertices of degree ≠ 2, numbered as they are walked: from each such
+    /// vertex in vertex order, along its edges in order; then the cycles.
+    #[arg(long, value_name = "INDEX", value_delimiter = ',')]
+    refine_branch: Vec<u32>,
+    /// Refine 3 × 3 × 3 every branch whose hexes would be wider than this (in model units).
+    #[arg(long, value_name = "SIZE")]
+    max_hex_size: Option<f64>,
     /// No padding layer.
     #[arg(long)]
     no_pad: bool,
@@ -132,9 +141,19 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the chain of causes, outermost first.
-            let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-            eprintln!("error: {}", msg.join(": "));
+            // One line: the chain of causes, outermost first; a cause that its outer error
+            // already quotes (thiserror's "{0}" with #[from]) is not said twice.
+            let mut msg = String::new();
+            for cause in e.chain() {
+                let text = cause.to_string();
+                if !msg.ends_with(&text) {
+                    if !msg.is_empty() {
+                        msg.push_str(": ");
+                    }
+                    msg.push_str(&text);
+                }
+            }
+            eprintln!("error: {msg}");
             ExitCode::FAILURE
         }
     }
@@ -210,6 +229,16 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     }
     if let Some(levels) = args.subdivide {
         opts.subdivision_levels = levels;
+    }
+    opts.local_refinement
+        .branches
+        .extend_from_slice(&args.refine_branch);
+    if let Some(size) = args.max_hex_size {
+        opts.local_refinement.max_hex_size = size;
+    }
+    let size = opts.local_refinement.max_hex_size;
+    if !(size.is_finite() && size >= 0.0) {
+        anyhow::bail!("--max-hex-size {size}: must be a number ≥ 0 (0: off)");
     }
     opts.pad &= !args.no_pad;
     opts.optimize &= !args.no_optimize;

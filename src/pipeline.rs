@@ -13,9 +13,12 @@ use crate::optimize::{
     fit_boundary, optimize_until,
 };
 use crate::quality::{
-    QualitySummary, min_mean_inverted, min_scaled_jacobian, scaled_jacobians, summarize,
+    QualitySummary, max_edge_ratio, min_mean_inverted, min_scaled_jacobian, scaled_jacobians,
+    summarize,
 };
-use crate::refine::{PadOptions, PadStats, pad, subdivide};
+use crate::refine::{
+    LocalRefineError, LocalRefineStats, PadOptions, PadStats, pad, refine_locally, subdivide,
+};
 use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
     split_junctions,
@@ -26,7 +29,7 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 /// Options of the whole pipeline.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MeshOptions {
     /// Resample the skeleton first. Default value: true.
@@ -39,6 +42,9 @@ pub struct MeshOptions {
     pub connection: ConnectionOptions,
     /// Global 1 → 8 subdivisions after the coarse mesh. Default value: 1.
     pub subdivision_levels: u32,
+    /// Branches split 3 × 3 × 3 after the subdivision, joined to the rest by transitions.
+    /// Default value: none.
+    pub local_refinement: LocalRefinementOptions,
     /// Add a padding layer over the wall. Default value: true.
     pub pad: bool,
     /// Padding parameters.
@@ -60,6 +66,11 @@ pub struct MeshOptions {
     pub retries: usize,
 }
 
+/// [`MeshOptions::tube_blend`]'s default.
+const DEFAULT_TUBE_BLEND: f64 = 0.15;
+/// [`MeshOptions::retries`]' default.
+const DEFAULT_RETRIES: usize = 3;
+
 impl MeshOptions {
     /// The defaults.
     pub const DEFAULT: MeshOptions = MeshOptions {
@@ -68,13 +79,14 @@ impl MeshOptions {
         junctions: SplitOptions::DEFAULT,
         connection: ConnectionOptions::DEFAULT,
         subdivision_levels: 1,
+        local_refinement: LocalRefinementOptions::NONE,
         pad: true,
         padding: PadOptions::DEFAULT,
         optimize: true,
-        tube_blend: 0.15,
+        tube_blend: DEFAULT_TUBE_BLEND,
         optimization: OptimizeOptions::DEFAULT,
         extraction: ExtractOptions::DEFAULT,
-        retries: 3,
+        retries: DEFAULT_RETRIES,
     };
 }
 
@@ -82,11 +94,56 @@ impl MeshOptions {
     /// The coarse mesh only (the paper's sections 3 and 4.2): no subdivision, padding,
     /// fitting or optimization.
     pub const COARSE: MeshOptions = MeshOptions {
+        resample: true,
+        resampling: ResampleOptions::DEFAULT,
+        junctions: SplitOptions::DEFAULT,
+        connection: ConnectionOptions::DEFAULT,
         subdivision_levels: 0,
+        local_refinement: LocalRefinementOptions::NONE,
         pad: false,
+        padding: PadOptions::DEFAULT,
         optimize: false,
-        ..MeshOptions::DEFAULT
+        tube_blend: DEFAULT_TUBE_BLEND,
+        optimization: OptimizeOptions::DEFAULT,
+        extraction: ExtractOptions::DEFAULT,
+        retries: DEFAULT_RETRIES,
     };
+}
+
+/// Which branches the local refinement splits 3 × 3 × 3 (the union of both rules). A branch
+/// keeps its hexes whole along one section next to each junction: they become the
+/// transitions to the rest of the mesh, so a branch of a single section is never refined.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LocalRefinementOptions {
+    /// Branches of the input skeleton (for a surface, of the extracted one) to refine:
+    /// maximal paths between vertices of degree ≠ 2, numbered as [`branches`] walks them
+    /// (from each such vertex in vertex order, along its edges in order; then the cycles).
+    /// Default value: none.
+    pub branches: Vec<u32>,
+    /// Refine every branch whose hexes would be wider than this: its mean radius over
+    /// 2^`subdivision_levels` (a section of radius r has 4 hexes about r wide before
+    /// subdivision). 0 switches the rule off. Default value: 0.
+    pub max_hex_size: f64,
+}
+
+impl LocalRefinementOptions {
+    /// No local refinement.
+    pub const NONE: LocalRefinementOptions = LocalRefinementOptions {
+        branches: Vec::new(),
+        max_hex_size: 0.0,
+    };
+
+    /// Whether any rule is on.
+    pub fn any(&self) -> bool {
+        !self.branches.is_empty() || self.max_hex_size > 0.0
+    }
+}
+
+impl Default for LocalRefinementOptions {
+    fn default() -> Self {
+        Self::NONE
+    }
 }
 
 impl Default for MeshOptions {
@@ -127,6 +184,19 @@ pub enum PipelineError {
     /// The surface cannot serve as a fit target.
     #[error("surface: {0}")]
     Surface(#[from] SurfaceError),
+    /// A branch asked for by `local_refinement.branches` does not exist.
+    #[error(
+        "local_refinement.branches: branch {index} does not exist (the skeleton has {count} branches)"
+    )]
+    NoSuchBranch {
+        /// The index asked for.
+        index: u32,
+        /// Branches of the input skeleton.
+        count: usize,
+    },
+    /// The chosen branches cannot be refined conformingly.
+    #[error("local refinement: {0}")]
+    LocalRefinement(#[from] LocalRefineError),
 }
 
 /// How a branching point was connected.
@@ -205,6 +275,12 @@ pub struct MeshReport {
     pub timings_ms: Vec<StageTiming>,
     /// Quality after each stage that changes the geometry.
     pub stage_quality: Vec<StageQuality>,
+    /// The largest edge ratio (longest over shortest edge) of a hex: the aspect ratio.
+    #[serde(default)]
+    pub max_edge_ratio: f64,
+    /// What the local refinement did, when it ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub local_refinement: Option<LocalRefinementReport>,
     /// What the padding did, when it ran.
     pub padding: Option<PadStats>,
     /// What the boundary fit did, when it ran.
@@ -221,6 +297,16 @@ pub struct MeshReport {
     /// the one marked `chosen`.
     #[serde(default)]
     pub attempts: Vec<Attempt>,
+}
+
+/// What the local refinement did.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LocalRefinementReport {
+    /// Branches of the resampled skeleton that were refined.
+    pub branches: usize,
+    /// Hexes split, transitions made, hexes after.
+    #[serde(flatten)]
+    pub stats: LocalRefineStats,
 }
 
 /// One run of the stages after extraction, as [`MeshOptions::retries`] makes them.
@@ -262,7 +348,7 @@ pub struct MeshOutput {
 
 /// Every stage, in the order they run; a run skips some (no extraction for a skeleton, no
 /// optimization when switched off), and reports each one's place in this list.
-const STAGES: [&str; 13] = [
+const STAGES: [&str; 14] = [
     "extract",
     "junctions",
     "resample",
@@ -271,6 +357,7 @@ const STAGES: [&str; 13] = [
     "chunks",
     "untangle",
     "subdivide",
+    "refine",
     "pad",
     "fit",
     "optimize",
@@ -365,7 +452,7 @@ pub fn mesh_surface(
     // padding layer of their own (a curved cap without one leaves its rim hexes two faces on
     // the boundary), and the finish holds the vertices on the surface's creases (the
     // angle-only measure would round a closed cylinder's sharp rims: 0.19 r → 0.29 r).
-    let mut opts = *opts;
+    let mut opts = opts.clone();
     opts.optimization.fit_caps = true;
     opts.padding.pad_caps = true;
     opts.optimization.hold_creases = true;
@@ -413,7 +500,7 @@ fn mesh_with_retries(
         clock.start("retry")?;
         let quiet = CancelOnly(observer);
         for factor in &RETRY_SAMPLING[..retries] {
-            let mut o = *opts;
+            let mut o = opts.clone();
             o.resampling.sampling *= factor;
             let inner = Clock::new(&quiet);
             let out = mesh_with_target(input, surface, &o, inner)?;
@@ -480,7 +567,7 @@ fn mesh_with_target(
     // hexes recomputes them for its stage quality, and the last ones are the result's.
     let mut stage_quality = Vec::new();
     let mut current = measure("chunks", &mesh, &mut stage_quality);
-    let (mut fit, mut optimization, mut padding) = (None, None, None);
+    let (mut fit, mut optimization, mut padding, mut local_refinement) = (None, None, None, None);
     let tube =
         (opts.optimize && surface.is_none()).then(|| TubeTarget::new(&skeleton, opts.tube_blend));
     let target: Option<&dyn Target> = match (opts.optimize, surface, &tube) {
@@ -558,6 +645,20 @@ fn mesh_with_target(
         stage_quality.push(stage_quality_from("subdivide", &q));
         current = q;
     }
+    if opts.local_refinement.any() {
+        clock.start("refine")?;
+        let chosen = chosen_branches(input, &skeleton, &branch_list, opts)?;
+        let selected = branch_interiors(&mesh, &skeleton, &branch_list, &chosen, opts);
+        if selected.iter().any(|&s| s) {
+            let (refined, stats) = refine_locally(&mesh, &selected)?;
+            mesh = refined;
+            local_refinement = Some(LocalRefinementReport {
+                branches: chosen.iter().filter(|&&c| c).count(),
+                stats,
+            });
+            current = measure("refine", &mesh, &mut stage_quality);
+        }
+    }
     if opts.pad {
         clock.start("pad")?;
         let (padded, stats) = pad(&mesh, &opts.padding);
@@ -601,6 +702,8 @@ fn mesh_with_target(
         junction_splits,
         timings_ms: clock.timings,
         stage_quality,
+        max_edge_ratio: max_edge_ratio(&mesh),
+        local_refinement,
         padding,
         fit,
         optimization,
@@ -615,6 +718,140 @@ fn mesh_with_target(
         scaled_jacobian,
         report,
     })
+}
+
+/// Which branches of the resampled skeleton `local_refinement` picks: those wider than its
+/// `max_hex_size`, and those lying on the input branches it names. A resampled branch lies on
+/// the input branch nearest to the midpoint of its middle edge (resampling and junction
+/// splitting keep branches on their input paths).
+fn chosen_branches(
+    input: &Skeleton,
+    skeleton: &Skeleton,
+    branch_list: &[crate::skeleton::Branch],
+    opts: &MeshOptions,
+) -> Result<Vec<bool>, PipelineError> {
+    let rules = &opts.local_refinement;
+    let scale = 2f64.powi(opts.subdivision_levels.min(30) as i32);
+    let mut chosen: Vec<bool> = branch_list
+        .iter()
+        .map(|b| {
+            let mean_radius = b
+                .vertices
+                .iter()
+                .map(|&v| skeleton.radii[v as usize])
+                .sum::<f64>()
+                / b.vertices.len().max(1) as f64;
+            rules.max_hex_size > 0.0 && mean_radius / scale > rules.max_hex_size
+        })
+        .collect();
+    if rules.branches.is_empty() {
+        return Ok(chosen);
+    }
+    let input_branches = branches(input);
+    if let Some(&index) = rules
+        .branches
+        .iter()
+        .find(|&&i| i as usize >= input_branches.len())
+    {
+        return Err(PipelineError::NoSuchBranch {
+            index,
+            count: input_branches.len(),
+        });
+    }
+    let mut wanted = vec![false; input_branches.len()];
+    for &i in &rules.branches {
+        wanted[i as usize] = true;
+    }
+    // Every input edge, with its branch.
+    let segments: Vec<(DVec3, DVec3, usize)> = input_branches
+        .iter()
+        .enumerate()
+        .flat_map(|(bi, b)| {
+            b.edges.iter().map(move |&e| {
+                let [u, v] = input.edges[e as usize];
+                (input.positions[u as usize], input.positions[v as usize], bi)
+            })
+        })
+        .collect();
+    for (c, b) in chosen.iter_mut().zip(branch_list) {
+        let Some(&e) = b.edges.get(b.edges.len() / 2) else {
+            continue;
+        };
+        let [u, v] = skeleton.edges[e as usize];
+        let mid = (skeleton.positions[u as usize] + skeleton.positions[v as usize]) * 0.5;
+        let nearest = segments
+            .iter()
+            .map(|&(a, z, bi)| (segment_distance(mid, a, z), bi))
+            .min_by(|x, y| x.0.total_cmp(&y.0));
+        if let Some((_, bi)) = nearest {
+            *c |= wanted[bi];
+        }
+    }
+    Ok(chosen)
+}
+
+/// Distance from `p` to the segment [a, z].
+fn segment_distance(p: DVec3, a: DVec3, z: DVec3) -> f64 {
+    let d = z - a;
+    let t = if d.length_squared() > 0.0 {
+        ((p - a).dot(d) / d.length_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + d * t - p).length()
+}
+
+/// The hexes to split for the chosen branches: the children (after subdivision) of their
+/// edges' chunks, less those that touch a hex of another branch (chosen or not) or of a cube
+/// junction. Those stay whole, one section next to each junction, and become the transitions;
+/// two chosen branches that meet there share only the transitions' whole faces.
+fn branch_interiors(
+    mesh: &HexMesh,
+    skeleton: &Skeleton,
+    branch_list: &[crate::skeleton::Branch],
+    chosen: &[bool],
+    opts: &MeshOptions,
+) -> Vec<bool> {
+    const NONE: u32 = u32::MAX;
+    let mut edge_branch = vec![NONE; skeleton.edges.len()];
+    for (bi, b) in branch_list.iter().enumerate() {
+        for &e in &b.edges {
+            edge_branch[e as usize] = bi as u32;
+        }
+    }
+    // Child k of hex h is hex 8 h + k at every level; the coarse mesh starts with 4 chunk
+    // hexes per edge, then the cube junctions' hexes.
+    let per_coarse = 8usize.saturating_pow(opts.subdivision_levels).max(1);
+    let chunk_hexes = 4 * skeleton.edges.len();
+    let owner: Vec<u32> = (0..mesh.hexes.len())
+        .map(|h| {
+            let coarse = h / per_coarse;
+            if coarse < chunk_hexes {
+                edge_branch[coarse / 4]
+            } else {
+                NONE
+            }
+        })
+        .collect();
+    // Vertices where hexes of two owners meet.
+    let mut first = vec![None; mesh.positions.len()];
+    let mut shared = vec![false; mesh.positions.len()];
+    for (hex, &o) in mesh.hexes.iter().zip(&owner) {
+        for &v in hex {
+            match first[v as usize] {
+                None => first[v as usize] = Some(o),
+                Some(f) if f != o => shared[v as usize] = true,
+                Some(_) => {}
+            }
+        }
+    }
+    mesh.hexes
+        .iter()
+        .zip(&owner)
+        .map(|(hex, &o)| {
+            o != NONE && chosen[o as usize] && !hex.iter().any(|&v| shared[v as usize])
+        })
+        .collect()
 }
 
 /// The scaled Jacobians of `mesh`, recorded as the quality after `stage`.

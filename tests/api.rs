@@ -730,6 +730,14 @@ async fn api_bad_inputs_get_the_right_4xx() {
             json!({"skeleton": y_skeleton(), "options": {"optimization": {"refinish_sweeps": 1001}}}),
             "options.optimization.refinish_sweeps = 1001",
         ),
+        (
+            json!({"skeleton": y_skeleton(), "options": {"local_refinement": {"branches": [3]}}}),
+            "options.local_refinement.branches: branch 3 does not exist (the skeleton has 3 branches)",
+        ),
+        (
+            json!({"skeleton": y_skeleton(), "options": {"local_refinement": {"max_hex_size": -1}}}),
+            "options.local_refinement.max_hex_size = -1",
+        ),
     ];
     for (body, expected) in cases {
         let resp = s.post("/v1/jobs").json(&body).send().await.unwrap();

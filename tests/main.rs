@@ -26,6 +26,9 @@ mod refine;
 /// The default pipeline: inversion-free, on the tube, quality floors where reached.
 mod quality;
 
+/// Resolution: aspect ratio along a tapering tube, branches refined locally.
+mod adaptive;
+
 /// The HTTP service: a real server on an ephemeral port driven by reqwest, oneshot router calls.
 mod api;
 

@@ -17,8 +17,9 @@ fn data(name: &str) -> std::path::PathBuf {
 /// the self-made ones. The closest: the degree-12 star, split into a cluster (measured 0.637 /
 /// 0.916; 0.392 / 0.874 unsplit), and branches 25° apart, the close pair moved to its own
 /// sub-centre (0.593 / 0.913; 0.204 / 0.823 unsplit).
-const AT_FLOOR: [&str; 12] = [
+const AT_FLOOR: [&str; 13] = [
     "straight_tube",
+    "taper",
     "arc",
     "y",
     "t",

@@ -311,6 +311,7 @@ const OWN_TABLE: &[(&str, usize, usize, usize, u32, usize)] = &[
     ("star7.json", 57, 56, 0, 7, 7),
     ("straight_tube.json", 21, 20, 0, 2, 2),
     ("t.json", 31, 30, 0, 3, 3),
+    ("taper.json", 21, 20, 0, 2, 2),
     ("tight.json", 33, 32, 0, 4, 4),
     ("tree.json", 311, 310, 0, 3, 17),
     ("y.json", 31, 30, 0, 3, 3),
@@ -336,7 +337,17 @@ fn own_json_files_load() {
         let deg = s.degrees();
         assert_eq!(deg.iter().max(), Some(&max_degree), "{file}");
         assert_eq!(deg.iter().filter(|&&d| d == 1).count(), leaves, "{file}");
-        // realistic spacing: edges 0.8–1.5 × the mean radius of their ends
+        // realistic spacing: edges 0.8–1.5 × the mean radius of their ends (but on the taper,
+        // spaced 1 apart on purpose: the test of radius-adaptive resampling)
+        if file == "taper.json" {
+            let lengths: Vec<f64> = s
+                .edges
+                .iter()
+                .map(|&[a, b]| s.positions[a as usize].distance(s.positions[b as usize]))
+                .collect();
+            assert!(lengths.iter().all(|l| (l - 1.0).abs() < 1e-12), "{file}");
+            continue;
+        }
         for &[a, b] in &s.edges {
             let (a, b) = (a as usize, b as usize);
             let len = s.positions[a].distance(s.positions[b]);

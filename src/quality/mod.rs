@@ -119,6 +119,31 @@ fn scaled_jacobians_into(positions: &[DVec3], hexes: &[[u32; 8]], out: &mut [f64
     }
 }
 
+/// Verdict's hex edge ratio, the aspect ratio users check: the longest of the 12 edges over
+/// the shortest. 1 for a cube, 4 for a 1 × 1 × 4 box; infinite when an edge has no length.
+pub fn edge_ratio(p: &[DVec3; 8]) -> f64 {
+    let (mut shortest, mut longest) = (f64::INFINITY, 0.0f64);
+    for [a, b] in crate::hexmesh::HEX_EDGES {
+        let l = p[a].distance_squared(p[b]);
+        shortest = shortest.min(l);
+        longest = longest.max(l);
+    }
+    if shortest > 0.0 {
+        (longest / shortest).sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The largest [`edge_ratio`] of a mesh (1 when empty), in parallel.
+pub fn max_edge_ratio(mesh: &HexMesh) -> f64 {
+    mesh.hexes
+        .par_iter()
+        .with_min_len(HEXES_PER_TASK)
+        .map(|h| edge_ratio(&h.map(|v| mesh.positions[v as usize])))
+        .reduce(|| 1.0, f64::max)
+}
+
 /// Edges of the fixed histogram bins: 40 bins of width 0.05 over [−1, 1], so that dashboards
 /// can stack the histograms of different jobs.
 pub fn histogram_edges() -> Vec<f64> {
@@ -292,6 +317,22 @@ mod tests {
             DVec3::new(1., 1., 1.),
             DVec3::new(0., 1., 1.),
         ]
+    }
+
+    #[test]
+    fn edge_ratio_is_longest_over_shortest_edge() {
+        let c = unit_cube();
+        assert!((edge_ratio(&c) - 1.0).abs() < 1e-15);
+        let boxed = c.map(|p| p * DVec3::new(1.0, 2.0, 4.0));
+        assert!((edge_ratio(&boxed) - 4.0).abs() < 1e-12);
+        // One corner pulled out by 1 along x: its edge to node 7 doubles, the slanted ones
+        // (√2) are not the longest.
+        let mut pulled = c;
+        pulled[6].x += 1.0;
+        assert!((edge_ratio(&pulled) - 2.0).abs() < 1e-12);
+        let mut flat = c;
+        flat[4] = flat[0];
+        assert_eq!(edge_ratio(&flat), f64::INFINITY);
     }
 
     #[test]

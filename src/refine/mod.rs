@@ -1,4 +1,5 @@
-//! Refinement stages: global 1→8 subdivision and one padding layer over the boundary.
+//! Refinement stages: global 1→8 subdivision, local 3-refinement, and one padding layer over
+//! the boundary.
 //!
 //! Input: a conforming [`HexMesh`](crate::HexMesh) (typically the coarse mesh of
 //! [`pipeline::mesh_skeleton`](crate::pipeline::mesh_skeleton)). Output: a new `HexMesh`, with
@@ -7,13 +8,17 @@
 //! - [`subdivide`]: every hex into 8, `levels` times.
 //! - [`pad`]: one layer of hexes over the boundary (wall, optionally caps), so that no hex has
 //!   more than one face on the padded boundary; returns [`PadStats`].
+//! - [`refine_locally`]: chosen hexes into 27, their face neighbours into conforming
+//!   transitions of 16 ([`LocalRefineStats`]).
 //!
-//! Both are pure functions, parallel with rayon, and deterministic.
+//! All are pure functions and deterministic; subdivision and padding run in parallel.
 
+mod local;
 mod numbering;
 mod pad;
 mod subdivide;
 
+pub use local::{LocalRefineError, LocalRefineStats, refine_locally};
 pub use pad::{MIN_FRACTION, PadOptions, PadStats, pad};
 pub(crate) use subdivide::CORNER as HEX_CORNER_PARAMETRIC;
 pub use subdivide::subdivide;

@@ -229,6 +229,10 @@ pub struct Quality {
     pub scaled_jacobian: ScaledJacobianStats,
     /// Hexes with a scaled Jacobian ≤ 0.
     pub inverted_count: usize,
+    /// The largest edge ratio of a hex (longest over shortest edge, Verdict's hex edge
+    /// ratio): the aspect ratio. Null for an infinite ratio (an edge of no length).
+    #[serde(default)]
+    pub max_edge_ratio: Option<f64>,
     /// Every branching point.
     pub branching_points: Vec<BranchingPoint>,
     /// Quality after each pipeline stage that changes the geometry (coarse, subdivision,
@@ -390,6 +394,7 @@ impl JobResult {
                     },
                 },
                 inverted_count: q.inverted_count,
+                max_edge_ratio: finite(report.max_edge_ratio),
                 branching_points: report
                     .branching_points
                     .iter()
@@ -639,7 +644,7 @@ impl JobDocument {
                 inverted_count: r.quality.inverted_count,
             }),
             input: job.input.clone(),
-            options: serde_json::to_value(job.options).unwrap_or(serde_json::Value::Null),
+            options: serde_json::to_value(&job.options).unwrap_or(serde_json::Value::Null),
             warnings: job.warnings.clone(),
             links: JobLinks {
                 cancel: format!("{base}/cancel"),

@@ -17,6 +17,8 @@ as long as the radius (radius 1 unless said). Output is deterministic.
                  radii), one 35 degrees from them out of plane, one opposite
   tree           a bifurcating 3-D tree of depth 4 (31 branches, 16 leaves): length and radius
                  shrink 0.7x per level, children at 40 degrees from their parent
+  taper          a 20-long straight tube along x whose radius falls 5x, 1 -> 0.2, vertices
+                 1 apart (the spacing is the resampler's to fix)
 """
 
 import json
@@ -202,6 +204,15 @@ def main():
 
     grow(root, [0, 0, 1], [1, 0, 0], 0)
     b.write("tree")
+
+    b = Builder()
+    start = b.vertex([0, 0, 0], 1.0)
+    prev = start
+    for k in range(1, 21):
+        v = b.vertex([k, 0, 0], 1.0 - 0.8 * k / 20)
+        b.edge(prev, v)
+        prev = v
+    b.write("taper")
 
     write_capsule()
 

@@ -18,7 +18,7 @@ use crate::service::queue::{ReserveError, StopReason, hex};
 use crate::service::state::AppState;
 use crate::service::store::{CancelOutcome, Inserted, ListQuery};
 use crate::service::surface::{SurfaceRefusal, read_upload, surface_format};
-use crate::skeleton::{ReadOptions, SkeletonFormat, parse_skeleton};
+use crate::skeleton::{ReadOptions, Skeleton, SkeletonFormat, branches, parse_skeleton};
 use crate::surface::SurfaceFormat;
 use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -179,6 +179,14 @@ fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
              (each level multiplies the hexes by 8)",
             opts.subdivision_levels
         )));
+    }
+    let local = &opts.local_refinement;
+    if !(local.max_hex_size.is_finite() && local.max_hex_size >= 0.0) {
+        return bad(
+            "local_refinement.max_hex_size",
+            local.max_hex_size,
+            "a number ≥ 0 (0: off)",
+        );
     }
     if !(opts.tube_blend.is_finite() && opts.tube_blend >= 0.0) {
         return bad("tube_blend", opts.tube_blend, "a number ≥ 0");
@@ -503,10 +511,13 @@ fn validate_skeleton(
     } else {
         vertices as f64
     };
-    // Coarse: 4 hexes per skeleton edge; each subdivision level × 8; padding up to × 2.
+    // Coarse: 4 hexes per skeleton edge; each subdivision level × 8; the locally refined
+    // share × 27; padding up to × 2.
+    let refined_share = refined_share(&skeleton, &sub.options)?;
     let hexes = skeleton_vertices
         * 4.0
         * 8f64.powi(sub.options.subdivision_levels as i32)
+        * (1.0 + 26.0 * refined_share)
         * if sub.options.pad { 2.0 } else { 1.0 };
     if hexes > limits.max_hexes as f64 {
         return Err(ApiError::TooLarge(format!(
@@ -520,6 +531,35 @@ fn validate_skeleton(
         skeleton.edges.len(),
         warnings.iter().map(|w| w.to_string()).collect(),
     ))
+}
+
+/// The share of the skeleton's edges that the local refinement may split: all of them when
+/// `max_hex_size` is on (any branch may be wide), else those of the branches it names, which
+/// must exist.
+fn refined_share(skeleton: &Skeleton, opts: &MeshOptions) -> Result<f64, ApiError> {
+    let local = &opts.local_refinement;
+    if local.max_hex_size > 0.0 {
+        return Ok(1.0);
+    }
+    if local.branches.is_empty() {
+        return Ok(0.0);
+    }
+    let list = branches(skeleton);
+    let mut edges = 0;
+    let mut seen = vec![false; list.len()];
+    for &i in &local.branches {
+        let Some(b) = list.get(i as usize) else {
+            return Err(ApiError::Unprocessable(format!(
+                "options.local_refinement.branches: branch {i} does not exist (the skeleton \
+                 has {} branches)",
+                list.len()
+            )));
+        };
+        if !std::mem::replace(&mut seen[i as usize], true) {
+            edges += b.edges.len();
+        }
+    }
+    Ok(edges as f64 / skeleton.edges.len().max(1) as f64)
 }
 
 /// SHA-256 of the normalized submission: what an idempotent retry must repeat.
