@@ -30,7 +30,7 @@
 use crate::fit::Target;
 use crate::hexmesh::{BoundaryTag, HexMesh};
 use crate::lanes::{F64x4, Vec3, gather};
-use crate::quality::{scaled_jacobian, scaled_jacobians_exact_x4};
+use crate::quality::{edge_ratio, scaled_jacobian, scaled_jacobians_exact_x4};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -127,6 +127,13 @@ pub struct OptimizeOptions {
     /// wall covers bulges the tube does not reach. Only targets with coverage samples
     /// (triangle surfaces) have any. Default value: true.
     pub cover_target: bool,
+    /// In the polish and the finish (whose measures ignore edge lengths), refuse a move that
+    /// leaves a hex around the vertex with an edge ratio (longest over shortest edge) above
+    /// both this and its ratio before the move: they would otherwise shrink edges freely,
+    /// down to hexes that are wedges in all but name (santa_edited.skel had a hex whose edges
+    /// were 1 : 2 253 at a scaled Jacobian of 0.74, fertility.off one of 1 : 1 579). 0
+    /// switches the guard off. Default value: 10.
+    pub max_stretch: f64,
 }
 
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
@@ -159,6 +166,7 @@ impl OptimizeOptions {
         remember_steps: true,
         carry_interior: None,
         cover_target: true,
+        max_stretch: 10.0,
     };
 }
 
@@ -870,6 +878,23 @@ fn keeps_valid(adj: &Adjacency, v: usize, q: &[f64], after: &[f64]) -> bool {
         .all(|(&(h, _), &s)| q[h as usize] <= 0.0 || s > 0.0)
 }
 
+/// Whether moving `v` from `x` to `y` keeps every hex around it within `cap` of edge ratio,
+/// or no more stretched than it was (always true when `cap` is 0).
+fn keeps_shape(mesh: &HexMesh, adj: &Adjacency, v: usize, x: DVec3, y: DVec3, cap: f64) -> bool {
+    if cap <= 0.0 {
+        return true;
+    }
+    adj.of(v).iter().all(|&(h, k)| {
+        let mut p = mesh.hex_points(h as usize);
+        p[k as usize] = y;
+        let after = edge_ratio(&p);
+        after <= cap || {
+            p[k as usize] = x;
+            after <= edge_ratio(&p)
+        }
+    })
+}
+
 /// An accepted move of one vertex: where to, and the qualities of its hexes there (in
 /// adjacency order), so that the live qualities follow the mesh without a new pass.
 struct Move {
@@ -917,6 +942,7 @@ fn try_move(
     energy: Energy,
     untangling: bool,
     keep: f64,
+    stretch: f64,
     start: f64,
 ) -> Option<(Move, f64)> {
     if freedom == Freedom::Fixed {
@@ -951,7 +977,9 @@ fn try_move(
             let accepted = if untangling {
                 keeps_valid(adj, v, q, &after)
             } else {
-                least >= old_min.min(keep) && (old_min > 0.0 || keeps_valid(adj, v, q, &after))
+                least >= old_min.min(keep)
+                    && (old_min > 0.0 || keeps_valid(adj, v, q, &after))
+                    && keeps_shape(mesh, adj, v, x, y, stretch)
             };
             if accepted {
                 let to = Move {
@@ -1102,6 +1130,7 @@ pub fn optimize_until(
             Energy::untangling(eps_rel),
             true,
             opts.keep_threshold,
+            0.0,
             None,
         );
         eps_rel = (eps_rel * 0.7).max(1e-4);
@@ -1119,8 +1148,14 @@ pub fn optimize_until(
                          keep: f64,
                          steps: Option<&mut [f64]>| {
         let active = active_changed(mesh, &adj, q, changed, opts.active_below);
+        // The mean ratio sees edge lengths; the finish's measure needs the guard.
+        let stretch = if energy.measure == CornerMeasure::MeanRatio {
+            0.0
+        } else {
+            opts.max_stretch
+        };
         sweep(
-            mesh, &adj, q, &classes, &active, freedom, target, energy, false, keep, steps,
+            mesh, &adj, q, &classes, &active, freedom, target, energy, false, keep, stretch, steps,
         )
     };
     // Quality: the acceptance test never lets a vertex's worst hex get worse below
@@ -1162,7 +1197,16 @@ pub fn optimize_until(
                 }
                 let worst = minimum(q);
                 let active = active_vertices(mesh, q, worst + 0.02, 1);
-                let moved = polish(mesh, &adj, q, &classes, &active, freedom, target);
+                let moved = polish(
+                    mesh,
+                    &adj,
+                    q,
+                    &classes,
+                    &active,
+                    freedom,
+                    target,
+                    opts.max_stretch,
+                );
                 stats.polish_sweeps += 1;
                 let now = minimum(q);
                 if moved == 0 || now < worst + 1e-4 {
@@ -1318,6 +1362,7 @@ fn sweep(
     energy: Energy,
     untangling: bool,
     keep: f64,
+    stretch: f64,
     mut steps: Option<&mut [f64]>,
 ) -> Vec<u32> {
     let mut moved = Vec::new();
@@ -1330,7 +1375,8 @@ fn sweep(
                 let f = freedom[v as usize];
                 let start = steps.as_deref().map_or(FIRST_STEP, |s| s[v as usize]);
                 let tried = try_move(
-                    mesh, adj, live, v as usize, f, target, energy, untangling, keep, start,
+                    mesh, adj, live, v as usize, f, target, energy, untangling, keep, stretch,
+                    start,
                 );
                 (v, tried)
             })
@@ -1397,6 +1443,7 @@ fn active_changed(
 
 /// One max-min polish sweep: a pattern search on the smallest scaled Jacobian around each
 /// active vertex. Returns the number of vertices moved.
+#[allow(clippy::too_many_arguments)]
 fn polish(
     mesh: &mut HexMesh,
     adj: &Adjacency,
@@ -1405,6 +1452,7 @@ fn polish(
     active: &[bool],
     freedom: &[Freedom],
     target: Option<&dyn Target>,
+    stretch: f64,
 ) -> usize {
     let mut moved = 0;
     for class in classes {
@@ -1413,8 +1461,8 @@ fn polish(
             .par_iter()
             .filter(|&&v| active[v as usize])
             .filter_map(|&v| {
-                polish_vertex(mesh, adj, live, v as usize, freedom[v as usize], target)
-                    .map(|to| (v, to))
+                let f = freedom[v as usize];
+                polish_vertex(mesh, adj, live, v as usize, f, target, stretch).map(|to| (v, to))
             })
             .collect();
         moved += updates.len();
@@ -1432,6 +1480,7 @@ fn polish_vertex(
     v: usize,
     freedom: Freedom,
     target: Option<&dyn Target>,
+    stretch: f64,
 ) -> Option<Move> {
     if freedom == Freedom::Fixed {
         return None;
@@ -1468,7 +1517,10 @@ fn polish_vertex(
             }
             let y = freedom.place(target, x + d.normalize() * (h * len), h * len);
             let m = qualities_at(mesh, adj, v, y, &mut after);
-            if m > best.0 + 1e-6 && (current > 0.0 || keeps_valid(adj, v, q, &after)) {
+            if m > best.0 + 1e-6
+                && (current > 0.0 || keeps_valid(adj, v, q, &after))
+                && keeps_shape(mesh, adj, v, x, y, stretch)
+            {
                 best = (m, y);
                 std::mem::swap(&mut best_qualities, &mut after);
             }
@@ -1966,6 +2018,27 @@ mod tests {
     }
 
     #[test]
+    fn the_stretch_guard_refuses_only_moves_that_stretch_a_hex_past_the_cap() {
+        let m = block(2);
+        let adj = Adjacency::new(&m, Judge::Verdict);
+        let v = 13; // the centre vertex (1, 1, 1)
+        let x = m.positions[v];
+        // Towards +x by 0.9: the edges on that side shrink to 0.1, the ratio to 19.
+        let squashed = x + DVec3::X * 0.9;
+        assert!(!keeps_shape(&m, &adj, v, x, squashed, 10.0));
+        assert!(keeps_shape(&m, &adj, v, x, squashed, 20.0));
+        assert!(keeps_shape(&m, &adj, v, x, squashed, 0.0), "0 is off");
+        assert!(keeps_shape(&m, &adj, v, x, x + DVec3::X * 0.2, 10.0));
+        // From a stretched place, a move that stretches less is taken though it stays
+        // above the cap.
+        let mut stretched = m.clone();
+        stretched.positions[v] = squashed;
+        let easier = x + DVec3::X * 0.85;
+        assert!(keeps_shape(&stretched, &adj, v, squashed, easier, 4.0));
+        assert!(!keeps_shape(&stretched, &adj, v, easier, squashed, 4.0));
+    }
+
+    #[test]
     fn untangles_an_inverted_interior_vertex() {
         let mut m = block(3);
         // Push an interior vertex through its neighbours: several hexes invert.
@@ -2099,13 +2172,13 @@ mod tests {
                 let steps = remember.map(|()| &mut steps[..]);
                 let moved = sweep(
                     &mut m, &adj, &mut q, &classes, &all, &freedom, None, energy, untangling, 0.7,
-                    steps,
+                    0.0, steps,
                 );
                 moves += moved.len();
                 assert_eq!(q, adj.qualities(&m));
             }
         }
-        moves += polish(&mut m, &adj, &mut q, &classes, &all, &freedom, None);
+        moves += polish(&mut m, &adj, &mut q, &classes, &all, &freedom, None, 0.0);
         assert_eq!(q, adj.qualities(&m));
         assert!(moves > 0);
         // The finish remembered steps: some below the first one.
