@@ -351,8 +351,9 @@ pub struct SkeletonCounts {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct StageTiming {
     /// Stage name (`extract` for surface jobs without a skeleton, `junctions`, `resample`,
-    /// `connections`, `frames`, `chunks`, `untangle`, `subdivide`, `pad`, `fit`, `optimize`,
-    /// `quality`, `retry` when a mesh kept inverted hexes, `write`).
+    /// `connections`, `frames`, `chunks`, `untangle`, `subdivide`, `refine` when branches
+    /// are refined locally, `pad`, `fit`, `optimize`, `quality`, `retry` when a mesh kept
+    /// inverted hexes, `write`).
     pub stage: String,
     /// Milliseconds.
     pub ms: f64,

@@ -296,8 +296,8 @@ struct JobObserver<'a> {
 
 impl Observer for JobObserver<'_> {
     /// Progress counts the pipeline's stages plus one for writing the files. The pipeline's
-    /// count leaves out some optional stages (`untangle`, `subdivide`, `pad`), so an index can
-    /// pass it: progress is capped below the write stage's.
+    /// count leaves out some optional stages (`untangle`, `subdivide`, `refine`, `pad`), so
+    /// an index can pass it: progress is capped below the write stage's.
     fn stage(&self, name: &'static str, index: usize, count: usize) {
         self.stages.store(count, Ordering::SeqCst);
         let progress = index.min(count) as f64 / (count + 1) as f64;
