@@ -97,8 +97,8 @@ struct MeshArgs {
     /// No fitting and no optimization (the coarse mesh, subdivided and padded as asked).
     #[arg(long)]
     no_optimize: bool,
-    /// Only the coarse mesh of the paper's sections 3 and 4.2: no subdivision, padding,
-    /// fitting or optimization.
+    /// Only the coarse mesh of the paper's sections 3 and 4.2: no subdivision, local
+    /// refinement, padding, fitting or optimization.
     #[arg(long)]
     coarse: bool,
     /// Gmsh format version for .msh output.

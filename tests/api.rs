@@ -1276,6 +1276,44 @@ async fn api_idempotency_key() {
     s.stop().await;
 }
 
+/// A job asking for a branch refined locally: the `refine` stage runs, the mesh has more
+/// hexes than the same job without it, and the quality report has the aspect ratio.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_local_refinement_job() {
+    let s = TestServer::start().await;
+    let options = json!({"subdivision_levels": 1, "pad": false, "optimize": false});
+    let plain = s
+        .submit(&json!({ "skeleton": y_skeleton(), "options": options }))
+        .await;
+    let refined_options = coarse_with(json!({
+        "subdivision_levels": 1,
+        "local_refinement": {"branches": [0]}
+    }));
+    let refined = s
+        .submit(&json!({ "skeleton": y_skeleton(), "options": refined_options }))
+        .await;
+    let plain = s.wait(&plain).await;
+    let doc = s.wait(&refined).await;
+    assert_eq!(doc["status"], "succeeded", "{doc}");
+    let stages: Vec<&str> = doc["timings_ms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["stage"].as_str().unwrap())
+        .collect();
+    assert!(stages.contains(&"refine"), "{stages:?}");
+    let hexes = |d: &Value| d["quality"]["hex_count"].as_u64().unwrap();
+    assert!(hexes(&doc) > hexes(&plain), "{doc}");
+    let (status, _, q) = s.bytes(&format!("/v1/jobs/{refined}/quality")).await;
+    assert_eq!(status, StatusCode::OK);
+    let q: Value = serde_json::from_slice(&q).unwrap();
+    assert!(
+        q["max_edge_ratio"].as_f64().is_some_and(|r| r >= 1.0),
+        "{q}"
+    );
+    s.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn api_queue_full_answers_503() {
     let s = TestServer::with(|c| {
