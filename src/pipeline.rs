@@ -111,8 +111,10 @@ impl MeshOptions {
 }
 
 /// Which branches the local refinement splits 3 × 3 × 3 (the union of both rules). A branch
-/// keeps its hexes whole along one section next to each junction: they become the
-/// transitions to the rest of the mesh, so a branch of a single section is never refined.
+/// keeps three layers of hexes whole next to each junction (one and a half skeleton edges at
+/// one subdivision level), the last of which become the transitions to the rest of the mesh:
+/// a branch shorter than that is not refined. At an extremity the refinement reaches the
+/// cap.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LocalRefinementOptions {
@@ -801,10 +803,17 @@ fn segment_distance(p: DVec3, a: DVec3, z: DVec3) -> f64 {
     (a + d * t - p).length()
 }
 
+/// Layers of whole hexes between a junction's own hexes and the transitions of a refined
+/// branch, besides the layer that touches them. Transitions right at the junction left the
+/// junction's hexes and theirs to share the strain (refined Y, star7, grid3x3, jack, tree:
+/// minima 0.46–0.59); one layer away 0.60–0.66, two layers away 0.64–0.68, at the same means.
+const JUNCTION_CLEARANCE: usize = 2;
+
 /// The hexes to split for the chosen branches: the children (after subdivision) of their
-/// edges' chunks, less those that touch a hex of another branch (chosen or not) or of a cube
-/// junction. Those stay whole, one section next to each junction, and become the transitions;
-/// two chosen branches that meet there share only the transitions' whole faces.
+/// edges' chunks, less those within [`JUNCTION_CLEARANCE`] + 1 layers of a hex of another
+/// branch (chosen or not) or of a cube junction. Those stay whole, and the last of them
+/// become the transitions; two chosen branches that meet at a junction share only whole
+/// hexes there.
 fn branch_interiors(
     mesh: &HexMesh,
     skeleton: &Skeleton,
@@ -833,7 +842,7 @@ fn branch_interiors(
             }
         })
         .collect();
-    // Vertices where hexes of two owners meet.
+    // Vertices where hexes of two owners meet, then those of the next layers.
     let mut first = vec![None; mesh.positions.len()];
     let mut shared = vec![false; mesh.positions.len()];
     for (hex, &o) in mesh.hexes.iter().zip(&owner) {
@@ -842,6 +851,16 @@ fn branch_interiors(
                 None => first[v as usize] = Some(o),
                 Some(f) if f != o => shared[v as usize] = true,
                 Some(_) => {}
+            }
+        }
+    }
+    for _ in 0..JUNCTION_CLEARANCE {
+        let grown = shared.clone();
+        for hex in &mesh.hexes {
+            if hex.iter().any(|&v| grown[v as usize]) {
+                for &v in hex {
+                    shared[v as usize] = true;
+                }
             }
         }
     }

@@ -99,8 +99,8 @@ fn a_chosen_branch_is_refined_and_joined_by_transitions() {
     assert_eq!(q.inverted_count, 0);
     assert_valid_topology(&out.mesh, 0, 1);
     assert_eq!(boundary_faces_inside_other_hexes(&out.mesh), 0);
-    // Measured: 0.560 / 0.956, 0.609 / 0.956 without the finish's stretch guard (0.833 /
-    // 0.935 unrefined; the worst hexes are the junction's and the transitions' neighbours).
+    // Measured: 0.675 / 0.957 (0.833 / 0.935 unrefined); 0.560 / 0.956 with the transitions
+    // right at the junction.
     assert!(q.min >= 0.5 && q.mean >= 0.90, "{q:?}");
     let report = out.report.local_refinement.as_ref().expect("refined");
     assert_eq!(report.branches, 1);
