@@ -304,7 +304,8 @@ pub struct MeshReport {
 /// What the local refinement did.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LocalRefinementReport {
-    /// Branches of the resampled skeleton that were refined.
+    /// Branches of the resampled skeleton chosen for refinement (one too short to leave
+    /// room for its transitions keeps its hexes whole).
     pub branches: usize,
     /// Hexes split, transitions made, hexes after.
     #[serde(flatten)]
