@@ -6,7 +6,7 @@
 //! its input stored and its record inserted, and answer 202.
 
 use super::{cache_headers, etag_matches, load_job, retry_after};
-use crate::pipeline::MeshOptions;
+use crate::pipeline::{MeshOptions, named_branches};
 use crate::service::auth::Owner;
 use crate::service::config::Limits;
 use crate::service::error::{ApiError, Problem};
@@ -18,7 +18,7 @@ use crate::service::queue::{ReserveError, StopReason, hex};
 use crate::service::state::AppState;
 use crate::service::store::{CancelOutcome, Inserted, ListQuery};
 use crate::service::surface::{SurfaceRefusal, read_upload, surface_format};
-use crate::skeleton::{ReadOptions, Skeleton, SkeletonFormat, branches, parse_skeleton};
+use crate::skeleton::{ReadOptions, Skeleton, SkeletonFormat, parse_skeleton};
 use crate::surface::SurfaceFormat;
 use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -544,21 +544,14 @@ fn refined_share(skeleton: &Skeleton, opts: &MeshOptions) -> Result<f64, ApiErro
     if local.branches.is_empty() {
         return Ok(0.0);
     }
-    let list = branches(skeleton);
-    let mut edges = 0;
-    let mut seen = vec![false; list.len()];
-    for &i in &local.branches {
-        let Some(b) = list.get(i as usize) else {
-            return Err(ApiError::Unprocessable(format!(
-                "options.local_refinement.branches: branch {i} does not exist (the skeleton \
-                 has {} branches)",
-                list.len()
-            )));
-        };
-        if !std::mem::replace(&mut seen[i as usize], true) {
-            edges += b.edges.len();
-        }
-    }
+    let (list, wanted) = named_branches(skeleton, &local.branches)
+        .map_err(|e| ApiError::Unprocessable(format!("options.{e}")))?;
+    let edges: usize = list
+        .iter()
+        .zip(wanted)
+        .filter(|(_, w)| *w)
+        .map(|(b, _)| b.edges.len())
+        .sum();
     Ok(edges as f64 / skeleton.edges.len().max(1) as f64)
 }
 
