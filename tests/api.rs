@@ -365,6 +365,16 @@ fn nums(line: &str) -> Vec<usize> {
         .collect()
 }
 
+/// The stage names of a job document's timings, in order.
+fn stage_names(doc: &Value) -> Vec<&str> {
+    doc["timings_ms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["stage"].as_str().unwrap())
+        .collect()
+}
+
 const FORMATS: [&str; 6] = ["vtu", "vtk", "msh41", "msh22", "mesh", "inp"];
 
 /// Checks a succeeded job: `/quality` against the VTU, every format's hex count, the job
@@ -374,12 +384,7 @@ async fn check_result(s: &TestServer, id: &str, doc: &Value) -> Value {
     assert_eq!(doc["progress"], 1.0);
     assert!(doc["finished_at"].is_string() && doc["started_at"].is_string());
     assert!(doc.get("retry-after").is_none());
-    let stages: Vec<&str> = doc["timings_ms"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| t["stage"].as_str().unwrap())
-        .collect();
+    let stages = stage_names(doc);
     // Jobs sent with a surface alone extract their skeleton first.
     let first = if doc["input"]["format"].is_null() {
         "extract"
@@ -1295,12 +1300,7 @@ async fn api_local_refinement_job() {
     let plain = s.wait(&plain).await;
     let doc = s.wait(&refined).await;
     assert_eq!(doc["status"], "succeeded", "{doc}");
-    let stages: Vec<&str> = doc["timings_ms"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| t["stage"].as_str().unwrap())
-        .collect();
+    let stages = stage_names(&doc);
     assert!(stages.contains(&"refine"), "{stages:?}");
     let hexes = |d: &Value| d["quality"]["hex_count"].as_u64().unwrap();
     assert!(hexes(&doc) > hexes(&plain), "{doc}");
@@ -2014,12 +2014,7 @@ async fn api_surface_jobs() {
     // The torus job.
     let doc = s.wait(&torus_id).await;
     let q = check_result(&s, &torus_id, &doc).await;
-    let stages: Vec<&str> = doc["timings_ms"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| t["stage"].as_str().unwrap())
-        .collect();
+    let stages = stage_names(&doc);
     assert!(
         stages.contains(&"fit") && stages.contains(&"optimize"),
         "{stages:?}"

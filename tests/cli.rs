@@ -329,14 +329,18 @@ fn help_states_the_library_defaults() {
 #[test]
 fn refining_a_branch_that_does_not_exist_fails_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
-    let out = tubehex()
-        .args(["mesh"])
-        .arg(data("y.json"))
-        .arg("-o")
-        .arg(dir.path().join("y.vtu"))
-        .args(["--refine-branch", "0,7"])
-        .output()
-        .unwrap();
+    let out_file = dir.path().join("y.vtu");
+    let mesh_y = |flags: [&str; 2]| {
+        tubehex()
+            .args(["mesh"])
+            .arg(data("y.json"))
+            .arg("-o")
+            .arg(&out_file)
+            .args(flags)
+            .output()
+            .unwrap()
+    };
+    let out = mesh_y(["--refine-branch", "0,7"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
@@ -346,15 +350,8 @@ fn refining_a_branch_that_does_not_exist_fails_with_one_line() {
     );
     // Said once, not once per layer of the error chain.
     assert_eq!(err.matches("does not exist").count(), 1, "{err}");
-    assert!(!dir.path().join("y.vtu").exists());
-    let nan = tubehex()
-        .args(["mesh"])
-        .arg(data("y.json"))
-        .arg("-o")
-        .arg(dir.path().join("y.vtu"))
-        .args(["--max-hex-size", "NaN"])
-        .output()
-        .unwrap();
+    assert!(!out_file.exists());
+    let nan = mesh_y(["--max-hex-size", "NaN"]);
     assert!(!nan.status.success());
     assert!(String::from_utf8_lossy(&nan.stderr).contains("--max-hex-size NaN"));
 }

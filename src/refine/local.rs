@@ -110,6 +110,16 @@ fn face_axis(f: usize) -> (usize, u8) {
     (0, 0)
 }
 
+/// The two parametric axes along face `f`, in increasing order.
+fn lateral_axes(f: usize) -> [usize; 2] {
+    let z = face_axis(f).0;
+    let mut l = [0; 2];
+    for (slot, a) in l.iter_mut().zip((0..3).filter(|&a| a != z)) {
+        *slot = a;
+    }
+    l
+}
+
 /// The 27 children of a 3 × 3 × 3 split.
 fn refined_template() -> Vec<Child> {
     let third = DEN / 3;
@@ -208,7 +218,7 @@ fn oriented(c: Child) -> Child {
 /// (`second_x` false) or the second lateral axis: 12 variants in all.
 fn transition_variant(template: &[Child], face: usize, second_x: bool) -> Vec<Child> {
     let (z_axis, side) = face_axis(face);
-    let lateral: Vec<usize> = (0..3).filter(|&a| a != z_axis).collect();
+    let lateral = lateral_axes(face);
     let (x_axis, y_axis) = if second_x {
         (lateral[1], lateral[0])
     } else {
@@ -262,19 +272,11 @@ impl Points {
         if let Some(n) = w.iter().position(|&x| x == full) {
             return h[n];
         }
-        let nonzero = w.iter().filter(|&&x| x > 0).count();
-        let weigh = |pairs: &mut dyn Iterator<Item = (u32, u32)>, pos: &[DVec3]| {
-            pairs.fold(DVec3::ZERO, |s, (v, x)| {
-                s + pos[v as usize] * (f64::from(x) / f64::from(full))
-            })
-        };
-        if nonzero == 8 {
+        if w.iter().all(|&x| x > 0) {
             if let Some(&(_, id)) = interior.iter().find(|(q, _)| *q == p) {
                 return id;
             }
-            let x = weigh(&mut (0..8).map(|n| (h[n], w[n])), &self.positions);
-            let id = self.positions.len() as u32;
-            self.positions.push(x);
+            let id = self.add((0..8).map(|n| (h[n], w[n])));
             interior.push((p, id));
             return id;
         }
@@ -290,11 +292,19 @@ impl Points {
         if let Some(&id) = self.shared.get(&key) {
             return id;
         }
-        let x = weigh(&mut key[..k].iter().copied(), &self.positions);
-        let id = self.positions.len() as u32;
-        self.positions.push(x);
+        let id = self.add(key[..k].iter().copied());
         self.shared.insert(key, id);
         id
+    }
+
+    /// A new vertex at the weighted sum (weights over DEN³) of existing ones.
+    fn add(&mut self, pairs: impl Iterator<Item = (u32, u32)>) -> u32 {
+        let full = f64::from(u32::from(DEN).pow(3));
+        let x = pairs.fold(DVec3::ZERO, |s, (v, x)| {
+            s + self.positions[v as usize] * (f64::from(x) / full)
+        });
+        self.positions.push(x);
+        (self.positions.len() - 1) as u32
     }
 }
 
@@ -375,7 +385,8 @@ fn plan(mesh: &HexMesh, selected: &[bool]) -> Result<(Vec<Role>, Vec<bool>), Loc
         }
     }
     let fine_face = |h: usize, f: usize| HEX_FACES[f].map(|n| mesh.hexes[h][n]);
-    let mut side_edges: HashSet<(u32, u32)> = HashSet::new();
+    // Each transition's side edges, with the transition (for the error).
+    let mut side_edges: HashMap<(u32, u32), usize> = HashMap::new();
     for &h in &near {
         let Role::Transition(f) = roles[h] else {
             continue;
@@ -388,7 +399,7 @@ fn plan(mesh: &HexMesh, selected: &[bool]) -> Result<(Vec<Role>, Vec<bool>), Loc
                 return Err(LocalRefineError::SplitEdge { hex: h });
             }
             if ina != inb {
-                side_edges.insert(sorted2(va, vb));
+                side_edges.entry(sorted2(va, vb)).or_insert(h);
             }
         }
     }
@@ -401,18 +412,7 @@ fn plan(mesh: &HexMesh, selected: &[bool]) -> Result<(Vec<Role>, Vec<bool>), Loc
             if split_edges.contains(&e) {
                 return Err(LocalRefineError::SplitEdge { hex: h });
             }
-            if side_edges.contains(&e) {
-                // The transition whose side this is.
-                let t = near
-                    .iter()
-                    .copied()
-                    .find(|&t| {
-                        matches!(roles[t], Role::Transition(_))
-                            && HEX_EDGES
-                                .iter()
-                                .any(|[x, y]| sorted2(mesh.hexes[t][*x], mesh.hexes[t][*y]) == e)
-                    })
-                    .unwrap_or(h);
+            if let Some(&t) = side_edges.get(&e) {
                 return Err(LocalRefineError::Side { hex: t, other: h });
             }
         }
@@ -421,11 +421,6 @@ fn plan(mesh: &HexMesh, selected: &[bool]) -> Result<(Vec<Role>, Vec<bool>), Loc
     // two-coloured over them.
     let mut second_x = vec![false; nh];
     let mut seen = vec![false; nh];
-    let lateral_axes = |f: usize| -> [usize; 2] {
-        let z = face_axis(f).0;
-        let l: Vec<usize> = (0..3).filter(|&a| a != z).collect();
-        [l[0], l[1]]
-    };
     // Whether face `g` of transition `h` (fine face `f`, choice `s`) is crossed by its X axis.
     let across_x = |f: usize, s: bool, g: usize| {
         let l = lateral_axes(f);
@@ -622,6 +617,12 @@ mod tests {
             .collect()
     }
 
+    /// Area of a planar quad of `mesh`.
+    fn quad_area(mesh: &HexMesh, q: &[u32; 4]) -> f64 {
+        let p = q.map(|v| mesh.positions[v as usize]);
+        0.5 * (p[2] - p[0]).cross(p[3] - p[1]).length()
+    }
+
     /// Volume of a hex with planar faces, from its outward faces (divergence theorem).
     fn planar_volume(p: &[DVec3; 8]) -> f64 {
         HEX_FACES
@@ -674,13 +675,7 @@ mod tests {
             assert!((volume - 1.0).abs() < 1e-9, "volume {volume}");
             // Conforming inside: its boundary is the unit cube's surface, 6 faces' worth.
             let boundary = crate::hexmesh::boundary_faces(&m);
-            let area: f64 = boundary
-                .iter()
-                .map(|q| {
-                    let p = q.map(|v| m.positions[v as usize]);
-                    0.5 * (p[2] - p[0]).cross(p[3] - p[1]).length()
-                })
-                .sum();
+            let area: f64 = boundary.iter().map(|q| quad_area(&m, q)).sum();
             assert!((area - 6.0).abs() < 1e-9, "boundary area {area}");
         }
     }
@@ -710,10 +705,7 @@ mod tests {
                 .iter()
                 .zip(&out.boundary_tags)
                 .filter(|(_, t)| **t == tag)
-                .map(|(q, _)| {
-                    let p = q.map(|v| out.positions[v as usize]);
-                    0.5 * (p[2] - p[0]).cross(p[3] - p[1]).length()
-                })
+                .map(|(q, _)| quad_area(&out, q))
                 .sum()
         };
         assert!((area(BoundaryTag::Cap(0)) - 1.0).abs() < 1e-9);
@@ -723,10 +715,7 @@ mod tests {
             .iter()
             .zip(&mesh.boundary_tags)
             .filter(|(_, t)| **t == BoundaryTag::Wall)
-            .map(|(q, _)| {
-                let p = q.map(|v| mesh.positions[v as usize]);
-                0.5 * (p[2] - p[0]).cross(p[3] - p[1]).length()
-            })
+            .map(|(q, _)| quad_area(&mesh, q))
             .sum();
         assert!((area(BoundaryTag::Wall) - wall_before).abs() < 1e-9);
     }
