@@ -96,6 +96,42 @@ fn the_carried_covering_fit_lies_nearer_to_the_surface() {
     }
 }
 
+/// The optimizer's gap closing brings back the wall the fit left below the surface: on horse,
+/// the crease between the front legs and the chest, on santa its bulges (measured: Hausdorff
+/// 4.36 → 2.84 % and 3.35 → 2.52 % of the diagonal).
+#[test]
+fn closing_the_gaps_brings_the_wall_nearer_to_the_surface() {
+    let Some(dir) = shared_data("surfaces") else {
+        return;
+    };
+    for name in ["horse.off", "santa.off"] {
+        let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
+        let run = |close: Option<bool>| {
+            let mut opts = MeshOptions::DEFAULT;
+            opts.optimization.close_gaps = close;
+            let out = mesh_surface(&surface, None, &opts, &Silent).unwrap();
+            assert_eq!(out.report.quality.inverted_count, 0, "{name}");
+            out
+        };
+        let (closed, open) = (run(None), run(Some(false)));
+        let distance = |out: &MeshOutput| out.report.surface_distance.unwrap();
+        eprintln!(
+            "{name}: gaps closed {:?}, left {:?}",
+            distance(&closed),
+            distance(&open)
+        );
+        let moves = |out: &MeshOutput| out.report.optimization.as_ref().map(|o| o.gap_moves);
+        assert!(
+            moves(&closed) > Some(0) && moves(&open) == Some(0),
+            "{name}"
+        );
+        assert!(
+            distance(&closed).hausdorff < 0.8 * distance(&open).hausdorff,
+            "{name}"
+        );
+    }
+}
+
 #[test]
 fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     // The cactus's elbows and flat base used to defeat the extraction (radii a tenth of the
@@ -118,6 +154,9 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
         return;
     };
     assert_near_the_surface_within_budget("vessel.off", &out, 24592);
+    // Since the optimizer closes the fit's gaps its minimum beats Table 1's 0.615 (measured
+    // 0.676; 0.599 before); its mean, 0.92994, is just short of the paper's 0.930.
+    assert!(out.report.quality.min >= 0.615, "{:?}", out.report.quality);
 }
 
 #[test]

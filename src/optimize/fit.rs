@@ -2,7 +2,10 @@
 //! interior carried along ([`OptimizeOptions::carry_interior`]) and each wall vertex then
 //! projected as far as its hexes allow.
 
-use super::{Adjacency, Freedom, Judge, OptimizeOptions, colour, freedoms, local_min_sj};
+use super::{
+    Adjacency, Freedom, Judge, Move, OptimizeOptions, apply, colour, freedoms, keeps_shape,
+    keeps_valid, live_min, local_min_sj, mean_edge, qualities_at,
+};
 use crate::fit::Target;
 use crate::hexmesh::{HEX_EDGES, HexMesh};
 use crate::kdtree::KdTree;
@@ -53,17 +56,13 @@ pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOpti
             .par_iter()
             .filter_map(|&v| {
                 let x = mesh.positions[v as usize];
-                let q = target.closest_point(x);
                 let old = local_min_sj(mesh, &adj, v as usize, x);
-                let mut t = 1.0;
-                while t >= 1.0 / 16.0 {
-                    let y = x + (q - x) * t;
-                    if local_min_sj(mesh, &adj, v as usize, y) >= old.min(FIT_FLOOR) {
-                        return Some((v, y, t == 1.0));
-                    }
-                    t *= 0.5;
-                }
-                None
+                let to = target.closest_point(x);
+                let mut after = Vec::new();
+                approach(mesh, &adj, v as usize, to, &mut after, |least, _| {
+                    least >= old.min(FIT_FLOOR)
+                })
+                .map(|(y, full)| (v, y, full))
             })
             .collect();
         for (v, y, full) in updates {
@@ -80,6 +79,96 @@ pub fn fit_boundary(mesh: &mut HexMesh, target: &dyn Target, opts: &OptimizeOpti
         .map(|v| target.signed_distance(mesh.positions[v]).abs())
         .fold(0.0, f64::max);
     stats
+}
+
+/// The largest of 1, ½, ¼, … ¹⁄₁₆ of the way from vertex `v` to `to` that `accept` takes,
+/// given the smallest and all of the qualities of the hexes around `v` there (left in
+/// `after`), and whether it is the whole way.
+fn approach(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    v: usize,
+    to: DVec3,
+    after: &mut Vec<f64>,
+    accept: impl Fn(f64, &[f64]) -> bool,
+) -> Option<(DVec3, bool)> {
+    let x = mesh.positions[v];
+    let mut t = 1.0;
+    while t >= 1.0 / 16.0 {
+        let y = x + (to - x) * t;
+        let least = qualities_at(mesh, adj, v, y, after);
+        if accept(least, after) {
+            return Some((y, t == 1.0));
+        }
+        t *= 0.5;
+    }
+    None
+}
+
+/// Wall vertices nearer to the target than this, in mean edges around them, are left to the
+/// optimizer's sliding trials: moving every one of them costs quality for no distance
+/// (15 surface runs, the shared models and two rigid motions of each: moving all of them,
+/// the summed minima fell 7.13 → 6.74; with this tolerance they rose to 7.40, at a summed
+/// Hausdorff distance of 36.7 % of the diagonals either way, against 45.1 %).
+const GAP_TOLERANCE: f64 = 0.3;
+
+/// A hex may fall to this scaled Jacobian when [`close_gaps`] moves a vertex (or stay at
+/// what it had): above the fit's 0.2, as the optimizer's later phases have less left to
+/// repair.
+pub(super) const GAP_FLOOR: f64 = 0.3;
+
+/// Rounds of [`close_gaps`] in the optimizer, each followed by [`GAP_QUALITY_SWEEPS`] sweeps
+/// of the quality phase, in which the interior makes room for the moved wall.
+pub(super) const GAP_ROUNDS: usize = 3;
+/// See [`GAP_ROUNDS`].
+pub(super) const GAP_QUALITY_SWEEPS: usize = 3;
+
+/// Moves each sliding vertex farther than [`GAP_TOLERANCE`] from the target towards its
+/// closest point, by the largest of 1, ½, … ¹⁄₁₆ of the way that keeps the hexes around it at
+/// a scaled Jacobian ≥ min(their old minimum, [`GAP_FLOOR`]), no valid hex inverted and none
+/// stretched past `max_stretch` ([`OptimizeOptions::max_stretch`]); the live qualities `q`
+/// follow. Returns the vertices moved.
+pub(super) fn close_gaps(
+    mesh: &mut HexMesh,
+    adj: &Adjacency,
+    q: &mut [f64],
+    classes: &[Vec<u32>],
+    freedom: &[Freedom],
+    target: &dyn Target,
+    max_stretch: f64,
+) -> Vec<u32> {
+    let mut moved = Vec::new();
+    for class in classes {
+        let live: &[f64] = q;
+        let updates: Vec<(u32, Move)> = class
+            .par_iter()
+            .filter(|&&v| freedom[v as usize] == Freedom::Slide)
+            .filter_map(|&v| {
+                let v = v as usize;
+                let x = mesh.positions[v];
+                let to = target.closest_point(x);
+                if (to - x).length() < GAP_TOLERANCE * mean_edge(mesh, adj, v) {
+                    return None;
+                }
+                let old = live_min(adj, v, live);
+                let mut after = Vec::new();
+                let (y, _) = approach(mesh, adj, v, to, &mut after, |least, after| {
+                    least >= old.min(GAP_FLOOR) && (old > 0.0 || keeps_valid(adj, v, live, after))
+                })
+                .filter(|&(y, _)| keeps_shape(mesh, adj, v, x, y, max_stretch))?;
+                let to = Move {
+                    to: y,
+                    qualities: after,
+                };
+                Some((v as u32, to))
+            })
+            .collect();
+        for (v, to) in updates {
+            apply(mesh, adj, q, v, to);
+            moved.push(v);
+        }
+    }
+    moved
 }
 
 /// Jacobi sweeps of the carried field: enough to reach the centre of a padded, subdivided

@@ -134,6 +134,15 @@ pub struct OptimizeOptions {
     /// were 1 : 2 253 at a scaled Jacobian of 0.74, fertility.off one of 1 : 1 579). 0
     /// switches the guard off. Default value: 10.
     pub max_stretch: f64,
+    /// After the quality phase, bring back towards the target the wall vertices left more
+    /// than 0.3 of their mean edge off it, in three rounds of one move per vertex and three
+    /// quality sweeps (see `close_gaps`). The fit's moves are all made before the interior
+    /// has room for them, and where the wall must fill a crease between two tubes (horse.off
+    /// between its front legs and its chest) or a bulge, it stays below the surface.
+    /// Default value: `None`, which the pipeline makes `true` for surface jobs and `false`
+    /// for skeleton jobs (on the skeletons' own tubes it changed nothing on the floors and
+    /// lowered tree1.cgr's mean, 0.894 → 0.873).
+    pub close_gaps: Option<bool>,
 }
 
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
@@ -167,6 +176,7 @@ impl OptimizeOptions {
         carry_interior: None,
         cover_target: true,
         max_stretch: 10.0,
+        close_gaps: None,
     };
 }
 
@@ -185,6 +195,8 @@ pub struct OptimizeStats {
     pub quality_sweeps: usize,
     /// Max-min polish sweeps run.
     pub polish_sweeps: usize,
+    /// Moves of wall vertices towards the target by `close_gaps`.
+    pub gap_moves: usize,
     /// Whether the mesh ended with no inverted hex.
     pub untangled: bool,
     /// Whether the quality phase stopped because it stopped improving.
@@ -1186,6 +1198,41 @@ pub fn optimize_until(
         last = now;
     }
     trace_phase("quality", stats.quality_sweeps, &q);
+    if let Some(target) = target
+        && opts.close_gaps == Some(true)
+    {
+        for _ in 0..GAP_ROUNDS {
+            if stop() {
+                stats.stopped = true;
+                break;
+            }
+            let moved = close_gaps(
+                mesh,
+                &adj,
+                &mut q,
+                &classes,
+                &freedom,
+                target,
+                opts.max_stretch,
+            );
+            stats.gap_moves += moved.len();
+            let mut changed = hexes_touching(mesh, &moved);
+            for _ in 0..GAP_QUALITY_SWEEPS {
+                let moved = sweep_changed(
+                    mesh,
+                    &mut q,
+                    &changed,
+                    &freedom,
+                    Energy::quality(CornerMeasure::MeanRatio),
+                    opts.keep_threshold,
+                    None,
+                );
+                stats.quality_sweeps += 1;
+                changed = hexes_touching(mesh, &moved);
+            }
+        }
+        trace_phase("gaps", stats.quality_sweeps, &q);
+    }
     // Max-min polish of the worst hexes: a pattern search on the smallest scaled
     // Jacobian around each of their vertices, kept only when it rises.
     let polish_phase =
@@ -1540,6 +1587,7 @@ mod fit;
 mod scalar;
 
 pub use fit::{FitStats, fit_boundary};
+use fit::{GAP_QUALITY_SWEEPS, GAP_ROUNDS, close_gaps};
 
 #[cfg(test)]
 mod tests {
@@ -1955,6 +2003,61 @@ mod tests {
         assert!(reached < 0.75 * bare, "{reached} vs {bare}");
         assert!(top(&covered) > top(&closest) + 0.25);
         assert!(min_sj(&covered) > 0.0 && min_sj(&closest) > 0.0);
+    }
+
+    /// What `close_gaps` needs, for a mesh and a target: adjacency, freedoms, colours and
+    /// live qualities.
+    fn gap_setup(
+        m: &HexMesh,
+        target: &dyn Target,
+    ) -> (Adjacency, Vec<Freedom>, Vec<Vec<u32>>, Vec<f64>) {
+        let adj = Adjacency::new(m, Judge::Verdict);
+        let freedom = freedoms(m, Some(target), &OptimizeOptions::DEFAULT);
+        let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
+        let classes = colour(m, &adj, &movable);
+        let q = adj.qualities(m);
+        (adj, freedom, classes, q)
+    }
+
+    /// A wall vertex left 0.8 of an edge inside the target goes back onto it, and its hexes'
+    /// live qualities follow; one left 0.2 inside (below the tolerance) is left to the
+    /// sliding trials.
+    #[test]
+    fn closing_gaps_brings_back_the_wall_vertices_left_far_inside() {
+        let target = BoxSurface(4.0);
+        let mut m = block(4);
+        let id = |i: usize, j: usize, k: usize| i + 5 * (j + 5 * k);
+        let (deep, shallow) = (id(2, 2, 4), id(2, 4, 2));
+        m.positions[deep].z -= 0.8;
+        m.positions[shallow].y -= 0.2;
+        let (adj, freedom, classes, mut q) = gap_setup(&m, &target);
+        let moved = close_gaps(&mut m, &adj, &mut q, &classes, &freedom, &target, 10.0);
+        assert_eq!(moved, vec![deep as u32]);
+        assert_eq!(m.positions[deep], DVec3::new(2.0, 2.0, 4.0));
+        assert_eq!(m.positions[shallow], DVec3::new(2.0, 3.8, 2.0));
+        assert_eq!(q, adj.qualities(&m));
+    }
+
+    /// A target three and a half cells below the whole wall: moved alone, no wall vertex can
+    /// reach it, and each goes only as far as keeps its hexes above the floor.
+    #[test]
+    fn closing_gaps_keeps_every_hex_above_the_floor() {
+        let shift = DVec3::new(0.0, 0.0, -3.5);
+        let target = Translated(shift, 4.0);
+        let mut m = block(4);
+        let before = m.positions.clone();
+        let (adj, freedom, classes, mut q) = gap_setup(&m, &target);
+        let moved = close_gaps(&mut m, &adj, &mut q, &classes, &freedom, &target, 10.0);
+        assert!(!moved.is_empty());
+        for &v in &moved {
+            let travelled = (m.positions[v as usize] - before[v as usize]).length();
+            assert!(
+                travelled > 0.0 && travelled < 3.5,
+                "vertex {v}: {travelled}"
+            );
+        }
+        assert!(min_sj(&m) >= fit::GAP_FLOOR - 1e-12, "{}", min_sj(&m));
+        assert_eq!(q, adj.qualities(&m));
     }
 
     /// A sliding trial point lands on the target when it is within the step's reach, and
