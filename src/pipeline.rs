@@ -206,6 +206,11 @@ pub struct StageQuality {
     pub mean: f64,
     /// Hexes with a scaled Jacobian ≤ 0.
     pub inverted_count: usize,
+    /// The largest edge ratio of a hex (longest edge over shortest, see
+    /// [`MeshReport::max_edge_ratio`]): which stage stretches a hex, where the scaled Jacobian
+    /// does not see it.
+    #[serde(default)]
+    pub max_edge_ratio: f64,
 }
 
 /// Everything a run reports besides the mesh.
@@ -600,7 +605,7 @@ fn mesh_with_target(
             }
             q = scaled_jacobians(&mesh);
         }
-        stage_quality.push(stage_quality_from("subdivide", &q));
+        stage_quality.push(stage_quality_from("subdivide", &mesh, &q));
         current = q;
     }
     if opts.local_refinement.any() {
@@ -677,11 +682,12 @@ fn mesh_with_target(
 /// The scaled Jacobians of `mesh`, recorded as the quality after `stage`.
 fn measure(stage: &str, mesh: &HexMesh, stage_quality: &mut Vec<StageQuality>) -> Vec<f64> {
     let q = scaled_jacobians(mesh);
-    stage_quality.push(stage_quality_from(stage, &q));
+    stage_quality.push(stage_quality_from(stage, mesh, &q));
     q
 }
 
-fn stage_quality_from(stage: &str, q: &[f64]) -> StageQuality {
+/// The quality of `mesh` after `stage`, given its scaled Jacobians `q`.
+fn stage_quality_from(stage: &str, mesh: &HexMesh, q: &[f64]) -> StageQuality {
     let (min, mean, inverted_count) = min_mean_inverted(q);
     StageQuality {
         stage: stage.to_string(),
@@ -689,6 +695,7 @@ fn stage_quality_from(stage: &str, q: &[f64]) -> StageQuality {
         min,
         mean: if q.is_empty() { 0.0 } else { mean },
         inverted_count,
+        max_edge_ratio: max_edge_ratio(mesh),
     }
 }
 

@@ -404,6 +404,12 @@ async fn check_result(s: &TestServer, id: &str, doc: &Value) -> Value {
     assert!(hexes > 0);
     assert_eq!(doc["quality"]["hex_count"], q["hex_count"]);
     assert_eq!(doc["quality"]["min"], q["scaled_jacobian"]["min"]);
+    // The stages' aspect ratios end at the result's.
+    let ratios: Vec<f64> = (q["stages"].as_array().unwrap().iter())
+        .map(|st| st["max_edge_ratio"].as_f64().unwrap())
+        .collect();
+    assert!(ratios.iter().all(|&r| r >= 1.0), "{ratios:?}");
+    assert_eq!(ratios.last(), q["max_edge_ratio"].as_f64().as_ref(), "{q}");
     let hist = &q["scaled_jacobian"]["histogram"];
     assert_eq!(hist["edges"].as_array().unwrap().len(), 41);
     let counted: u64 = hist["counts"]

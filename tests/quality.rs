@@ -45,7 +45,11 @@ fn default_pipeline_on_self_made_skeletons() {
             if stage.stage == "untangle" || stage.stage == "subdivide" {
                 assert_eq!(stage.inverted_count, 0, "{name}: {stage:?}");
             }
+            assert!(stage.max_edge_ratio >= 1.0, "{name}: {stage:?}");
         }
+        // Each stage's aspect ratio is its mesh's: the last stage's is the result's.
+        let last = out.report.stage_quality.last().unwrap();
+        assert_eq!(last.max_edge_ratio, out.report.max_edge_ratio, "{name}");
         assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
         // No self-overlap: no tube runs inside another, also at `tight` (branches 25° apart).
         assert_eq!(

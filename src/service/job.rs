@@ -334,6 +334,10 @@ pub struct StageQuality {
     pub mean: Option<f64>,
     /// Hexes with a scaled Jacobian ≤ 0.
     pub inverted_count: usize,
+    /// The largest edge ratio of a hex (longest over shortest edge). Null for an infinite
+    /// ratio (an edge of no length).
+    #[serde(default)]
+    pub max_edge_ratio: Option<f64>,
 }
 
 /// Counts of the skeleton a job meshed.
@@ -418,6 +422,7 @@ impl JobResult {
                         min: finite(q.min),
                         mean: finite(q.mean),
                         inverted_count: q.inverted_count,
+                        max_edge_ratio: finite(q.max_edge_ratio),
                     })
                     .collect(),
                 surface_distance: report.surface_distance.as_ref().map(SurfaceDistance::of),
