@@ -422,7 +422,7 @@ pub fn mesh_surface(
     // a section that is not round, or under a bulge, then covers it (16 surface runs, the
     // shared models and two rigid motions of each: the mean distance fell on 15 and stayed
     // on one, by 17 % summed). The optimizer then closes the gaps the fit left (15 runs:
-    // summed Hausdorff distance 45.1 → 36.7 % of the diagonals).
+    // summed Hausdorff distance 45.1 → 37.1 % of the diagonals).
     opts.optimization.carry_interior.get_or_insert(true);
     opts.optimization.close_gaps.get_or_insert(true);
     let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;

@@ -6,7 +6,7 @@
 use crate::util::{assert_valid_topology, shared_data};
 use tubehex::pipeline::{MeshOptions, MeshOutput, Silent, mesh_surface};
 use tubehex::skeleton::{ReadOptions, read_skeleton};
-use tubehex::surface::read_surface;
+use tubehex::surface::{TriangleSurface, read_surface};
 
 /// (file, genus, paper's min SJ, paper's mean SJ, paper's hex count)
 const TABLE_1: [(&str, usize, f64, f64, usize); 4] = [
@@ -68,6 +68,20 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
     }
 }
 
+/// The surface job on `surface` (the shared model `name`) with the default options as
+/// `change` leaves them; checked free of inverted hexes.
+fn mesh_changed(
+    surface: &TriangleSurface,
+    name: &str,
+    change: impl FnOnce(&mut MeshOptions),
+) -> MeshOutput {
+    let mut opts = MeshOptions::DEFAULT;
+    change(&mut opts);
+    let out = mesh_surface(surface, None, &opts, &Silent).unwrap();
+    assert_eq!(out.report.quality.inverted_count, 0, "{name}");
+    out
+}
+
 /// Carrying the interior with the wall, and aiming the wall at the surface samples nearest to
 /// it, brings the boundary nearer to the surface than projecting the wall vertex by vertex:
 /// on average on santa and vessel, and at its farthest on santa, whose belly bulges two radii
@@ -81,10 +95,7 @@ fn the_carried_covering_fit_lies_nearer_to_the_surface() {
     for name in ["santa.off", "vessel.off"] {
         let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
         let distance = |carry: Option<bool>| {
-            let mut opts = MeshOptions::DEFAULT;
-            opts.optimization.carry_interior = carry;
-            let out = mesh_surface(&surface, None, &opts, &Silent).unwrap();
-            assert_eq!(out.report.quality.inverted_count, 0, "{name}");
+            let out = mesh_changed(&surface, name, |o| o.optimization.carry_interior = carry);
             out.report.surface_distance.unwrap()
         };
         let (carried, alone) = (distance(None), distance(Some(false)));
@@ -107,11 +118,7 @@ fn closing_the_gaps_brings_the_wall_nearer_to_the_surface() {
     for name in ["horse.off", "santa.off"] {
         let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
         let run = |close: Option<bool>| {
-            let mut opts = MeshOptions::DEFAULT;
-            opts.optimization.close_gaps = close;
-            let out = mesh_surface(&surface, None, &opts, &Silent).unwrap();
-            assert_eq!(out.report.quality.inverted_count, 0, "{name}");
-            out
+            mesh_changed(&surface, name, |o| o.optimization.close_gaps = close)
         };
         let (closed, open) = (run(None), run(Some(false)));
         let distance = |out: &MeshOutput| out.report.surface_distance.unwrap();

@@ -107,9 +107,10 @@ fn approach(
 
 /// Wall vertices nearer to the target than this, in mean edges around them, are left to the
 /// optimizer's sliding trials: moving every one of them costs quality for no distance
-/// (15 surface runs, the shared models and two rigid motions of each: moving all of them,
-/// the summed minima fell 7.13 → 6.74; with this tolerance they rose to 7.40, at a summed
-/// Hausdorff distance of 36.7 % of the diagonals either way, against 45.1 %).
+/// (15 surface runs, the shared models and two rigid motions of each, before the stretch
+/// guard here: moving all of them, the summed minima fell 7.13 → 6.74; with this tolerance
+/// they rose to 7.40, at summed Hausdorff distances of 38.6 and 36.7 % of the diagonals,
+/// against 45.1 % without any gap closing).
 const GAP_TOLERANCE: f64 = 0.3;
 
 /// A hex may fall to this scaled Jacobian when [`close_gaps`] moves a vertex (or stay at
@@ -156,15 +157,15 @@ pub(super) fn close_gaps(
                     least >= old.min(GAP_FLOOR) && (old > 0.0 || keeps_valid(adj, v, live, after))
                 })
                 .filter(|&(y, _)| keeps_shape(mesh, adj, v, x, y, max_stretch))?;
-                let to = Move {
+                let step = Move {
                     to: y,
                     qualities: after,
                 };
-                Some((v as u32, to))
+                Some((v as u32, step))
             })
             .collect();
-        for (v, to) in updates {
-            apply(mesh, adj, q, v, to);
+        for (v, step) in updates {
+            apply(mesh, adj, q, v, step);
             moved.push(v);
         }
     }

@@ -1172,6 +1172,18 @@ pub fn optimize_until(
     };
     // Quality: the acceptance test never lets a vertex's worst hex get worse below
     // `keep_threshold`, so it runs on partly tangled meshes too.
+    let quality_sweep = |mesh: &mut HexMesh, q: &mut [f64], changed: &[bool]| {
+        let energy = Energy::quality(CornerMeasure::MeanRatio);
+        sweep_changed(
+            mesh,
+            q,
+            changed,
+            &freedom,
+            energy,
+            opts.keep_threshold,
+            None,
+        )
+    };
     let mut last = (minimum(&q), mean(&q));
     let mut changed = vec![true; mesh.hexes.len()];
     while stats.quality_sweeps < opts.quality_sweeps && !stats.stopped {
@@ -1179,15 +1191,7 @@ pub fn optimize_until(
             stats.stopped = true;
             break;
         }
-        let moved = sweep_changed(
-            mesh,
-            &mut q,
-            &changed,
-            &freedom,
-            Energy::quality(CornerMeasure::MeanRatio),
-            opts.keep_threshold,
-            None,
-        );
+        let moved = quality_sweep(mesh, &mut q, &changed);
         changed = hexes_touching(mesh, &moved);
         stats.quality_sweeps += 1;
         let now = (minimum(&q), mean(&q));
@@ -1218,15 +1222,7 @@ pub fn optimize_until(
             stats.gap_moves += moved.len();
             let mut changed = hexes_touching(mesh, &moved);
             for _ in 0..GAP_QUALITY_SWEEPS {
-                let moved = sweep_changed(
-                    mesh,
-                    &mut q,
-                    &changed,
-                    &freedom,
-                    Energy::quality(CornerMeasure::MeanRatio),
-                    opts.keep_threshold,
-                    None,
-                );
+                let moved = quality_sweep(mesh, &mut q, &changed);
                 stats.quality_sweeps += 1;
                 changed = hexes_touching(mesh, &moved);
             }
