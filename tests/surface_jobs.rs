@@ -167,7 +167,7 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 3.4–6.6 % of the diagonal on horse, fertility and santa, \
+#[ignore = "not met yet: Hausdorff 2.5–5.2 % of the diagonal on horse, santa and fertility, \
             and min/mean SJ below the paper (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {
