@@ -126,7 +126,7 @@ impl PadStats {
 /// edge, as it was, left hexes 1 : 3 752 (tree5.cgr), 1 : 401 (tree6.cgr) and 1 : 47 204 (a
 /// rotated fertility) after the optimizer. At 2^-3 the hexes it leaves below their bound
 /// (inverted ones among them, on tree0, tree6) are repaired by the optimizer: over the 55
-/// skeleton inputs the largest edge ratio is 92 and the minima rose on the four inputs that
+/// skeleton inputs the largest edge ratio is 92 and the minima rose on the seven inputs that
 /// changed (tree4.cgr 0.428 → 0.505), with no inverted hex; at 2^-2 tree6 kept one.
 pub const MIN_FRACTION: f64 = 1.0 / 8.0;
 
