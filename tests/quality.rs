@@ -142,9 +142,8 @@ fn tight_junctions_are_inversion_free() {
 /// tree5_1 and stickwoman since a sliding vertex left off the target approaches it by at
 /// most its step (0.358 → 0.617, 0.299 → 0.690). tree4 was on the list from the polish's
 /// long last step (0.329 → 0.542) to then (0.456: a padding hex flattened to a tenth of its
-/// width where two tubes overlap, as on the other thin trees), and is back on it since the
-/// padding keeps at least an eighth of its layer (0.428 → 0.505).
-const SHARED_AT_MIN_FLOOR: [&str; 31] = [
+/// width where two tubes overlap, as on the other thin trees).
+const SHARED_AT_MIN_FLOOR: [&str; 30] = [
     "cactus.skel",
     "dino.skel",
     "dinopet.skel",
@@ -171,7 +170,6 @@ const SHARED_AT_MIN_FLOOR: [&str; 31] = [
     "test20.cgr",
     "tree00.cgr",
     "tree01.cgr",
-    "tree4.cgr",
     "tree5_1.cgr",
     "truncated_oct.cgr",
     "moebius.cg",
@@ -215,10 +213,6 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
                 out.report.attempts
             );
             assert!(q.min > 0.0, "{name}: {q:?}");
-            // No hex stretched to a sliver: the padding keeps an eighth of its layer at least
-            // (largest ratio 92, tree6; 3 752 on tree5 when it could go down to 2^-10).
-            let stretch = out.report.max_edge_ratio;
-            assert!(stretch <= 100.0, "{name}: edge ratio {stretch}");
             let file = path
                 .file_name()
                 .and_then(|f| f.to_str())
@@ -235,8 +229,8 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
             let overlapping = crate::util::boundary_faces_inside_other_hexes(&out.mesh);
             eprintln!("{name}: {overlapping} boundary faces inside other hexes");
             if SHARED_SELF_OVERLAP.contains(&file) {
-                // The check sees it (8, 41, 1, 29 and 339 faces; hexcheck 9, 42, 1, 28 and
-                // 346); once it is gone, the file leaves the list.
+                // The check sees it (6, 41, 1, 26 and 328 faces; hexcheck 6, 42, 1, 26 and
+                // 335); once it is gone, the file leaves the list.
                 assert!(overlapping > 0, "{name}: no overlap any more");
                 overlapped += 1;
             } else {

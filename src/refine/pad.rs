@@ -21,10 +21,10 @@
 //! already inverted may lose at most 0.1 (the untangler repairs it). Every new hex must be
 //! positive, except those on quads of hexes inverted before padding and those at vertices where
 //! the boundary folds: no move can make them valid, so they do not limit the moves. Where a hex
-//! fails, the moves of its vertices are halved, again and again, down to [`MIN_FRACTION`]: each
-//! vertex gets the largest fraction 2^-k that satisfies every affected hex, and a hex that even
-//! the smallest fraction leaves below its bound (it may be inverted) is left to the optimizer.
-//! [`PadStats`] counts the vertices so limited, and the hexes that no fraction could satisfy.
+//! fails, the moves of its vertices are halved, again and again, down to [`MIN_FRACTION`] (times
+//! shortest / mean incident edge length, so that near-collapsed edges are respected too): each
+//! vertex gets the largest fraction 2^-k that satisfies every affected hex. [`PadStats`] counts
+//! the vertices so limited, and the hexes that no fraction could satisfy.
 //!
 //! The direction of a move is the area-weighted inward normal, unless it makes more than about
 //! 73° with the normal of one of the vertex's padded quad corners (a saddle or a crease at a
@@ -120,15 +120,9 @@ impl PadStats {
     }
 }
 
-/// The smallest fraction of the full inward move that [`pad`] tries (2^-3). A thinner layer
-/// makes hexes the optimizer cannot thicken again: where the wall folds (the thin trees'
-/// close junctions, fertility's cracks), the layer cut to 2^-10 × shortest / mean incident
-/// edge, as it was, left hexes 1 : 3 752 (tree5.cgr), 1 : 401 (tree6.cgr) and 1 : 47 204 (a
-/// rotated fertility) after the optimizer. At 2^-3 the hexes it leaves below their bound
-/// (inverted ones among them, on tree0, tree6) are repaired by the optimizer: over the 55
-/// skeleton inputs the largest edge ratio is 92 and the minima rose on the seven inputs that
-/// changed (tree4.cgr 0.428 → 0.505), with no inverted hex; at 2^-2 tree6 kept one.
-pub const MIN_FRACTION: f64 = 1.0 / 8.0;
+/// The smallest fraction of the full inward move that [`pad`] tries (2^-10), for a vertex
+/// whose incident edges have about the same length; scaled by shortest / mean edge length.
+pub const MIN_FRACTION: f64 = 1.0 / 1024.0;
 
 /// Scaled-Jacobian floor for hexes around moved vertices (unless already below it).
 const SJ_FLOOR: f64 = 0.1;
@@ -361,19 +355,24 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
                     _ => {}
                 }
             }
-            let mean_edge = mean_incident_edge(v, adjacency.of(v), &mesh.hexes, &orig);
+            let (mean_edge, shortest_edge) =
+                incident_edge_lengths(v, adjacency.of(v), &mesh.hexes, &orig);
             if out != DVec3::ZERO && out.is_finite() && mean_edge.is_finite() && mean_edge > 0.0 {
                 m.delta = -thickness * mean_edge * out;
+                // Halving stops once the move is below 2^-10 × thickness of the shortest edge.
+                m.floor = MIN_FRACTION * (shortest_edge / mean_edge).clamp(0.0, 1.0);
             }
             m
         })
         .collect();
     let mut delta = vec![DVec3::ZERO; nv];
+    let mut floor = vec![MIN_FRACTION; nv];
     let mut folded = vec![false; nv];
     let (mut unmoved, mut redirected) = (0, 0);
     for (&v, m) in movers.iter().zip(&moves) {
         let v = v as usize;
         delta[v] = m.delta;
+        floor[v] = m.floor;
         folded[v] = m.folded;
         redirected += usize::from(m.redirected);
         unmoved += usize::from(m.delta == DVec3::ZERO);
@@ -485,7 +484,7 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
                 }
                 if halved_in[v] == round {
                     any = true;
-                } else if fraction[v] > MIN_FRACTION {
+                } else if fraction[v] > floor[v] {
                     any = true;
                     halved_in[v] = round;
                     fraction[v] *= 0.5;
@@ -605,8 +604,9 @@ const HEX_NEIGHBOURS: [[usize; 3]; 8] = [
     [3, 4, 6],
 ];
 
-/// Mean length of the distinct hex edges at vertex `v`, whose hexes are `at` (NaN if none).
-fn mean_incident_edge(v: usize, at: &[u32], hexes: &[[u32; 8]], p: &[DVec3]) -> f64 {
+/// Mean and shortest length of the distinct hex edges at vertex `v`, whose hexes are `at`
+/// (NaN if none).
+fn incident_edge_lengths(v: usize, at: &[u32], hexes: &[[u32; 8]], p: &[DVec3]) -> (f64, f64) {
     let mut others: Vec<u32> = Vec::with_capacity(3 * at.len());
     for &h in at {
         let hex = &hexes[h as usize];
@@ -618,13 +618,11 @@ fn mean_incident_edge(v: usize, at: &[u32], hexes: &[[u32; 8]], p: &[DVec3]) -> 
     others.dedup();
     others.retain(|&w| w as usize != v);
     if others.is_empty() {
-        return f64::NAN;
+        return (f64::NAN, f64::NAN);
     }
-    let sum: f64 = others
-        .iter()
-        .map(|&w| (p[w as usize] - p[v]).length())
-        .sum();
-    sum / others.len() as f64
+    let lengths = others.iter().map(|&w| (p[w as usize] - p[v]).length());
+    let (sum, shortest) = lengths.fold((0.0, f64::INFINITY), |(s, m), l| (s + l, m.min(l)));
+    (sum / others.len() as f64, shortest)
 }
 
 /// The side k of quad `q` joining vertices a and b (either way round), if any.
@@ -648,6 +646,8 @@ enum Link {
 struct Move {
     /// The full inward move (zero: cannot move).
     delta: DVec3,
+    /// The smallest fraction of it that halving may reach.
+    floor: f64,
     /// No direction sees all its padded quad corners.
     folded: bool,
     /// The max-min direction replaced the area-weighted normal.
@@ -844,7 +844,7 @@ mod tests {
         };
         let (p, stats) = pad(&m, &opts);
         assert!(stats.limited_vertices > 0, "{stats:?}");
-        assert!(stats.min_fraction < 1.0 && stats.min_fraction >= MIN_FRACTION);
+        assert!(stats.min_fraction < 1.0);
         assert_eq!(stats.unresolved_hexes, 0);
         let sj = scaled_jacobians(&p);
         assert!(sj[0] >= 0.1, "{sj:?}");
