@@ -643,6 +643,8 @@ fn mesh_with_target(
     let scaled_jacobian = current;
     let quality = summarize(&scaled_jacobian);
     clock.stop();
+    // The last stage recorded is the mesh returned: its aspect ratio is already measured.
+    let max_edge_ratio = stage_quality.last().map_or(1.0, |s| s.max_edge_ratio);
     let report = MeshReport {
         input_vertices: input.positions.len(),
         input_edges: input.edges.len(),
@@ -661,7 +663,7 @@ fn mesh_with_target(
         junction_splits,
         timings_ms: clock.timings,
         stage_quality,
-        max_edge_ratio: max_edge_ratio(&mesh),
+        max_edge_ratio,
         local_refinement,
         padding,
         fit,

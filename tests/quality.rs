@@ -47,9 +47,12 @@ fn default_pipeline_on_self_made_skeletons() {
             }
             assert!(stage.max_edge_ratio >= 1.0, "{name}: {stage:?}");
         }
-        // Each stage's aspect ratio is its mesh's: the last stage's is the result's.
+        // Each stage's aspect ratio is its mesh's: the last stage's, which the report gives,
+        // is the returned mesh's.
         let last = out.report.stage_quality.last().unwrap();
-        assert_eq!(last.max_edge_ratio, out.report.max_edge_ratio, "{name}");
+        let measured = tubehex::quality::max_edge_ratio(&out.mesh);
+        assert_eq!(last.max_edge_ratio, measured, "{name}");
+        assert_eq!(out.report.max_edge_ratio, measured, "{name}");
         assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
         // No self-overlap: no tube runs inside another, also at `tight` (branches 25° apart).
         assert_eq!(

@@ -1,6 +1,7 @@
 //! The fit: the mesh's wall brought onto the target before the optimizer runs, with the
 //! interior carried along ([`OptimizeOptions::carry_interior`]) and each wall vertex then
-//! projected as far as its hexes allow.
+//! projected as far as its hexes allow; and, inside the optimizer, the same projection again
+//! for the wall vertices left far off the target ([`OptimizeOptions::close_gaps`]).
 
 use super::{
     Adjacency, Freedom, Judge, Move, OptimizeOptions, apply, colour, freedoms, keeps_shape,
