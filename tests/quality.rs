@@ -145,8 +145,9 @@ fn tight_junctions_are_inversion_free() {
 /// tree5_1 and stickwoman since a sliding vertex left off the target approaches it by at
 /// most its step (0.358 → 0.617, 0.299 → 0.690). tree4 was on the list from the polish's
 /// long last step (0.329 → 0.542) to then (0.456: a padding hex flattened to a tenth of its
-/// width where two tubes overlap, as on the other thin trees).
-const SHARED_AT_MIN_FLOOR: [&str; 30] = [
+/// width where two tubes overlap, as on the other thin trees), and is back on it since the
+/// padding cuts its layer below an eighth only where a hex would invert (0.428 → 0.505).
+const SHARED_AT_MIN_FLOOR: [&str; 31] = [
     "cactus.skel",
     "dino.skel",
     "dinopet.skel",
@@ -173,6 +174,7 @@ const SHARED_AT_MIN_FLOOR: [&str; 30] = [
     "test20.cgr",
     "tree00.cgr",
     "tree01.cgr",
+    "tree4.cgr",
     "tree5_1.cgr",
     "truncated_oct.cgr",
     "moebius.cg",
@@ -180,7 +182,7 @@ const SHARED_AT_MIN_FLOOR: [&str; 30] = [
 ];
 
 /// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: tree1's
-/// leaves lie inside their neighbours' tubes (0.896). inter4 reaches it since its tetrahedral
+/// leaves lie inside their neighbours' tubes (0.892). inter4 reaches it since its tetrahedral
 /// 4-way junction, which no template fits, is split into two 3-way ones (0.875 → 0.924).
 const SHARED_BELOW_MEAN_FLOOR: [&str; 1] = ["tree1.cgr"];
 
@@ -232,8 +234,8 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
             let overlapping = crate::util::boundary_faces_inside_other_hexes(&out.mesh);
             eprintln!("{name}: {overlapping} boundary faces inside other hexes");
             if SHARED_SELF_OVERLAP.contains(&file) {
-                // The check sees it (6, 41, 1, 26 and 328 faces; hexcheck 6, 42, 1, 26 and
-                // 335); once it is gone, the file leaves the list.
+                // The check sees it (5, 1, 29 and 277 faces; hexcheck 6, 1, 28 and 281);
+                // once it is gone, the file leaves the list.
                 assert!(overlapping > 0, "{name}: no overlap any more");
                 overlapped += 1;
             } else {
@@ -251,14 +253,10 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
 /// The shared inputs whose tubes still interpenetrate (README, Status: leaves inside a
 /// neighbouring branch's tube on the thin trees); every other one is asserted free of it.
 /// tree2 joined with the finish's stretch guard (fifteenth session: one face; hexcheck
-/// agrees), which moved the thin trees' paths as any change does.
-const SHARED_SELF_OVERLAP: [&str; 5] = [
-    "tree0.cgr",
-    "tree1.cgr",
-    "tree2.cgr",
-    "tree5.cgr",
-    "tree6.cgr",
-];
+/// agrees), which moved the thin trees' paths as any change does. tree1 left it (41 faces →
+/// none, hexcheck agrees) with the untangling's leash and the padding's eighth (seventeenth
+/// session).
+const SHARED_SELF_OVERLAP: [&str; 4] = ["tree0.cgr", "tree2.cgr", "tree5.cgr", "tree6.cgr"];
 
 /// Three fixed rigid motions with uniform scalings: (rotation, scale, shift).
 fn motions() -> [(glam::DQuat, f64, glam::DVec3); 3] {
@@ -344,6 +342,59 @@ fn dinopet_beats_table_1_under_rigid_motions() {
             q.mean,
             q.inverted_count
         );
+    }
+}
+
+/// The thin trees, whose tubes overlap at tight junctions, stay free of inverted hexes
+/// under two more rigid motions with scaling (with their own radii, 0.05 where a file gives
+/// none). Under the second, tree6.cgr's coarse mesh used to spread over 300 radii while it
+/// was untangled and kept 3 inverted hexes (min −0.886) through every retry; the untangling
+/// now keeps each vertex within 1.5 of its edges of where it started (0.182 then).
+#[test]
+fn thin_trees_stay_inversion_free_under_rigid_motions() {
+    use glam::{DQuat, DVec3};
+    let Some(dir) = crate::util::shared_data("graphs") else {
+        return;
+    };
+    let opts = tubehex::skeleton::ReadOptions {
+        default_radius: Some(0.05),
+    };
+    let thin_motions = [
+        (
+            DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7),
+            1.7,
+            DVec3::new(0.3, -2.0, 5.0),
+        ),
+        (
+            DQuat::from_axis_angle(DVec3::new(-2.0, 1.0, 0.5).normalize(), 2.1),
+            0.35,
+            DVec3::new(10.0, 3.0, -1.0),
+        ),
+    ];
+    for name in [
+        "big_tree0",
+        "tree0",
+        "tree1",
+        "tree2",
+        "tree3",
+        "tree4",
+        "tree5",
+        "tree6",
+        "tri_tore",
+    ] {
+        let (s, _) = read_skeleton(&dir.join(format!("{name}.cgr")), &opts).unwrap();
+        for (k, &motion) in thin_motions.iter().enumerate() {
+            let m = moved(&s, motion);
+            let out = mesh_skeleton(&m, &MeshOptions::DEFAULT, &Silent).unwrap();
+            let q = &out.report.quality;
+            println!("{name} motion {k}: min {:.3} mean {:.3}", q.min, q.mean);
+            assert!(
+                q.inverted_count == 0 && q.min > 0.0,
+                "{name} motion {k}: {q:?} {:?}",
+                out.report.attempts
+            );
+            assert_valid_topology(&out.mesh, m.cycle_count(), m.component_count());
+        }
     }
 }
 

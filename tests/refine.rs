@@ -516,8 +516,9 @@ fn refine_pads_subdivided_meshes_and_caps() {
 fn refine_padding_moves_respect_the_bounds() {
     for (name, coarse) in coarse_meshes(true) {
         let (padded, stats) = pad(&coarse, &PadOptions::DEFAULT);
-        // Every hex that misses its bound is reported as unresolved.
-        let mut missed = 0;
+        // Every hex that misses its bound is reported: as low when it was and is valid, as
+        // unresolved otherwise.
+        let (mut missed, mut missed_valid) = (0, 0);
         let (old, new) = (scaled_jacobians(&coarse), scaled_jacobians(&padded));
         let nh = coarse.hexes.len();
         for h in 0..nh {
@@ -529,7 +530,11 @@ fn refine_padding_moves_respect_the_bounds() {
                 old[h] - 0.1
             };
             if new[h] < least.min(old[h]) {
-                missed += 1;
+                if old[h] > 0.0 && new[h] > 0.0 {
+                    missed_valid += 1;
+                } else {
+                    missed += 1;
+                }
                 eprintln!("{name}: hex {h} went {} → {}", old[h], new[h]);
             }
         }
@@ -539,8 +544,12 @@ fn refine_padding_moves_respect_the_bounds() {
             missed + missed_new <= stats.unresolved_hexes,
             "{name}: {missed} old and {missed_new} new hexes miss their bound, {stats:?}"
         );
+        assert!(
+            missed_valid <= stats.low_hexes + stats.unresolved_hexes,
+            "{name}: {missed_valid} valid old hexes below their bound, {stats:?}"
+        );
         if name.ends_with(".json") {
-            assert_eq!(missed + missed_new, 0, "{name}");
+            assert_eq!(missed + missed_new + missed_valid, 0, "{name}");
         }
         let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
         eprintln!(

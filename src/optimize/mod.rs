@@ -934,6 +934,35 @@ fn mean_edge(mesh: &HexMesh, adj: &Adjacency, v: usize) -> f64 {
     if n == 0 { 0.0 } else { sum / n as f64 }
 }
 
+/// How far from where the untangling found it a vertex may go: [`UNTANGLE_REACH`] of its mean
+/// edge length then. The untangling energy of a fold can keep falling as a vertex walks away,
+/// and its steps grow with the edges it stretches: without a bound, tree6.cgr's coarse mesh
+/// under a rigid motion spread over 300 radii and stayed tangled.
+struct Leash {
+    origin: Vec<DVec3>,
+    reach: Vec<f64>,
+}
+
+/// See [`Leash`], in mean edge lengths.
+const UNTANGLE_REACH: f64 = 1.5;
+
+impl Leash {
+    fn new(mesh: &HexMesh, adj: &Adjacency) -> Self {
+        let reach = (0..mesh.positions.len())
+            .into_par_iter()
+            .map(|v| UNTANGLE_REACH * mean_edge(mesh, adj, v))
+            .collect();
+        Leash {
+            origin: mesh.positions.clone(),
+            reach,
+        }
+    }
+
+    fn holds(&self, v: usize, y: DVec3) -> bool {
+        (y - self.origin[v]).length() <= self.reach[v]
+    }
+}
+
 /// `dir` without its component along `normal`.
 fn tangent(dir: DVec3, normal: Option<DVec3>) -> DVec3 {
     match normal {
@@ -952,7 +981,7 @@ fn try_move(
     freedom: Freedom,
     target: Option<&dyn Target>,
     energy: Energy,
-    untangling: bool,
+    untangling: Option<&Leash>,
     keep: f64,
     stretch: f64,
     start: f64,
@@ -970,7 +999,7 @@ fn try_move(
     if dir == DVec3::ZERO {
         return None;
     }
-    let old_min = if untangling {
+    let old_min = if untangling.is_some() {
         f64::NEG_INFINITY
     } else {
         live_min(adj, v, q)
@@ -980,13 +1009,17 @@ fn try_move(
     while fraction >= LAST_STEP {
         let step = fraction * len;
         let y = freedom.place(target, x + dir * step, step);
+        if untangling.is_some_and(|leash| !leash.holds(v, y)) {
+            fraction *= 0.5;
+            continue;
+        }
         let e1 = vertex_value(mesh, adj, v, y, energy);
         if e1 < e0 && e1.is_finite() {
             let least = qualities_at(mesh, adj, v, y, &mut after);
             // While untangling any decrease is taken, except one that inverts a hex that was
             // valid: the set of valid hexes only grows. For quality, around an inverted hex
             // the old minimum is negative: a valid hex may still not invert.
-            let accepted = if untangling {
+            let accepted = if untangling.is_some() {
                 keeps_valid(adj, v, q, &after)
             } else {
                 least >= old_min.min(keep)
@@ -1125,6 +1158,7 @@ pub fn optimize_until(
     };
     // Untangle: every vertex of a hex that is inverted (or nearly flat), ε shrinking.
     let mut eps_rel = 0.1;
+    let leash = Leash::new(mesh, &adj);
     while stats.untangle_sweeps < opts.untangle_sweeps && q.iter().any(|&s| s <= 1e-3) {
         if stop() {
             stats.stopped = true;
@@ -1140,7 +1174,7 @@ pub fn optimize_until(
             &loose,
             target,
             Energy::untangling(eps_rel),
-            true,
+            Some(&leash),
             opts.keep_threshold,
             0.0,
             None,
@@ -1167,7 +1201,7 @@ pub fn optimize_until(
             opts.max_stretch
         };
         sweep(
-            mesh, &adj, q, &classes, &active, freedom, target, energy, false, keep, stretch, steps,
+            mesh, &adj, q, &classes, &active, freedom, target, energy, None, keep, stretch, steps,
         )
     };
     // Quality: the acceptance test never lets a vertex's worst hex get worse below
@@ -1403,7 +1437,7 @@ fn sweep(
     freedom: &[Freedom],
     target: Option<&dyn Target>,
     energy: Energy,
-    untangling: bool,
+    untangling: Option<&Leash>,
     keep: f64,
     stretch: f64,
     mut steps: Option<&mut [f64]>,
@@ -2238,6 +2272,81 @@ mod tests {
     }
 
     #[test]
+    fn untangling_keeps_every_vertex_on_its_leash() {
+        // The tangled block of the test below, untangled on a leash of a tenth of each
+        // vertex's reach: moves are made, and none goes past it.
+        let mut m = jittered_block(4, 11, 0.35);
+        m.positions[1 + 5 * (1 + 5)] += DVec3::new(1.4, 0.9, 0.0);
+        let adj = Adjacency::new(&m, Judge::Verdict);
+        let freedom = freedoms(&m, None, &OptimizeOptions::DEFAULT);
+        let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
+        let classes = colour(&m, &adj, &movable);
+        let mut q = adj.qualities(&m);
+        let mut leash = Leash::new(&m, &adj);
+        for r in &mut leash.reach {
+            *r *= 0.1;
+        }
+        let all = vec![true; m.positions.len()];
+        let mut moves = 0;
+        for _ in 0..20 {
+            let energy = Energy::untangling(0.1);
+            let moved = sweep(
+                &mut m,
+                &adj,
+                &mut q,
+                &classes,
+                &all,
+                &freedom,
+                None,
+                energy,
+                Some(&leash),
+                0.7,
+                0.0,
+                None,
+            );
+            moves += moved.len();
+        }
+        assert!(moves > 0);
+        for (v, p) in m.positions.iter().enumerate() {
+            let gone = (*p - leash.origin[v]).length();
+            assert!(
+                gone <= leash.reach[v],
+                "vertex {v}: {gone} > {}",
+                leash.reach[v]
+            );
+        }
+        // Free, the same sweeps take some vertex past that leash.
+        let mut free = jittered_block(4, 11, 0.35);
+        free.positions[1 + 5 * (1 + 5)] += DVec3::new(1.4, 0.9, 0.0);
+        let mut q = adj.qualities(&free);
+        let roomy = Leash {
+            origin: leash.origin.clone(),
+            reach: vec![f64::INFINITY; leash.reach.len()],
+        };
+        for _ in 0..20 {
+            let energy = Energy::untangling(0.1);
+            sweep(
+                &mut free,
+                &adj,
+                &mut q,
+                &classes,
+                &all,
+                &freedom,
+                None,
+                energy,
+                Some(&roomy),
+                0.7,
+                0.0,
+                None,
+            );
+        }
+        assert!(
+            (0..free.positions.len())
+                .any(|v| (free.positions[v] - leash.origin[v]).length() > leash.reach[v])
+        );
+    }
+
+    #[test]
     fn live_qualities_follow_every_move_bit_for_bit() {
         // A tangled block: the untangling, quality, finish (with its remembered steps) and
         // polish sweeps all move vertices; after each, the live array must be what a fresh
@@ -2257,12 +2366,13 @@ mod tests {
         let all = vec![true; m.positions.len()];
         let mut steps = vec![FIRST_STEP; m.positions.len()];
         let mut moves = 0;
+        let leash = Leash::new(&m, &adj);
         let phases = [
-            (Energy::untangling(0.1), true, None),
-            (Energy::quality(CornerMeasure::MeanRatio), false, None),
+            (Energy::untangling(0.1), Some(&leash), None),
+            (Energy::quality(CornerMeasure::MeanRatio), None, None),
             (
                 Energy::quality(CornerMeasure::InverseScaledJacobian),
-                false,
+                None,
                 Some(()),
             ),
         ];

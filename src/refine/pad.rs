@@ -16,15 +16,19 @@
 //! one ring of thin quads and stays closed. The boundary keeps its components and genus.
 //!
 //! Moves never make a hex worse than allowed: every hex around a moved vertex must keep a scaled
-//! Jacobian ≥ 0.1; one already below 0.1 at least half its old value (any move lowers such a
+//! Jacobian ≥ 0.1 (once its layer is down to an eighth: > 0); one already below 0.1 at least half its old value (any move lowers such a
 //! hex a little, so "≥ its old value" would stop the layer exactly where it is needed most); one
 //! already inverted may lose at most 0.1 (the untangler repairs it). Every new hex must be
 //! positive, except those on quads of hexes inverted before padding and those at vertices where
 //! the boundary folds: no move can make them valid, so they do not limit the moves. Where a hex
-//! fails, the moves of its vertices are halved, again and again, down to [`MIN_FRACTION`] (times
-//! shortest / mean incident edge length, so that near-collapsed edges are respected too): each
-//! vertex gets the largest fraction 2^-k that satisfies every affected hex. [`PadStats`] counts
-//! the vertices so limited, and the hexes that no fraction could satisfy.
+//! fails, the moves of its vertices are halved, again and again: down to an eighth
+//! ([`COARSE_FRACTION`]) while it is merely below its bound, and on down to [`MIN_FRACTION`]
+//! (times shortest / mean incident edge length, so that near-collapsed edges are respected too)
+//! only while it would be inverted — a layer cut to 2^-10 is a sliver (edge ratios in the
+//! thousands where the wall folds) that the optimizer cannot thicken, while a low valid hex it
+//! can raise. Each vertex gets the largest fraction 2^-k that satisfies every affected hex.
+//! [`PadStats`] counts the vertices so limited, the hexes left low at an eighth, and the hexes
+//! that no fraction could satisfy.
 //!
 //! The direction of a move is the area-weighted inward normal, unless it makes more than about
 //! 73° with the normal of one of the vertex's padded quad corners (a saddle or a crease at a
@@ -84,9 +88,14 @@ pub struct PadStats {
     /// Boundary vertices with no inward direction (zero normal): not moved, their new hexes
     /// are flat. 0 on any sane mesh.
     pub unmoved_vertices: usize,
-    /// Hexes still below their bound (see the module docs) with every vertex at its smallest
-    /// fraction. 0 on any sane mesh.
+    /// Hexes still below their bound with every vertex at its smallest fraction, the bound
+    /// being validity once the layer is down to an eighth (see the module docs). 0 on any
+    /// sane mesh.
     pub unresolved_hexes: usize,
+    /// Old hexes left valid but below their bound where every vertex's layer had reached an
+    /// eighth ([`COARSE_FRACTION`]): a thinner layer would only leave slivers, and the
+    /// optimizer raises such hexes.
+    pub low_hexes: usize,
     /// Hexes around moved vertices that were inverted (scaled Jacobian ≤ 0) before padding: they
     /// may lose up to 0.1 of scaled Jacobian, and are left to the untangler.
     pub inverted_before: usize,
@@ -113,6 +122,7 @@ impl PadStats {
             min_fraction: 1.0,
             unmoved_vertices: 0,
             unresolved_hexes: 0,
+            low_hexes: 0,
             inverted_before: 0,
             folded_vertices: 0,
             exempt_new_hexes: 0,
@@ -145,6 +155,34 @@ fn bound(old: f64) -> f64 {
     } else {
         old - INVERTED_SLACK
     }
+}
+
+/// Below this fraction of its layer a vertex's move is halved further only for a hex that would
+/// otherwise be inverted (or, already inverted, lose more than [`INVERTED_SLACK`]), not merely
+/// fall below [`bound`]: a layer cut to 2^-10 is a sliver the optimizer cannot thicken, while a
+/// low but valid hex it can raise.
+pub const COARSE_FRACTION: f64 = 1.0 / 8.0;
+
+/// The least scaled Jacobian below which a hex of old value `old` still halves moves under
+/// [`COARSE_FRACTION`]: positive for a hex that was valid, [`bound`] for an inverted one.
+fn inversion_bound(old: f64) -> f64 {
+    if old > 0.0 {
+        INVERSION_MARGIN
+    } else {
+        bound(old)
+    }
+}
+
+/// The scaled Jacobian a hex valid before padding keeps at least, whatever the cut.
+const INVERSION_MARGIN: f64 = 0.0;
+
+/// How far the moves of a failing hex's vertices are halved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Cut {
+    /// Down to [`COARSE_FRACTION`]: the hex is below its [`bound`] but not inverted.
+    ToCoarse,
+    /// Down to each vertex's floor: the hex would be inverted.
+    ToFloor,
 }
 
 /// The area-weighted normal is kept when it makes at most acos(0.3) ≈ 73° with the normal of
@@ -454,37 +492,57 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
                 })
         })
         .collect();
-    let acceptable = |work: &[DVec3], h: usize| {
+    // How far a hex halves its vertices' moves: not at all when it passes; down to
+    // [`COARSE_FRACTION`] when it is merely below its bound; down to each vertex's floor when
+    // it would be inverted.
+    let cut = |work: &[DVec3], h: usize| -> Option<Cut> {
+        let sj = scaled_jacobian(&all_hex(h).map(|v| work[v as usize]));
         if h < nh {
-            scaled_jacobian(&all_hex(h).map(|v| work[v as usize])) >= bound(old_sj[h])
+            if sj >= bound(old_sj[h]) {
+                None
+            } else if sj > inversion_bound(old_sj[h]) {
+                Some(Cut::ToCoarse)
+            } else {
+                Some(Cut::ToFloor)
+            }
+        } else if exempt[h - nh] || sj > 0.0 {
+            None
         } else {
-            exempt[h - nh] || scaled_jacobian(&all_hex(h).map(|v| work[v as usize])) > 0.0
+            Some(Cut::ToFloor)
         }
     };
 
     // Halve the moves of the vertices of failing hexes until every hex passes or is stuck.
+    let old_affected: Vec<u32> = affected
+        .iter()
+        .copied()
+        .filter(|&h| (h as usize) < nh)
+        .collect();
     let mut check = affected;
     let mut unresolved = 0;
     let mut round = 1u32;
     let mut halved_in = vec![0u32; nv];
     while !check.is_empty() {
-        let bad: Vec<u32> = check
+        let bad: Vec<(u32, Cut)> = check
             .par_iter()
-            .copied()
-            .filter(|&h| !acceptable(&work, h as usize))
+            .filter_map(|&h| cut(&work, h as usize).map(|c| (h, c)))
             .collect();
         round += 1;
         let mut halved: Vec<usize> = Vec::new();
-        for &h in &bad {
+        for &(h, c) in &bad {
             let mut any = false;
             for &v in all_hex(h as usize) {
                 let v = v as usize;
                 if v >= nv || fraction[v] == 0.0 {
                     continue;
                 }
+                let least = match c {
+                    Cut::ToCoarse => floor[v].max(COARSE_FRACTION),
+                    Cut::ToFloor => floor[v],
+                };
                 if halved_in[v] == round {
                     any = true;
-                } else if fraction[v] > floor[v] {
+                } else if fraction[v] > least {
                     any = true;
                     halved_in[v] = round;
                     fraction[v] *= 0.5;
@@ -492,7 +550,7 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
                     halved.push(v);
                 }
             }
-            if !any {
+            if !any && c == Cut::ToFloor {
                 unresolved += 1;
             }
         }
@@ -507,6 +565,10 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         }
     }
 
+    let low_hexes = old_affected
+        .par_iter()
+        .filter(|&&h| cut(&work, h as usize) == Some(Cut::ToCoarse))
+        .count();
     let moved_vertices = origin
         .iter()
         .filter(|&&v| fraction[v as usize] > 0.0)
@@ -551,6 +613,7 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         unmoved_vertices: unmoved,
         redirected_vertices: redirected,
         unresolved_hexes: unresolved,
+        low_hexes,
         inverted_before: old_sj.iter().filter(|&&s| s <= 0.0).count(),
         exempt_new_hexes: exempt.iter().filter(|&&f| f).count(),
         folded_vertices: folded.iter().filter(|&&f| f).count(),
@@ -848,6 +911,44 @@ mod tests {
         assert_eq!(stats.unresolved_hexes, 0);
         let sj = scaled_jacobians(&p);
         assert!(sj[0] >= 0.1, "{sj:?}");
+        assert!(sj.iter().all(|&s| s > 0.0), "{sj:?}");
+        assert!(check_topology(&p).is_valid());
+    }
+
+    /// A block of 2 × 2 × 2 cubes of side ½ padded with a layer so thick that every wall
+    /// vertex moves `d` = ½ × thickness × fraction towards the axis: each old hex's section
+    /// is a quarter square whose outer corner closes in on the axis, positive up to d = ½.
+    fn pad_thick(thickness: f64) -> (HexMesh, PadStats, Vec<f64>) {
+        let m = block(2, 0.0);
+        let opts = PadOptions {
+            thickness,
+            pad_caps: false,
+        };
+        let (p, stats) = pad(&m, &opts);
+        let sj = scaled_jacobians(&p);
+        (p, stats, sj)
+    }
+
+    #[test]
+    fn layers_stop_at_an_eighth_unless_a_hex_would_invert() {
+        // At an eighth d = 0.49: the old hexes are valid but below the bound of 0.1, and the
+        // layer stays there instead of halving on to a sixteenth (a sliver).
+        let (p, stats, sj) = pad_thick(0.49 * 16.0);
+        assert_eq!(stats.min_fraction, COARSE_FRACTION, "{stats:?}");
+        let least_old = sj[..8].iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(least_old > 0.0 && least_old < 0.1, "{sj:?}");
+        let low = sj[..8].iter().filter(|&&s| s < 0.1).count();
+        assert_eq!(stats.low_hexes, low);
+        assert!(low > 0);
+        assert!(sj.iter().all(|&s| s > 0.0), "{sj:?}");
+        assert_eq!(stats.unresolved_hexes, 0);
+        assert!(check_topology(&p).is_valid());
+        // At an eighth d = 0.55, past the axis: the old hexes would invert, so the layer is
+        // halved once more, to d = 0.275, where they are above the bound again.
+        let (p, stats, sj) = pad_thick(0.55 * 16.0);
+        assert_eq!(stats.min_fraction, COARSE_FRACTION / 2.0, "{stats:?}");
+        assert!(sj[..8].iter().all(|&s| s >= 0.1), "{sj:?}");
+        assert_eq!(stats.low_hexes, 0);
         assert!(sj.iter().all(|&s| s > 0.0), "{sj:?}");
         assert!(check_topology(&p).is_valid());
     }
