@@ -2271,79 +2271,63 @@ mod tests {
         assert_eq!(run(1), run(3));
     }
 
-    #[test]
-    fn untangling_keeps_every_vertex_on_its_leash() {
-        // The tangled block of the test below, untangled on a leash of a tenth of each
-        // vertex's reach: moves are made, and none goes past it.
+    /// A jittered block with one vertex pushed through its neighbours (several hexes
+    /// invert), with what the sweeps need: adjacency, freedoms and colours.
+    fn tangled_block() -> (HexMesh, Adjacency, Vec<Freedom>, Vec<Vec<u32>>) {
         let mut m = jittered_block(4, 11, 0.35);
         m.positions[1 + 5 * (1 + 5)] += DVec3::new(1.4, 0.9, 0.0);
         let adj = Adjacency::new(&m, Judge::Verdict);
         let freedom = freedoms(&m, None, &OptimizeOptions::DEFAULT);
         let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
         let classes = colour(&m, &adj, &movable);
-        let mut q = adj.qualities(&m);
-        let mut leash = Leash::new(&m, &adj);
+        (m, adj, freedom, classes)
+    }
+
+    #[test]
+    fn untangling_keeps_every_vertex_on_its_leash() {
+        // Twenty untangling sweeps on a leash of a tenth of each vertex's reach: moves are
+        // made, and none goes past it; with no leash, some vertex does.
+        let (start, adj, freedom, classes) = tangled_block();
+        let all = vec![true; start.positions.len()];
+        let untangle = |leash: &Leash| {
+            let mut m = start.clone();
+            let mut q = adj.qualities(&m);
+            let mut moves = 0;
+            for _ in 0..20 {
+                let energy = Energy::untangling(0.1);
+                moves += sweep(
+                    &mut m,
+                    &adj,
+                    &mut q,
+                    &classes,
+                    &all,
+                    &freedom,
+                    None,
+                    energy,
+                    Some(leash),
+                    0.7,
+                    0.0,
+                    None,
+                )
+                .len();
+            }
+            (m, moves)
+        };
+        let mut leash = Leash::new(&start, &adj);
         for r in &mut leash.reach {
             *r *= 0.1;
         }
-        let all = vec![true; m.positions.len()];
-        let mut moves = 0;
-        for _ in 0..20 {
-            let energy = Energy::untangling(0.1);
-            let moved = sweep(
-                &mut m,
-                &adj,
-                &mut q,
-                &classes,
-                &all,
-                &freedom,
-                None,
-                energy,
-                Some(&leash),
-                0.7,
-                0.0,
-                None,
-            );
-            moves += moved.len();
-        }
+        let past =
+            |m: &HexMesh, v: usize| (m.positions[v] - leash.origin[v]).length() > leash.reach[v];
+        let (held, moves) = untangle(&leash);
         assert!(moves > 0);
-        for (v, p) in m.positions.iter().enumerate() {
-            let gone = (*p - leash.origin[v]).length();
-            assert!(
-                gone <= leash.reach[v],
-                "vertex {v}: {gone} > {}",
-                leash.reach[v]
-            );
-        }
-        // Free, the same sweeps take some vertex past that leash.
-        let mut free = jittered_block(4, 11, 0.35);
-        free.positions[1 + 5 * (1 + 5)] += DVec3::new(1.4, 0.9, 0.0);
-        let mut q = adj.qualities(&free);
+        assert!((0..held.positions.len()).all(|v| !past(&held, v)));
         let roomy = Leash {
             origin: leash.origin.clone(),
             reach: vec![f64::INFINITY; leash.reach.len()],
         };
-        for _ in 0..20 {
-            let energy = Energy::untangling(0.1);
-            sweep(
-                &mut free,
-                &adj,
-                &mut q,
-                &classes,
-                &all,
-                &freedom,
-                None,
-                energy,
-                Some(&roomy),
-                0.7,
-                0.0,
-                None,
-            );
-        }
-        assert!(
-            (0..free.positions.len())
-                .any(|v| (free.positions[v] - leash.origin[v]).length() > leash.reach[v])
-        );
+        let (free, _) = untangle(&roomy);
+        assert!((0..free.positions.len()).any(|v| past(&free, v)));
     }
 
     #[test]
@@ -2351,13 +2335,7 @@ mod tests {
         // A tangled block: the untangling, quality, finish (with its remembered steps) and
         // polish sweeps all move vertices; after each, the live array must be what a fresh
         // pass over the mesh gives.
-        let mut m = jittered_block(4, 11, 0.35);
-        // One vertex pushed through its neighbours: several hexes invert.
-        m.positions[1 + 5 * (1 + 5)] += DVec3::new(1.4, 0.9, 0.0);
-        let adj = Adjacency::new(&m, Judge::Verdict);
-        let freedom = freedoms(&m, None, &OptimizeOptions::DEFAULT);
-        let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
-        let classes = colour(&m, &adj, &movable);
+        let (mut m, adj, freedom, classes) = tangled_block();
         let mut q = adj.qualities(&m);
         assert!(
             q.iter().any(|&s| s <= 0.0),
