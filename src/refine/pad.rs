@@ -16,9 +16,10 @@
 //! one ring of thin quads and stays closed. The boundary keeps its components and genus.
 //!
 //! Moves never make a hex worse than allowed: every hex around a moved vertex must keep a scaled
-//! Jacobian ≥ 0.1 (once its layer is down to an eighth: > 0); one already below 0.1 at least half its old value (any move lowers such a
-//! hex a little, so "≥ its old value" would stop the layer exactly where it is needed most); one
-//! already inverted may lose at most 0.1 (the untangler repairs it). Every new hex must be
+//! Jacobian ≥ 0.1 (once its layer is down to an eighth: > 0); one already below 0.1 at least
+//! half its old value (any move lowers such a hex a little, so "≥ its old value" would stop the
+//! layer exactly where it is needed most); one already inverted may lose at most 0.1 (the
+//! untangler repairs it). Every new hex must be
 //! positive, except those on quads of hexes inverted before padding and those at vertices where
 //! the boundary folds: no move can make them valid, so they do not limit the moves. Where a hex
 //! fails, the moves of its vertices are halved, again and again: down to an eighth
@@ -173,7 +174,9 @@ fn inversion_bound(old: f64) -> f64 {
     }
 }
 
-/// The scaled Jacobian a hex valid before padding keeps at least, whatever the cut.
+/// The scaled Jacobian a hex valid before padding keeps at least, whatever the cut. 0.05 was
+/// measured too: no better on the thin trees under rigid motions (summed minima 5.91 against
+/// 5.97 over 27 runs).
 const INVERSION_MARGIN: f64 = 0.0;
 
 /// How far the moves of a failing hex's vertices are halved.
