@@ -146,7 +146,8 @@ fn tight_junctions_are_inversion_free() {
 /// most its step (0.358 → 0.617, 0.299 → 0.690). tree4 was on the list from the polish's
 /// long last step (0.329 → 0.542) to then (0.456: a padding hex flattened to a tenth of its
 /// width where two tubes overlap, as on the other thin trees), and is back on it since the
-/// padding cuts its layer below an eighth only where a hex would invert (0.428 → 0.505).
+/// padding cuts its layer below an eighth only where a hex would invert (0.428 → 0.505;
+/// 0.738 with degree-3 splits from 21°).
 const SHARED_AT_MIN_FLOOR: [&str; 31] = [
     "cactus.skel",
     "dino.skel",
@@ -182,7 +183,8 @@ const SHARED_AT_MIN_FLOOR: [&str; 31] = [
 ];
 
 /// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: tree1's
-/// leaves lie inside their neighbours' tubes (0.892). inter4 reaches it since its tetrahedral
+/// leaves lie inside their neighbours' tubes (0.878; 0.892 before degree-3 junctions split
+/// from 21°). inter4 reaches it since its tetrahedral
 /// 4-way junction, which no template fits, is split into two 3-way ones (0.875 → 0.924).
 const SHARED_BELOW_MEAN_FLOOR: [&str; 1] = ["tree1.cgr"];
 
@@ -234,8 +236,8 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
             let overlapping = crate::util::boundary_faces_inside_other_hexes(&out.mesh);
             eprintln!("{name}: {overlapping} boundary faces inside other hexes");
             if SHARED_SELF_OVERLAP.contains(&file) {
-                // The check sees it (5, 1, 29 and 277 faces; hexcheck 6, 1, 28 and 281);
-                // once it is gone, the file leaves the list.
+                // The check sees it (29 and 277 faces; hexcheck 30 and 278); once it is
+                // gone, the file leaves the list.
                 assert!(overlapping > 0, "{name}: no overlap any more");
                 overlapped += 1;
             } else {
@@ -255,8 +257,9 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
 /// tree2 joined with the finish's stretch guard (fifteenth session: one face; hexcheck
 /// agrees), which moved the thin trees' paths as any change does. tree1 left it (41 faces →
 /// none, hexcheck agrees) with the untangling's leash and the padding's eighth (seventeenth
-/// session).
-const SHARED_SELF_OVERLAP: [&str; 4] = ["tree0.cgr", "tree2.cgr", "tree5.cgr", "tree6.cgr"];
+/// session), tree0 (5 faces → none) and tree2 (1 → none) when degree-3 junctions split from
+/// 21° (was 18°).
+const SHARED_SELF_OVERLAP: [&str; 2] = ["tree5.cgr", "tree6.cgr"];
 
 /// Three fixed rigid motions with uniform scalings: (rotation, scale, shift).
 fn motions() -> [(glam::DQuat, f64, glam::DVec3); 3] {
@@ -349,7 +352,8 @@ fn dinopet_beats_table_1_under_rigid_motions() {
 /// under two more rigid motions with scaling (with their own radii, 0.05 where a file gives
 /// none). Under the second, tree6.cgr's coarse mesh used to spread over 300 radii while it
 /// was untangled and kept 3 inverted hexes (min −0.886) through every retry; the untangling
-/// now keeps each vertex within 1.5 of its edges of where it started (0.182 then).
+/// now keeps each vertex within 1.5 of its edges of where it started (0.182 then; 0.020
+/// since degree-3 junctions split from 21°).
 #[test]
 fn thin_trees_stay_inversion_free_under_rigid_motions() {
     use glam::{DQuat, DVec3};

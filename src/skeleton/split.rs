@@ -43,7 +43,11 @@ pub struct SplitOptions {
     pub tight_angle_deg: f64,
     /// Degree-3 branching points are split (the two close branches moved out to a
     /// sub-centre of their own) when two of their branches are closer than this angle
-    /// (degrees). Default value: 18.
+    /// (degrees). Default value: 21: since the untangling keeps its vertices on a leash,
+    /// 21° raised the thin trees (tree2.cgr 0.172 → 0.432, tree4.cgr 0.505 → 0.738; summed
+    /// minima over the 55 skeleton inputs 35.48 → 36.24, over nine thin trees under two rigid
+    /// motions 6.61 → 7.59) with no inverted hex; 20° gained less (35.75) and 24° left
+    /// tree6.cgr an inverted hex. tree1.cgr's mean falls (0.892 → 0.878).
     pub tight_angle_deg_degree_3: f64,
     /// Degree-4 branching points that no template fits (neither the cube nor the orange
     /// slice: the tetrahedral 4-way of inter4.cgr) are split into two of degree 3 when all
@@ -60,7 +64,7 @@ impl SplitOptions {
     pub const DEFAULT: SplitOptions = SplitOptions {
         min_degree: 5,
         tight_angle_deg: 30.0,
-        tight_angle_deg_degree_3: 18.0,
+        tight_angle_deg_degree_3: 21.0,
         wide_angle_deg_degree_4: 70.0,
     };
 
