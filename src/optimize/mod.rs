@@ -1158,13 +1158,15 @@ pub fn optimize_until(
     };
     // Untangle: every vertex of a hex that is inverted (or nearly flat), ε shrinking.
     let mut eps_rel = 0.1;
-    let leash = Leash::new(mesh, &adj);
+    // Taken on the first sweep: most meshes have nothing to untangle.
+    let mut leash: Option<Leash> = None;
     while stats.untangle_sweeps < opts.untangle_sweeps && q.iter().any(|&s| s <= 1e-3) {
         if stop() {
             stats.stopped = true;
             break;
         }
         let active = active_vertices(mesh, &q, 1e-3, 2);
+        let leash = &*leash.get_or_insert_with(|| Leash::new(mesh, &adj));
         sweep(
             mesh,
             &adj,
@@ -1174,7 +1176,7 @@ pub fn optimize_until(
             &loose,
             target,
             Energy::untangling(eps_rel),
-            Some(&leash),
+            Some(leash),
             opts.keep_threshold,
             0.0,
             None,

@@ -19,9 +19,9 @@
 //! Jacobian ≥ 0.1 (once its layer is down to an eighth: > 0); one already below 0.1 at least
 //! half its old value (any move lowers such a hex a little, so "≥ its old value" would stop the
 //! layer exactly where it is needed most); one already inverted may lose at most 0.1 (the
-//! untangler repairs it). Every new hex must be
-//! positive, except those on quads of hexes inverted before padding and those at vertices where
-//! the boundary folds: no move can make them valid, so they do not limit the moves. Where a hex
+//! untangler repairs it). Every new hex must be positive, except those on quads of hexes
+//! inverted before padding and those at vertices where the boundary folds: no move can make
+//! them valid, so they do not limit the moves. Where a hex
 //! fails, the moves of its vertices are halved, again and again: down to an eighth
 //! ([`COARSE_FRACTION`]) while it is merely below its bound, and on down to [`MIN_FRACTION`]
 //! (times shortest / mean incident edge length, so that near-collapsed edges are respected too)
@@ -161,23 +161,10 @@ fn bound(old: f64) -> f64 {
 /// Below this fraction of its layer a vertex's move is halved further only for a hex that would
 /// otherwise be inverted (or, already inverted, lose more than [`INVERTED_SLACK`]), not merely
 /// fall below [`bound`]: a layer cut to 2^-10 is a sliver the optimizer cannot thicken, while a
-/// low but valid hex it can raise.
+/// low but valid hex it can raise. Measured on nine thin trees, unmoved and under two rigid
+/// motions (summed minima, 27 runs): a quarter 6.40 against 6.61; keeping 0.05 instead of
+/// validity 5.91 against 5.97 (with the 18° splits of then).
 pub const COARSE_FRACTION: f64 = 1.0 / 8.0;
-
-/// The least scaled Jacobian below which a hex of old value `old` still halves moves under
-/// [`COARSE_FRACTION`]: positive for a hex that was valid, [`bound`] for an inverted one.
-fn inversion_bound(old: f64) -> f64 {
-    if old > 0.0 {
-        INVERSION_MARGIN
-    } else {
-        bound(old)
-    }
-}
-
-/// The scaled Jacobian a hex valid before padding keeps at least, whatever the cut. 0.05 was
-/// measured too: no better on the thin trees under rigid motions (summed minima 5.91 against
-/// 5.97 over 27 runs).
-const INVERSION_MARGIN: f64 = 0.0;
 
 /// How far the moves of a failing hex's vertices are halved.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -503,7 +490,7 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         if h < nh {
             if sj >= bound(old_sj[h]) {
                 None
-            } else if sj > inversion_bound(old_sj[h]) {
+            } else if old_sj[h] > 0.0 && sj > 0.0 {
                 Some(Cut::ToCoarse)
             } else {
                 Some(Cut::ToFloor)
@@ -516,13 +503,11 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
     };
 
     // Halve the moves of the vertices of failing hexes until every hex passes or is stuck.
-    let old_affected: Vec<u32> = affected
-        .iter()
-        .copied()
-        .filter(|&h| (h as usize) < nh)
-        .collect();
     let mut check = affected;
     let mut unresolved = 0;
+    // Hexes found below their bound with every vertex at an eighth: each low one at the end
+    // was so at its last check, after which none of its vertices moved.
+    let mut stuck_low: Vec<u32> = Vec::new();
     let mut round = 1u32;
     let mut halved_in = vec![0u32; nv];
     while !check.is_empty() {
@@ -553,8 +538,11 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
                     halved.push(v);
                 }
             }
-            if !any && c == Cut::ToFloor {
-                unresolved += 1;
+            if !any {
+                match c {
+                    Cut::ToFloor => unresolved += 1,
+                    Cut::ToCoarse => stuck_low.push(h),
+                }
             }
         }
         check = Vec::new();
@@ -568,8 +556,10 @@ pub fn pad(mesh: &HexMesh, opts: &PadOptions) -> (HexMesh, PadStats) {
         }
     }
 
-    let low_hexes = old_affected
-        .par_iter()
+    stuck_low.sort_unstable();
+    stuck_low.dedup();
+    let low_hexes = stuck_low
+        .iter()
         .filter(|&&h| cut(&work, h as usize) == Some(Cut::ToCoarse))
         .count();
     let moved_vertices = origin
