@@ -28,6 +28,16 @@ pub trait Target: Sync {
     fn normal(&self, p: DVec3) -> DVec3 {
         self.closest(p).1
     }
+    /// [`Target::closest_point`] for a caller that expects the surface within `hint` of `p`
+    /// (a vertex on it, moved by `hint`): the same point, found sooner by a search that
+    /// prunes at the hint, or by the full search when the hint was wrong.
+    fn closest_point_near(&self, p: DVec3, _hint: f64) -> DVec3 {
+        self.closest_point(p)
+    }
+    /// [`Target::normal`], with a hint as in [`Target::closest_point_near`].
+    fn normal_near(&self, p: DVec3, _hint: f64) -> DVec3 {
+        self.normal(p)
+    }
     /// Points spread over the surface, each with the area it stands for: the fit pulls the
     /// wall towards the parts of the surface that no wall vertex is near (see
     /// `optimize::fit_boundary`). Empty (the default) when the target has none to offer.

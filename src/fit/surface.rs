@@ -139,6 +139,19 @@ impl SurfaceTarget {
         Some(self.finish(p, proj.point, t, location))
     }
 
+    /// [`SurfaceTarget::project`] through [`SurfaceTarget::project_within`] `hint` first: the
+    /// optimizer's trial points are within a step of the surface, and a search bounded there
+    /// skips most of the hierarchy.
+    fn project_near(&self, p: DVec3, hint: f64) -> SurfaceProjection {
+        if hint.is_finite()
+            && hint > 0.0
+            && let Some(q) = self.project_within(p, hint)
+        {
+            return q;
+        }
+        self.project(p)
+    }
+
     /// The normal of the feature the closest point `q` (on triangle `t`) lands on, and the sign.
     fn finish(
         &self,
@@ -213,6 +226,14 @@ impl Target for SurfaceTarget {
         self.project(p).signed_distance
     }
 
+    fn closest_point_near(&self, p: DVec3, hint: f64) -> DVec3 {
+        self.project_near(p, hint).point
+    }
+
+    fn normal_near(&self, p: DVec3, hint: f64) -> DVec3 {
+        self.project_near(p, hint).normal
+    }
+
     fn coverage_samples(&self) -> &[(DVec3, f64)] {
         &self.samples
     }
@@ -250,6 +271,11 @@ mod tests {
         let d = t.project(p).signed_distance;
         assert_eq!(t.project_within(p, 1.01 * d), Some(t.project(p)));
         assert_eq!(t.project_within(p, 0.99 * d), None);
+        // A hinted query gives what the full one does, whether the hint holds or not.
+        for hint in [1e-6 * d, 0.99 * d, 1.01 * d, 100.0, f64::NAN, 0.0] {
+            assert_eq!(t.closest_point_near(p, hint), t.closest_point(p), "{hint}");
+            assert_eq!(t.normal_near(p, hint), t.normal(p), "{hint}");
+        }
         // Bad input: no panic.
         let _ = t.project(DVec3::NAN);
         let bad = TriangleSurface {

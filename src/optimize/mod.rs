@@ -226,9 +226,10 @@ enum Freedom {
 impl Freedom {
     /// The normal of the plane the vertex at `x` moves in (to first order, when sliding), if
     /// it is held to one.
-    fn normal(self, target: Option<&dyn Target>, x: DVec3) -> Option<DVec3> {
+    /// A sliding vertex is expected within `hint` of the target.
+    fn normal(self, target: Option<&dyn Target>, x: DVec3, hint: f64) -> Option<DVec3> {
         match (self, target) {
-            (Freedom::Slide, Some(t)) => Some(t.normal(x)),
+            (Freedom::Slide, Some(t)) => Some(t.normal_near(x, hint)),
             (Freedom::InPlane(n), _) => Some(n),
             _ => None,
         }
@@ -242,7 +243,8 @@ impl Freedom {
     fn place(self, target: Option<&dyn Target>, y: DVec3, reach: f64) -> DVec3 {
         match (self, target) {
             (Freedom::Slide, Some(t)) => {
-                let c = t.closest_point(y);
+                // From a vertex on the target, `y` is within `reach` of it.
+                let c = t.closest_point_near(y, 2.0 * reach);
                 let to_target = c - y;
                 let gap = to_target.length();
                 if gap <= reach {
@@ -995,7 +997,7 @@ fn try_move(
     if !g.is_finite() || g.length_squared() == 0.0 || len == 0.0 {
         return None;
     }
-    let dir = tangent(-g, freedom.normal(target, x)).normalize_or_zero();
+    let dir = tangent(-g, freedom.normal(target, x, LAST_STEP * len)).normalize_or_zero();
     if dir == DVec3::ZERO {
         return None;
     }
@@ -1567,7 +1569,7 @@ fn polish_vertex(
     let x = mesh.positions[v];
     let current = live_min(adj, v, q);
     let len = mean_edge(mesh, adj, v);
-    let normal = freedom.normal(target, x);
+    let normal = freedom.normal(target, x, LAST_STEP * len);
     // The axes, and the descent direction of a high power of the energy (close to max-min).
     let max_min = Energy {
         power: 8,
