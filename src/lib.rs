@@ -31,6 +31,7 @@ mod kdtree;
 mod lanes;
 pub mod optimize;
 pub mod pipeline;
+pub mod pose;
 pub mod quality;
 mod random;
 pub mod refine;

@@ -27,6 +27,8 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 mod local_refinement;
+mod pose;
+use crate::pose::Pose;
 use local_refinement::refine_branches;
 pub use local_refinement::{LocalRefinementOptions, LocalRefinementReport, named_branches};
 
@@ -66,6 +68,15 @@ pub struct MeshOptions {
     /// and the first inversion-free mesh (or the one with the fewest inverted hexes) kept.
     /// Default value: 3.
     pub retries: usize,
+    /// Mesh the input in its canonical pose ([`Pose`]: centred, on its principal axes, of
+    /// unit size, rounded to a grid) and move the mesh back: a rigidly moved or uniformly
+    /// scaled copy of an input then gets the same mesh, moved and scaled with it, where
+    /// otherwise the last bits a motion changes take the optimizer down another path. Default
+    /// value: false, as the canonical pose is one more draw from the spread the motions make
+    /// (README, Status): it lowered the summed minima over the 55 skeleton inputs 36.20 →
+    /// 36.04 (the floor reached on 45 against 44) and over the five shared surfaces 2.41 →
+    /// 1.92 (vessel.off 0.676 → 0.358).
+    pub canonical_pose: bool,
 }
 
 /// [`MeshOptions::tube_blend`]'s default.
@@ -89,6 +100,7 @@ impl MeshOptions {
         optimization: OptimizeOptions::DEFAULT,
         extraction: ExtractOptions::DEFAULT,
         retries: DEFAULT_RETRIES,
+        canonical_pose: false,
     };
 }
 
@@ -109,6 +121,7 @@ impl MeshOptions {
         optimization: OptimizeOptions::DEFAULT,
         extraction: ExtractOptions::DEFAULT,
         retries: DEFAULT_RETRIES,
+        canonical_pose: false,
     };
 }
 
@@ -365,20 +378,51 @@ impl<'a> Clock<'a> {
     }
 }
 
-/// Meshes a validated skeleton; the wall is fitted to the tube of the skeleton.
+/// Meshes a validated skeleton; the wall is fitted to the tube of the skeleton (in its
+/// canonical pose with [`MeshOptions::canonical_pose`]).
 pub fn mesh_skeleton(
     input: &Skeleton,
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
     let clock = Clock::new(observer);
-    mesh_with_retries(input, None, opts, clock)
+    if !opts.canonical_pose {
+        return mesh_with_retries(input, None, opts, clock);
+    }
+    let pose = Pose::of_points(&input.positions);
+    let canonical = pose::skeleton_to_canonical(&pose, input);
+    let opts = pose::options_to_canonical(&pose, opts);
+    let out = mesh_with_retries(&canonical, None, &opts, clock)?;
+    Ok(pose::output_from_canonical(&pose, out))
 }
 
 /// Meshes the shape bounded by a validated surface: its skeleton is extracted (mean curvature
 /// flow) unless one is given, and the wall is fitted to the surface. The report adds the
-/// extraction's statistics and the distances between the mesh boundary and the surface.
+/// extraction's statistics and the distances between the mesh boundary and the surface. With
+/// [`MeshOptions::canonical_pose`], the surface's pose is the canonical one.
 pub fn mesh_surface(
+    surface: &TriangleSurface,
+    skeleton: Option<&Skeleton>,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+) -> Result<MeshOutput, PipelineError> {
+    let mut out = if opts.canonical_pose {
+        let pose = Pose::of_points(&surface.positions);
+        let posed_surface = pose::surface_to_canonical(&pose, surface);
+        let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(&pose, s));
+        let opts = pose::options_to_canonical(&pose, opts);
+        let out = mesh_surface_as_posed(&posed_surface, posed_skeleton.as_ref(), &opts, observer)?;
+        pose::output_from_canonical(&pose, out)
+    } else {
+        mesh_surface_as_posed(surface, skeleton, opts, observer)?
+    };
+    out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
+    Ok(out)
+}
+
+/// [`mesh_surface`] in the pose it is given (without the distances, which are measured on the
+/// mesh as returned).
+fn mesh_surface_as_posed(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
     opts: &MeshOptions,
@@ -427,7 +471,6 @@ pub fn mesh_surface(
     opts.optimization.close_gaps.get_or_insert(true);
     let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
     out.report.extraction = stats;
-    out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
     out.extracted = extracted;
     Ok(out)
 }

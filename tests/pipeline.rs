@@ -306,6 +306,62 @@ mod invariance {
         }
     }
 
+    /// With `canonical_pose`, a rigidly moved and scaled copy gets the moved mesh, bit for bit
+    /// in its qualities: on star7.json and the thin tree2.cgr (whose minimum the input's own
+    /// pose moved by ±0.2 under motions), which have distinct principal axes and are skewed
+    /// along them. A symmetric input (the Y, the T, tree.json) is meshed in one of its
+    /// symmetric poses, which one depending on the last bits, and is not asserted here.
+    #[test]
+    fn canonical_pose_meshes_a_moved_copy_as_the_moved_mesh() {
+        let opts = MeshOptions {
+            canonical_pose: true,
+            ..MeshOptions::DEFAULT
+        };
+        let motion = (
+            DQuat::from_axis_angle(DVec3::new(-2.0, 1.0, 0.5).normalize(), 2.1),
+            0.35,
+            DVec3::new(10.0, 3.0, -1.0),
+        );
+        let mut inputs = vec![("star7.json".to_string(), fixture("star7.json"))];
+        if let Some(dir) = crate::util::shared_data("graphs") {
+            let read_opts = tubehex::skeleton::ReadOptions {
+                default_radius: Some(0.05),
+            };
+            let path = dir.join("tree2.cgr");
+            let (s, _) = tubehex::skeleton::read_skeleton(&path, &read_opts).unwrap();
+            inputs.push(("tree2.cgr".to_string(), s));
+        }
+        for (name, s) in inputs {
+            let base = mesh_skeleton(&s, &opts, &Silent).unwrap();
+            let copy = moved(&s, motion.0, motion.1, motion.2);
+            let other = mesh_skeleton(&copy, &opts, &Silent).unwrap();
+            crate::util::assert_moved_mesh(&name, &base, &other, motion);
+            // The reported positions move too.
+            let (pa, pb) = (
+                &base.report.branching_points,
+                &other.report.branching_points,
+            );
+            assert_eq!(pa.len(), pb.len());
+            for (x, y) in pa.iter().zip(pb) {
+                let expected = motion.0 * (DVec3::from(x.position) * motion.1) + motion.2;
+                assert!(
+                    (expected - DVec3::from(y.position)).length() < 1e-9,
+                    "{name}"
+                );
+            }
+            assert_eq!(
+                base.skeleton.positions.len(),
+                other.skeleton.positions.len()
+            );
+            for (r, q) in base.skeleton.radii.iter().zip(&other.skeleton.radii) {
+                assert!(
+                    (r * motion.1 - q).abs() <= 1e-9 * r,
+                    "{name}: radius {q} for {r}"
+                );
+            }
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
         #[test]

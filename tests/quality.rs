@@ -183,7 +183,7 @@ const SHARED_AT_MIN_FLOOR: [&str; 31] = [
 ];
 
 /// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: tree1's
-/// leaves lie inside their neighbours' tubes (0.878; 0.892 before degree-3 junctions split
+/// leaves lie inside their neighbours' tubes (0.880; 0.892 before degree-3 junctions split
 /// from 21°). inter4 reaches it since its tetrahedral 4-way junction, which no template
 /// fits, is split into two 3-way ones (0.875 → 0.924).
 const SHARED_BELOW_MEAN_FLOOR: [&str; 1] = ["tree1.cgr"];

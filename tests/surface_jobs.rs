@@ -202,3 +202,51 @@ fn tree_filtered_skeleton_is_fitted_to_its_surface() {
     // Issue 5's bound (measured 1.23 %).
     assert!(d.hausdorff_relative <= 0.015, "{d:?}");
 }
+
+/// With `canonical_pose`, a rigidly moved and scaled copy of a surface gets the moved mesh:
+/// the same extraction, hexes and qualities, and the same distances, scaled (the report's
+/// relative distances divide them by the axis-aligned bounding box's diagonal, which a
+/// rotation changes).
+#[test]
+fn canonical_pose_meshes_a_moved_surface_as_the_moved_mesh() {
+    use glam::{DQuat, DVec3};
+    let Some(dir) = shared_data("surfaces") else {
+        return;
+    };
+    let (surface, _) = read_surface(&dir.join("cactus.obj"), &Default::default()).unwrap();
+    let motion = (
+        DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7),
+        1.7,
+        DVec3::new(0.3, -2.0, 5.0),
+    );
+    let copy = TriangleSurface {
+        positions: surface
+            .positions
+            .iter()
+            .map(|p| motion.0 * (*p * motion.1) + motion.2)
+            .collect(),
+        triangles: surface.triangles.clone(),
+    };
+    let opts = MeshOptions {
+        canonical_pose: true,
+        ..MeshOptions::DEFAULT
+    };
+    let base = mesh_surface(&surface, None, &opts, &Silent).unwrap();
+    let other = mesh_surface(&copy, None, &opts, &Silent).unwrap();
+    crate::util::assert_moved_mesh("cactus.obj", &base, &other, motion);
+    let (a, b) = (base.extracted.unwrap(), other.extracted.unwrap());
+    assert_eq!(a.edges, b.edges);
+    for (p, q) in a.positions.iter().zip(&b.positions) {
+        assert!((motion.0 * (*p * motion.1) + motion.2 - *q).length() < 1e-9);
+    }
+    let (da, db) = (
+        base.report.surface_distance.unwrap(),
+        other.report.surface_distance.unwrap(),
+    );
+    let scale = motion.1;
+    assert!(
+        (da.hausdorff * scale - db.hausdorff).abs() < 1e-9,
+        "{da:?} {db:?}"
+    );
+    assert!((da.mean * scale - db.mean).abs() < 1e-9, "{da:?} {db:?}");
+}

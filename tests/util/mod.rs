@@ -230,3 +230,30 @@ pub fn boundary_faces_inside_other_hexes(mesh: &HexMesh) -> usize {
         })
         .count()
 }
+
+/// Asserts that `b` is `a` moved by `motion`: the same hexes, every vertex where the motion
+/// takes `a`'s (to 1e-9 of the mesh's size), the same qualities.
+pub fn assert_moved_mesh(
+    name: &str,
+    a: &tubehex::pipeline::MeshOutput,
+    b: &tubehex::pipeline::MeshOutput,
+    motion: (glam::DQuat, f64, DVec3),
+) {
+    let (rotation, scale, shift) = motion;
+    assert_eq!(a.mesh.positions.len(), b.mesh.positions.len(), "{name}");
+    assert_eq!(a.mesh.hexes, b.mesh.hexes, "{name}");
+    let size = a
+        .mesh
+        .positions
+        .iter()
+        .map(|p| (*p - a.mesh.positions[0]).length())
+        .fold(0.0, f64::max);
+    for (p, q) in a.mesh.positions.iter().zip(&b.mesh.positions) {
+        let expected = rotation * (*p * scale) + shift;
+        assert!(
+            (expected - *q).length() <= 1e-9 * size * scale,
+            "{name}: {q} for {expected}"
+        );
+    }
+    assert_eq!(a.scaled_jacobian, b.scaled_jacobian, "{name}");
+}

@@ -1,0 +1,280 @@
+//! The canonical pose of an input: its centroid at the origin, its principal axes along x, y
+//! and z, its root-mean-square distance to the centroid 1, and its coordinates rounded to a
+//! grid. The pipeline meshes every input in this pose and moves the result back, so that a
+//! rigidly moved or uniformly scaled copy of an input gets the same mesh, moved and scaled with
+//! it: its canonical coordinates are the same numbers. Without it, the last bits a rotation
+//! changes take the optimizer down another path (the thin trees' minima moved by ±0.2 under
+//! rigid motions).
+//!
+//! Invariance is exact when the input's principal axes are distinct and it is not symmetric
+//! about them (the sign of each axis follows the input's third moment along it). A shape with
+//! a symmetry, like a straight tube or a regular star, is meshed in one of its symmetric poses,
+//! which one depending on the last bits.
+
+use glam::{DMat3, DVec3};
+
+/// Canonical coordinates are rounded to multiples of this (the input's RMS radius being 1):
+/// coarse enough that the rounding errors of the transform (about 1e-16, divided by the gap
+/// between principal moments) land on the same grid point, fine enough to be far below any
+/// mesh feature (2^-26 ≈ 1.5e-8 of the input's size).
+const GRID: f64 = 1.0 / (1u64 << 26) as f64;
+
+/// Radii are rounded to this many bits of mantissa (relative, as a radius may be far smaller
+/// than the grid).
+const RADIUS_BITS: i32 = 26;
+
+/// A similarity transform to an input's canonical pose: `canonical = scale · axes · (x − centre)`,
+/// rounded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    centre: DVec3,
+    /// Rows: the principal axes (largest moment first), a proper rotation.
+    axes: DMat3,
+    scale: f64,
+}
+
+impl Pose {
+    /// The identity: canonical coordinates are the input's.
+    pub const IDENTITY: Pose = Pose {
+        centre: DVec3::ZERO,
+        axes: DMat3::IDENTITY,
+        scale: 1.0,
+    };
+
+    /// The canonical pose of a point set (the identity for an empty or non-finite one; no
+    /// scaling for a single point).
+    pub fn of_points(points: &[DVec3]) -> Pose {
+        if points.is_empty() || !points.iter().all(|p| p.is_finite()) {
+            return Pose::IDENTITY;
+        }
+        let n = points.len() as f64;
+        let centre = points.iter().copied().sum::<DVec3>() / n;
+        let mut moments = [[0.0f64; 3]; 3];
+        for p in points {
+            let d = (*p - centre).to_array();
+            for i in 0..3 {
+                for j in 0..3 {
+                    moments[i][j] += d[i] * d[j];
+                }
+            }
+        }
+        let spread = (moments[0][0] + moments[1][1] + moments[2][2]) / n;
+        let scale = if spread > 0.0 && spread.is_finite() {
+            1.0 / spread.sqrt()
+        } else {
+            1.0
+        };
+        let (_, vectors) = symmetric_eigen(moments);
+        // Each axis points where the input reaches farther (its third moment along it is
+        // positive); to keep a proper rotation, the axis whose third moment is the least
+        // decided gives way.
+        let third = |axis: DVec3| {
+            points
+                .iter()
+                .map(|p| (*p - centre).dot(axis).powi(3))
+                .sum::<f64>()
+        };
+        let moments3 = vectors.map(third);
+        let mut axes = [0, 1, 2].map(|i| {
+            if moments3[i] < 0.0 {
+                -vectors[i]
+            } else {
+                vectors[i]
+            }
+        });
+        if axes[0].cross(axes[1]).dot(axes[2]) < 0.0 {
+            let weakest = (0..3)
+                .min_by(|&i, &j| moments3[i].abs().total_cmp(&moments3[j].abs()))
+                .unwrap_or(2);
+            axes[weakest] = -axes[weakest];
+        }
+        let [e0, e1, e2] = axes;
+        Pose {
+            centre,
+            axes: DMat3::from_cols(e0, e1, e2).transpose(),
+            scale,
+        }
+    }
+
+    /// A point in canonical coordinates, on the grid.
+    pub fn point_to_canonical(&self, x: DVec3) -> DVec3 {
+        (self.axes * (x - self.centre) * self.scale).map(|c| (c / GRID).round() * GRID)
+    }
+
+    /// A point back from canonical coordinates.
+    pub fn point_from_canonical(&self, y: DVec3) -> DVec3 {
+        self.centre + self.axes.transpose() * (y / self.scale)
+    }
+
+    /// A length (a radius) in canonical units, rounded to [`RADIUS_BITS`] bits.
+    pub fn length_to_canonical(&self, l: f64) -> f64 {
+        round_to_bits(l * self.scale, RADIUS_BITS)
+    }
+
+    /// A length back from canonical units.
+    pub fn length_from_canonical(&self, l: f64) -> f64 {
+        l / self.scale
+    }
+}
+
+/// `x` rounded to `bits` bits of mantissa (unchanged when zero or not finite).
+fn round_to_bits(x: f64, bits: i32) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let step = 2f64.powi(x.abs().log2().floor() as i32 - bits);
+    if step == 0.0 || !step.is_finite() {
+        return x;
+    }
+    (x / step).round() * step
+}
+
+/// Eigenvalues (largest first) and unit eigenvectors of a symmetric 3 × 3 matrix, by cyclic
+/// Jacobi rotations (a few sweeps reach machine precision).
+fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [DVec3; 3]) {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..50 {
+        let off = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
+        let diag = a[0][0].powi(2) + a[1][1].powi(2) + a[2][2].powi(2);
+        if off <= 1e-30 * diag || off == 0.0 {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q] == 0.0 {
+                continue;
+            }
+            // The rotation in the (p, q) plane that zeroes a[p][q].
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            for k in 0..3 {
+                let (akp, akq) = (a[k][p], a[k][q]);
+                a[k][p] = c * akp - s * akq;
+                a[k][q] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let (apk, aqk) = (a[p][k], a[q][k]);
+                a[p][k] = c * apk - s * aqk;
+                a[q][k] = s * apk + c * aqk;
+            }
+            for row in &mut v {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&i, &j| a[j][j].total_cmp(&a[i][i]));
+    let values = order.map(|i| a[i][i]);
+    let vectors = order.map(|i| DVec3::new(v[0][i], v[1][i], v[2][i]).normalize_or_zero());
+    (values, vectors)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An irregular point set: no symmetry, distinct principal moments.
+    fn cloud() -> Vec<DVec3> {
+        (0..40)
+            .map(|i| {
+                let t = i as f64;
+                DVec3::new(
+                    3.0 * (0.7 * t).sin() + 0.1 * t,
+                    (1.3 * t).cos() + 0.02 * t * t,
+                    0.5 * (2.1 * t).sin(),
+                )
+            })
+            .collect()
+    }
+
+    fn moved(points: &[DVec3], axis: DVec3, angle: f64, scale: f64, shift: DVec3) -> Vec<DVec3> {
+        let r = DMat3::from_axis_angle(axis.normalize(), angle);
+        points.iter().map(|&p| r * p * scale + shift).collect()
+    }
+
+    #[test]
+    fn jacobi_finds_the_eigenpairs() {
+        let m = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 1.0]];
+        let (values, vectors) = symmetric_eigen(m);
+        assert!(values[0] >= values[1] && values[1] >= values[2]);
+        let a = DMat3::from_cols_array_2d(&m);
+        for (l, v) in values.iter().zip(vectors) {
+            assert!((a * v - v * *l).length() < 1e-12, "{l} {v}");
+        }
+        let trace: f64 = values.iter().sum();
+        assert!((trace - 8.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn canonical_coordinates_ignore_rigid_motions_and_scaling() {
+        let points = cloud();
+        let canonical = |p: &[DVec3]| {
+            let pose = Pose::of_points(p);
+            p.iter()
+                .map(|&x| pose.point_to_canonical(x))
+                .collect::<Vec<_>>()
+        };
+        let reference = canonical(&points);
+        let motions = [
+            (
+                DVec3::new(1.0, 2.0, 3.0),
+                0.7,
+                1.7,
+                DVec3::new(0.3, -2.0, 5.0),
+            ),
+            (
+                DVec3::new(-2.0, 1.0, 0.5),
+                2.1,
+                0.35,
+                DVec3::new(10.0, 3.0, -1.0),
+            ),
+            (
+                DVec3::Z,
+                std::f64::consts::PI,
+                1000.0,
+                DVec3::new(-1e3, 0.0, 2e3),
+            ),
+        ];
+        for (axis, angle, scale, shift) in motions {
+            let copy = moved(&points, axis, angle, scale, shift);
+            assert_eq!(canonical(&copy), reference, "motion about {axis}");
+            let pose = Pose::of_points(&copy);
+            // Lengths scale with the input, and points come back where they were.
+            let r = pose.length_to_canonical(0.25 * scale);
+            assert!((r - Pose::of_points(&points).length_to_canonical(0.25)).abs() < 1e-7 * r);
+            for &x in &copy {
+                let back = pose.point_from_canonical(pose.point_to_canonical(x));
+                assert!((back - x).length() < 1e-6 * scale, "{back} {x}");
+            }
+        }
+        // The canonical pose is centred and of unit spread.
+        let c = reference.iter().copied().sum::<DVec3>() / reference.len() as f64;
+        assert!(c.length() < 1e-6, "{c}");
+        let spread =
+            reference.iter().map(|p| p.length_squared()).sum::<f64>() / reference.len() as f64;
+        assert!((spread - 1.0).abs() < 1e-6, "{spread}");
+    }
+
+    #[test]
+    fn degenerate_inputs_get_a_usable_pose() {
+        assert_eq!(Pose::of_points(&[]), Pose::IDENTITY);
+        assert_eq!(Pose::of_points(&[DVec3::NAN]), Pose::IDENTITY);
+        let single = Pose::of_points(&[DVec3::new(1.0, 2.0, 3.0)]);
+        assert_eq!(
+            single.point_to_canonical(DVec3::new(1.0, 2.0, 3.0)),
+            DVec3::ZERO
+        );
+        // A straight row of points: any rotation about it is a symmetry; the pose is still a
+        // proper rotation that maps the row onto the first axis.
+        let row: Vec<DVec3> = (0..5).map(|i| DVec3::new(i as f64, 0.0, 0.0)).collect();
+        let pose = Pose::of_points(&row);
+        assert!((pose.axes.determinant() - 1.0).abs() < 1e-12);
+        let y = pose.point_to_canonical(row[4]);
+        assert!(y.y.abs() < 1e-7 && y.z.abs() < 1e-7 && y.x > 0.0, "{y}");
+        assert_eq!(round_to_bits(0.0, 26), 0.0);
+        assert_eq!(round_to_bits(1.0 + 1e-12, 26), 1.0);
+    }
+}
