@@ -22,6 +22,7 @@
 
 pub mod allocator;
 pub mod connection;
+mod eigen;
 pub mod extract;
 pub mod fit;
 pub mod frames;

@@ -11,6 +11,7 @@
 //! a symmetry, like a straight tube or a regular star, is meshed in one of its symmetric poses,
 //! which one depending on the last bits.
 
+use crate::eigen::symmetric_eigen;
 use glam::{DMat3, DVec3};
 
 /// Canonical coordinates are rounded to multiples of this (the input's RMS radius being 1):
@@ -64,7 +65,15 @@ impl Pose {
         } else {
             1.0
         };
-        let (_, vectors) = symmetric_eigen(moments);
+        // Normalized, the moments suit the rotations' absolute stopping threshold.
+        let trace = moments[0][0] + moments[1][1] + moments[2][2];
+        if trace > 0.0 {
+            moments = moments.map(|row| row.map(|m| m / trace));
+        }
+        let (values, unsorted) = symmetric_eigen(moments);
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&i, &j| values[j].total_cmp(&values[i]));
+        let vectors = order.map(|i| unsorted[i]);
         // Each axis points where the input reaches farther (its third moment along it is
         // positive); to keep a proper rotation, the axis whose third moment is the least
         // decided gives way.
@@ -129,49 +138,6 @@ fn round_to_bits(x: f64, bits: i32) -> f64 {
     (x / step).round() * step
 }
 
-/// Eigenvalues (largest first) and unit eigenvectors of a symmetric 3 × 3 matrix, by cyclic
-/// Jacobi rotations (a few sweeps reach machine precision).
-fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [DVec3; 3]) {
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _ in 0..50 {
-        let off = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
-        let diag = a[0][0].powi(2) + a[1][1].powi(2) + a[2][2].powi(2);
-        if off <= 1e-30 * diag || off == 0.0 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q] == 0.0 {
-                continue;
-            }
-            // The rotation in the (p, q) plane that zeroes a[p][q].
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            for k in 0..3 {
-                let (akp, akq) = (a[k][p], a[k][q]);
-                a[k][p] = c * akp - s * akq;
-                a[k][q] = s * akp + c * akq;
-            }
-            for k in 0..3 {
-                let (apk, aqk) = (a[p][k], a[q][k]);
-                a[p][k] = c * apk - s * aqk;
-                a[q][k] = s * apk + c * aqk;
-            }
-            for row in &mut v {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&i, &j| a[j][j].total_cmp(&a[i][i]));
-    let values = order.map(|i| a[i][i]);
-    let vectors = order.map(|i| DVec3::new(v[0][i], v[1][i], v[2][i]).normalize_or_zero());
-    (values, vectors)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,19 +159,6 @@ mod tests {
     fn moved(points: &[DVec3], axis: DVec3, angle: f64, scale: f64, shift: DVec3) -> Vec<DVec3> {
         let r = DMat3::from_axis_angle(axis.normalize(), angle);
         points.iter().map(|&p| r * p * scale + shift).collect()
-    }
-
-    #[test]
-    fn jacobi_finds_the_eigenpairs() {
-        let m = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 1.0]];
-        let (values, vectors) = symmetric_eigen(m);
-        assert!(values[0] >= values[1] && values[1] >= values[2]);
-        let a = DMat3::from_cols_array_2d(&m);
-        for (l, v) in values.iter().zip(vectors) {
-            assert!((a * v - v * *l).length() < 1e-12, "{l} {v}");
-        }
-        let trace: f64 = values.iter().sum();
-        assert!((trace - 8.0).abs() < 1e-12);
     }
 
     #[test]

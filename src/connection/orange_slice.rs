@@ -5,6 +5,7 @@
 //! the flatness (largest distance of a direction to the least-squares plane).
 
 use super::surface::{ConnectionSurface, tangent_basis};
+use crate::eigen::symmetric_eigen;
 use glam::{DMat3, DVec3};
 
 /// Normal of the least-squares plane through the origin and the directions, and the largest
@@ -54,45 +55,13 @@ pub fn orange_slice(dirs: &[DVec3], normal: DVec3) -> Option<ConnectionSurface> 
     ConnectionSurface::from_quads(vertices, quads, dirs.to_vec())
 }
 
-/// Unit eigenvector of the smallest eigenvalue of a symmetric 3×3 matrix (cyclic Jacobi).
+/// Unit eigenvector of the smallest eigenvalue of a symmetric 3×3 matrix.
 fn smallest_eigenvector(m: DMat3) -> DVec3 {
-    let mut a = m.to_cols_array_2d();
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _ in 0..50 {
-        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-        if off < 1e-15 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q].abs() < 1e-300 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = if theta == 0.0 { 1.0 } else { t };
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            for k in 0..3 {
-                let (akp, akq) = (a[k][p], a[k][q]);
-                a[k][p] = c * akp - s * akq;
-                a[k][q] = s * akp + c * akq;
-            }
-            for k in 0..3 {
-                let (apk, aqk) = (a[p][k], a[q][k]);
-                a[p][k] = c * apk - s * aqk;
-                a[q][k] = s * apk + c * aqk;
-            }
-            for row in &mut v {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
+    let (values, vectors) = symmetric_eigen(m.to_cols_array_2d());
     let k = (0..3)
-        .min_by(|&i, &j| a[i][i].total_cmp(&a[j][j]))
+        .min_by(|&i, &j| values[i].total_cmp(&values[j]))
         .unwrap_or(0);
-    DVec3::new(v[0][k], v[1][k], v[2][k]).normalize()
+    vectors[k]
 }
 
 #[cfg(test)]
