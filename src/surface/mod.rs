@@ -12,8 +12,8 @@ pub use read::{
     parse_surface, read_surface, read_surface_as,
 };
 pub use validate::{
-    AREA_TOLERANCE, Degeneracy, Place, RawFace, RawSurface, SurfaceTopology, SurfaceWarning,
-    component_labels, components, topology, validate,
+    AREA_TOLERANCE, Degeneracy, MAX_COORDINATE, Place, RawFace, RawSurface, SurfaceTopology,
+    SurfaceWarning, component_labels, components, topology, validate,
 };
 
 use glam::DVec3;

@@ -5,7 +5,8 @@
 //! Checks, in this order (the first failure is reported):
 //!
 //! 1. there is a vertex ([`SurfaceError::NoVertices`]) and a face ([`SurfaceError::NoFaces`]);
-//! 2. every coordinate is finite ([`SurfaceError::NonFiniteCoordinate`]);
+//! 2. every coordinate is finite ([`SurfaceError::NonFiniteCoordinate`]) and within
+//!    ±[`MAX_COORDINATE`] ([`SurfaceError::CoordinateTooLarge`]);
 //! 3. every face has ≥ 3 corners ([`SurfaceError::FaceTooSmall`]) indexing existing vertices
 //!    ([`SurfaceError::IndexOutOfRange`]);
 //! 4. no edge is shared by more than two triangles ([`SurfaceError::NonManifoldEdge`]);
@@ -25,6 +26,11 @@
 
 use super::TriangleSurface;
 use super::read::{SurfaceError, SurfaceReadOptions};
+
+/// The largest coordinate magnitude a surface may have: volumes and the scaled Jacobian cube
+/// lengths, which overflows past about 5.6e102 (a mutated PLY with coordinates of 3e231 gave a
+/// tetrahedron whose volume was NaN).
+pub const MAX_COORDINATE: f64 = 1e100;
 use glam::DVec3;
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::fmt;
@@ -254,6 +260,13 @@ pub fn validate(
         for (axis, &c) in p.iter().enumerate() {
             if !c.is_finite() {
                 return Err(SurfaceError::NonFiniteCoordinate {
+                    at: place_of_vertex(i),
+                    axis,
+                    value: c,
+                });
+            }
+            if c.abs() > MAX_COORDINATE {
+                return Err(SurfaceError::CoordinateTooLarge {
                     at: place_of_vertex(i),
                     axis,
                     value: c,
@@ -978,6 +991,21 @@ mod tests {
             ),
             "{e}"
         );
+        let mut pos = TETRA;
+        pos[3][2] = -3e231;
+        let e = validate(raw(&pos, &TETRA_FACES), &opts).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                SurfaceError::CoordinateTooLarge {
+                    at: Place::Index(3),
+                    axis: 2,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("1e100"), "{e}");
         let mut pos = TETRA;
         pos[2][1] = f64::NAN;
         let e = validate(raw(&pos, &TETRA_FACES), &opts).unwrap_err();

@@ -259,6 +259,17 @@ pub enum SurfaceError {
         /// The value.
         value: f64,
     },
+    /// A coordinate is too large for the geometry to cube
+    /// ([`MAX_COORDINATE`](crate::surface::MAX_COORDINATE)).
+    #[error("{}: coordinate {axis} is {value:e}, beyond ±1e100 (volumes would overflow)", .at.describe("vertex"))]
+    CoordinateTooLarge {
+        /// The vertex.
+        at: Place,
+        /// 0, 1 or 2 for x, y, z.
+        axis: usize,
+        /// The value.
+        value: f64,
+    },
     /// A face has fewer than 3 corners.
     #[error("{}: a face needs at least 3 vertices, this one has {corners}", .at.describe("face"))]
     FaceTooSmall {
@@ -349,6 +360,7 @@ impl SurfaceError {
             | E::UnexpectedLine { line, .. } => return Some(*line),
             E::Header { line, .. } | E::CountMismatch { line, .. } => return *line,
             E::NonFiniteCoordinate { at, .. }
+            | E::CoordinateTooLarge { at, .. }
             | E::FaceTooSmall { at, .. }
             | E::IndexOutOfRange { at, .. }
             | E::NonManifoldEdge { at, .. }
