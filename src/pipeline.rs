@@ -71,7 +71,8 @@ pub struct MeshOptions {
     /// Mesh the input in its canonical pose ([`Pose`]: centred, on its principal axes, of
     /// unit size, rounded to a grid) and move the mesh back: a rigidly moved or uniformly
     /// scaled copy of an input then gets the same mesh, moved and scaled with it, where
-    /// otherwise the last bits a motion changes take the optimizer down another path. Default
+    /// otherwise the last bits a motion changes take the optimizer down another path (an
+    /// input without a canonical pose, whose moments overflow, is meshed as given). Default
     /// value: false, as the canonical pose is one more draw from the spread the motions make
     /// (README, Status): it lowered the summed minima over the 55 skeleton inputs 36.20 →
     /// 36.04 (the floor reached on 45 against 44) and over the five shared surfaces 2.41 →
@@ -386,10 +387,13 @@ pub fn mesh_skeleton(
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
     let clock = Clock::new(observer);
-    if !opts.canonical_pose {
+    let pose = opts
+        .canonical_pose
+        .then(|| Pose::of_points(&input.positions))
+        .flatten();
+    let Some(pose) = pose else {
         return mesh_with_retries(input, None, opts, clock);
-    }
-    let pose = Pose::of_points(&input.positions);
+    };
     let canonical = pose::skeleton_to_canonical(&pose, input);
     let opts = pose::options_to_canonical(&pose, opts);
     let out = mesh_with_retries(&canonical, None, &opts, clock)?;
@@ -406,8 +410,11 @@ pub fn mesh_surface(
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
-    let mut out = if opts.canonical_pose {
-        let pose = Pose::of_points(&surface.positions);
+    let pose = opts
+        .canonical_pose
+        .then(|| Pose::of_points(&surface.positions))
+        .flatten();
+    let mut out = if let Some(pose) = pose {
         let posed_surface = pose::surface_to_canonical(&pose, surface);
         let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(&pose, s));
         let opts = pose::options_to_canonical(&pose, opts);

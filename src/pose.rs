@@ -35,18 +35,12 @@ pub struct Pose {
 }
 
 impl Pose {
-    /// The identity: canonical coordinates are the input's.
-    pub const IDENTITY: Pose = Pose {
-        centre: DVec3::ZERO,
-        axes: DMat3::IDENTITY,
-        scale: 1.0,
-    };
-
-    /// The canonical pose of a point set (the identity for an empty or non-finite one; no
-    /// scaling for a single point).
-    pub fn of_points(points: &[DVec3]) -> Pose {
+    /// The canonical pose of a point set, or None when it has none: empty, or with a point or
+    /// a moment that is not finite (coordinates near 1e154 and beyond square to infinity).
+    /// The points must not all coincide.
+    pub fn of_points(points: &[DVec3]) -> Option<Pose> {
         if points.is_empty() || !points.iter().all(|p| p.is_finite()) {
-            return Pose::IDENTITY;
+            return None;
         }
         let n = points.len() as f64;
         let centre = points.iter().copied().sum::<DVec3>() / n;
@@ -59,17 +53,13 @@ impl Pose {
                 }
             }
         }
-        let spread = (moments[0][0] + moments[1][1] + moments[2][2]) / n;
-        let scale = if spread > 0.0 && spread.is_finite() {
-            1.0 / spread.sqrt()
-        } else {
-            1.0
-        };
-        // Normalized, the moments suit the rotations' absolute stopping threshold.
         let trace = moments[0][0] + moments[1][1] + moments[2][2];
-        if trace > 0.0 {
-            moments = moments.map(|row| row.map(|m| m / trace));
+        if !(trace > 0.0 && trace.is_finite()) {
+            return None;
         }
+        let scale = 1.0 / (trace / n).sqrt();
+        // Normalized, the moments suit the rotations' absolute stopping threshold.
+        moments = moments.map(|row| row.map(|m| m / trace));
         let (values, unsorted) = symmetric_eigen(moments);
         let mut order = [0usize, 1, 2];
         order.sort_by(|&i, &j| values[j].total_cmp(&values[i]));
@@ -98,11 +88,14 @@ impl Pose {
             axes[weakest] = -axes[weakest];
         }
         let [e0, e1, e2] = axes;
-        Pose {
-            centre,
-            axes: DMat3::from_cols(e0, e1, e2).transpose(),
-            scale,
-        }
+        let axes = DMat3::from_cols(e0, e1, e2).transpose();
+        (centre.is_finite() && axes.is_finite() && scale.is_finite() && scale > 0.0).then_some(
+            Pose {
+                centre,
+                axes,
+                scale,
+            },
+        )
     }
 
     /// A point in canonical coordinates, on the grid.
@@ -165,7 +158,7 @@ mod tests {
     fn canonical_coordinates_ignore_rigid_motions_and_scaling() {
         let points = cloud();
         let canonical = |p: &[DVec3]| {
-            let pose = Pose::of_points(p);
+            let pose = Pose::of_points(p).unwrap();
             p.iter()
                 .map(|&x| pose.point_to_canonical(x))
                 .collect::<Vec<_>>()
@@ -194,10 +187,12 @@ mod tests {
         for (axis, angle, scale, shift) in motions {
             let copy = moved(&points, axis, angle, scale, shift);
             assert_eq!(canonical(&copy), reference, "motion about {axis}");
-            let pose = Pose::of_points(&copy);
+            let pose = Pose::of_points(&copy).unwrap();
             // Lengths scale with the input, and points come back where they were.
             let r = pose.length_to_canonical(0.25 * scale);
-            assert!((r - Pose::of_points(&points).length_to_canonical(0.25)).abs() < 1e-7 * r);
+            assert!(
+                (r - Pose::of_points(&points).unwrap().length_to_canonical(0.25)).abs() < 1e-7 * r
+            );
             for &x in &copy {
                 let back = pose.point_from_canonical(pose.point_to_canonical(x));
                 assert!((back - x).length() < 1e-6 * scale, "{back} {x}");
@@ -213,17 +208,18 @@ mod tests {
 
     #[test]
     fn degenerate_inputs_get_a_usable_pose() {
-        assert_eq!(Pose::of_points(&[]), Pose::IDENTITY);
-        assert_eq!(Pose::of_points(&[DVec3::NAN]), Pose::IDENTITY);
-        let single = Pose::of_points(&[DVec3::new(1.0, 2.0, 3.0)]);
+        assert_eq!(Pose::of_points(&[]), None);
+        assert_eq!(Pose::of_points(&[DVec3::NAN, DVec3::ONE]), None);
+        assert_eq!(Pose::of_points(&[DVec3::ONE; 3]), None);
+        // Finite, but its moments overflow.
         assert_eq!(
-            single.point_to_canonical(DVec3::new(1.0, 2.0, 3.0)),
-            DVec3::ZERO
+            Pose::of_points(&[DVec3::splat(-1e200), DVec3::splat(1e200)]),
+            None
         );
         // A straight row of points: any rotation about it is a symmetry; the pose is still a
         // proper rotation that maps the row onto the first axis.
         let row: Vec<DVec3> = (0..5).map(|i| DVec3::new(i as f64, 0.0, 0.0)).collect();
-        let pose = Pose::of_points(&row);
+        let pose = Pose::of_points(&row).unwrap();
         assert!((pose.axes.determinant() - 1.0).abs() < 1e-12);
         let y = pose.point_to_canonical(row[4]);
         assert!(y.y.abs() < 1e-7 && y.z.abs() < 1e-7 && y.x > 0.0, "{y}");
