@@ -28,7 +28,6 @@ use std::time::Instant;
 
 mod local_refinement;
 mod pose;
-use crate::pose::Pose;
 use local_refinement::refine_branches;
 pub use local_refinement::{LocalRefinementOptions, LocalRefinementReport, named_branches};
 
@@ -68,15 +67,15 @@ pub struct MeshOptions {
     /// and the first inversion-free mesh (or the one with the fewest inverted hexes) kept.
     /// Default value: 3.
     pub retries: usize,
-    /// Mesh the input in its canonical pose ([`Pose`]: centred, on its principal axes, of
-    /// unit size, rounded to a grid) and move the mesh back: a rigidly moved or uniformly
-    /// scaled copy of an input then gets the same mesh, moved and scaled with it, where
-    /// otherwise the last bits a motion changes take the optimizer down another path (an
-    /// input without a canonical pose, whose moments overflow, is meshed as given). Default
-    /// value: false, as the canonical pose is one more draw from the spread the motions make
-    /// (README, Status): it lowered the summed minima over the 55 skeleton inputs 36.20 →
-    /// 36.04 (the floor reached on 45 against 44) and over the five shared surfaces 2.41 →
-    /// 1.92 (vessel.off 0.676 → 0.358).
+    /// Mesh the input in its canonical pose ([`Pose`](crate::pose::Pose): centred, on its
+    /// principal axes, of unit size, rounded to a grid) and move the mesh back: a rigidly
+    /// moved or uniformly scaled copy of an input then gets the same mesh, moved and scaled
+    /// with it, where otherwise the last bits a motion changes take the optimizer down another
+    /// path (an input without a canonical pose, whose moments overflow, is meshed as given).
+    /// Default value: false, as the canonical pose is one more draw from the spread the
+    /// motions make (README, Status): it lowered the summed minima over the 55 skeleton
+    /// inputs 36.20 → 36.04 (the floor reached on 45 against 44) and over the five shared
+    /// surfaces 2.41 → 1.92 (vessel.off 0.676 → 0.358).
     pub canonical_pose: bool,
 }
 
@@ -387,10 +386,7 @@ pub fn mesh_skeleton(
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
     let clock = Clock::new(observer);
-    let pose = opts
-        .canonical_pose
-        .then(|| Pose::of_points(&input.positions))
-        .flatten();
+    let pose = pose::chosen(opts, &input.positions);
     let Some(pose) = pose else {
         return mesh_with_retries(input, None, opts, clock);
     };
@@ -410,10 +406,7 @@ pub fn mesh_surface(
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
-    let pose = opts
-        .canonical_pose
-        .then(|| Pose::of_points(&surface.positions))
-        .flatten();
+    let pose = pose::chosen(opts, &surface.positions);
     let mut out = if let Some(pose) = pose {
         let posed_surface = pose::surface_to_canonical(&pose, surface);
         let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(&pose, s));

@@ -4,6 +4,15 @@ use super::{MeshOptions, MeshOutput};
 use crate::pose::Pose;
 use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
+use glam::DVec3;
+
+/// The canonical pose of an input whose points are `points`, when `opts` asks for it and
+/// the input has one (see [`MeshOptions::canonical_pose`]).
+pub(super) fn chosen(opts: &MeshOptions, points: &[DVec3]) -> Option<Pose> {
+    opts.canonical_pose
+        .then(|| Pose::of_points(points))
+        .flatten()
+}
 
 /// `skeleton` in canonical coordinates.
 pub(super) fn skeleton_to_canonical(pose: &Pose, skeleton: &Skeleton) -> Skeleton {
