@@ -108,7 +108,7 @@ impl Pose {
         self.centre + self.axes.transpose() * (y / self.scale)
     }
 
-    /// A length (a radius) in canonical units, rounded to [`RADIUS_BITS`] bits.
+    /// A length (a radius) in canonical units, rounded to 26 bits of mantissa (`RADIUS_BITS`).
     pub fn length_to_canonical(&self, l: f64) -> f64 {
         round_to_bits(l * self.scale, RADIUS_BITS)
     }

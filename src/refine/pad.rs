@@ -94,7 +94,7 @@ pub struct PadStats {
     /// sane mesh.
     pub unresolved_hexes: usize,
     /// Old hexes left valid but below their bound where every vertex's layer had reached an
-    /// eighth ([`COARSE_FRACTION`]): a thinner layer would only leave slivers, and the
+    /// eighth (`COARSE_FRACTION`): a thinner layer would only leave slivers, and the
     /// optimizer raises such hexes.
     pub low_hexes: usize,
     /// Hexes around moved vertices that were inverted (scaled Jacobian ≤ 0) before padding: they

@@ -1,9 +1,9 @@
 //! The job model: ids, states, the durable record a [`JobStore`](super::store::JobStore) keeps,
 //! the result of a finished run, and the JSON documents the API shows for them.
 //!
-//! Input: a pipeline [`MeshOutput`]'s report. Output: serde types, stored as JSON and served
-//! as such. Non-finite numbers (a NaN statistic) become `null`, so that every stored document
-//! reads back.
+//! Input: a pipeline [`MeshOutput`](crate::pipeline::MeshOutput)'s report. Output: serde
+//! types, stored as JSON and served as such. Non-finite numbers (a NaN statistic) become
+//! `null`, so that every stored document reads back.
 
 use crate::io::MeshFormat;
 use crate::pipeline::{MeshOptions, MeshReport};

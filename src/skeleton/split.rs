@@ -152,7 +152,7 @@ struct Candidate {
 
 /// Splits every branching point of degree ≥ `opts.min_degree`, the tight ones of degree 3
 /// and 4, and the wide degree-4 ones `fits_template` rejects (see the module documentation
-/// and [`SplitOptions::wide_angle_deg_degree_4`]), in up to [`MAX_PASSES`] passes; returns the
+/// and [`SplitOptions::wide_angle_deg_degree_4`]), in up to `MAX_PASSES` passes; returns the
 /// new skeleton and what was split. `fits_template` tells from a branching point's unit
 /// branch directions whether a connection template fits it: the pipeline asks the connection
 /// stage's own test, with its thresholds. Vertices that stay keep their order, the
