@@ -30,6 +30,7 @@ pub mod hexmesh;
 pub mod io;
 mod kdtree;
 mod lanes;
+pub mod limits;
 pub mod optimize;
 pub mod pipeline;
 pub mod pose;

@@ -19,7 +19,7 @@ use crate::quality::{
 use crate::refine::{LocalRefineError, PadOptions, PadStats, pad, subdivide};
 use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
-    split_junctions,
+    resampled_vertex_estimate, split_junctions,
 };
 use crate::surface::{SurfaceError, TriangleSurface};
 use glam::DVec3;
@@ -75,7 +75,10 @@ pub struct MeshOptions {
     /// Default value: false, as the canonical pose is one more draw from the spread the
     /// motions make (README, Status): it lowered the summed minima over the 55 skeleton
     /// inputs 36.20 → 36.04 (the floor reached on 45 against 44) and over the five shared
-    /// surfaces 2.41 → 1.92 (vessel.off 0.676 → 0.358).
+    /// surfaces 2.41 → 1.92 (vessel.off 0.676 → 0.358). Off, an input whose bounding box
+    /// diagonal is outside [2^-64, 2^64] is still meshed at an exact power-of-two scaling
+    /// ([`Pose::rescaling`](crate::pose::Pose::rescaling)), as the quality measures would
+    /// overflow or underflow.
     pub canonical_pose: bool,
 }
 
@@ -176,6 +179,31 @@ pub enum PipelineError {
     /// The chosen branches cannot be refined conformingly.
     #[error("local refinement: {0}")]
     LocalRefinement(#[from] LocalRefineError),
+    /// The mesh would have more hexes than 32-bit indices address (an edge thousands of
+    /// radii long meets a small radius, or too many subdivision levels).
+    #[error(
+        "the mesh would have about {estimate:.3e} hexes, more than the {MAX_HEXES} that 32-bit \
+         indices address; use a larger resampling.sampling or fewer subdivision_levels"
+    )]
+    TooManyHexes {
+        /// The estimate ([`hex_count_estimate`]).
+        estimate: f64,
+    },
+}
+
+/// The most hexes a run may make: hexes and their vertices are numbered with `u32`.
+pub const MAX_HEXES: u32 = u32::MAX;
+
+/// Upper estimate of a run's hex count from the (resampled) skeleton's vertex count: 4 hexes
+/// per skeleton edge, ×8 per subdivision level, the locally refined share (0 to 1 of the
+/// edges) ×27, padding up to ×2. Plain arithmetic on `f64`, so absurd options give a large
+/// number rather than an overflow.
+pub fn hex_count_estimate(skeleton_vertices: f64, refined_share: f64, opts: &MeshOptions) -> f64 {
+    skeleton_vertices
+        * 4.0
+        * 8f64.powf(f64::from(opts.subdivision_levels))
+        * (1.0 + 26.0 * refined_share)
+        * if opts.pad { 2.0 } else { 1.0 }
 }
 
 /// How a branching point was connected.
@@ -552,6 +580,24 @@ fn mesh_with_target(
     let fits_template = |dirs: &[DVec3]| connection::fits_template(dirs, &opts.connection);
     let (split, junction_splits) = split_junctions(input, &opts.junctions, &fits_template);
     clock.start("resample")?;
+    // Refused before anything is allocated. Any refinement counts as refining everything:
+    // the bound is the index space, far above what named branches could add.
+    let vertices = if opts.resample {
+        resampled_vertex_estimate(&split, &opts.resampling)
+    } else {
+        split.positions.len() as f64
+    };
+    let local = &opts.local_refinement;
+    let refined_share = if local.max_hex_size > 0.0 || !local.branches.is_empty() {
+        1.0
+    } else {
+        0.0
+    };
+    let estimate = hex_count_estimate(vertices, refined_share, opts);
+    // NaN (no vertex count can give it) is refused too.
+    if estimate.is_nan() || estimate > f64::from(MAX_HEXES) {
+        return Err(PipelineError::TooManyHexes { estimate });
+    }
     let skeleton = if opts.resample {
         resample(&split, &opts.resampling)
     } else {

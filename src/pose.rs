@@ -32,6 +32,8 @@ pub struct Pose {
     /// Rows: the principal axes (largest moment first), a proper rotation.
     axes: DMat3,
     scale: f64,
+    /// Whether canonical coordinates and radii are rounded (not for [`Pose::rescaling`]).
+    rounded: bool,
 }
 
 impl Pose {
@@ -94,13 +96,52 @@ impl Pose {
                 centre,
                 axes,
                 scale,
+                rounded: true,
             },
         )
     }
 
-    /// A point in canonical coordinates, on the grid.
+    /// For an input whose bounding box has a diagonal outside [2^-64, 2^64], a scaling by a
+    /// power of two that brings the diagonal into [1, 2); None for every other input (and
+    /// for an empty or non-finite one). The quality measures multiply three squared lengths,
+    /// which overflow near 1e51 and underflow near 1e-51; a power of two scales without
+    /// rounding, both ways, and leaves ordinary inputs untouched.
+    pub fn rescaling(points: &[DVec3]) -> Option<Pose> {
+        let (lo, hi) = points
+            .iter()
+            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| {
+                (lo.min(p), hi.max(p))
+            });
+        let extent = hi - lo;
+        // Divided by its largest component first, so that the square cannot overflow.
+        let largest = extent.max_element();
+        if !(largest.is_finite() && largest > 0.0) {
+            return None;
+        }
+        let diagonal = largest * (extent / largest).length();
+        let window = 2f64.powi(64);
+        if (1.0 / window..=window).contains(&diagonal) {
+            return None;
+        }
+        // Within ±1000 the power of two is a normal number; the clamp only matters for
+        // subnormal inputs, which come out smaller than [1, 2) but far from underflow.
+        let exponent = (-diagonal.log2().floor()).clamp(-1000.0, 1000.0) as i32;
+        Some(Pose {
+            centre: DVec3::ZERO,
+            axes: DMat3::IDENTITY,
+            scale: 2f64.powi(exponent),
+            rounded: false,
+        })
+    }
+
+    /// A point in canonical coordinates (on the grid when the pose rounds).
     pub fn point_to_canonical(&self, x: DVec3) -> DVec3 {
-        (self.axes * (x - self.centre) * self.scale).map(|c| (c / GRID).round() * GRID)
+        let y = self.axes * (x - self.centre) * self.scale;
+        if self.rounded {
+            y.map(|c| (c / GRID).round() * GRID)
+        } else {
+            y
+        }
     }
 
     /// A point back from canonical coordinates.
@@ -108,9 +149,14 @@ impl Pose {
         self.centre + self.axes.transpose() * (y / self.scale)
     }
 
-    /// A length (a radius) in canonical units, rounded to 26 bits of mantissa (`RADIUS_BITS`).
+    /// A length (a radius) in canonical units, rounded to 26 bits of mantissa (`RADIUS_BITS`)
+    /// when the pose rounds.
     pub fn length_to_canonical(&self, l: f64) -> f64 {
-        round_to_bits(l * self.scale, RADIUS_BITS)
+        if self.rounded {
+            round_to_bits(l * self.scale, RADIUS_BITS)
+        } else {
+            l * self.scale
+        }
     }
 
     /// A length back from canonical units.
@@ -204,6 +250,41 @@ mod tests {
         let spread =
             reference.iter().map(|p| p.length_squared()).sum::<f64>() / reference.len() as f64;
         assert!((spread - 1.0).abs() < 1e-6, "{spread}");
+    }
+
+    #[test]
+    fn rescaling_is_a_power_of_two_only_far_from_unit_size() {
+        let points = cloud();
+        assert_eq!(Pose::rescaling(&points), None);
+        for k in [-300, -80, 70, 300] {
+            let factor = 2f64.powi(k);
+            let big: Vec<DVec3> = points.iter().map(|&p| p * factor).collect();
+            let pose = Pose::rescaling(&big).expect("far from unit size");
+            // The scale is a power of two and undoes the factor's size up to the window.
+            assert_eq!(pose.scale.log2().fract(), 0.0, "{}", pose.scale);
+            for (&p, &q) in points.iter().zip(&big) {
+                let y = pose.point_to_canonical(q);
+                assert_eq!(pose.point_from_canonical(y), q, "exact both ways");
+                assert_eq!(y, q * pose.scale, "no rounding");
+                assert_eq!(
+                    y,
+                    p * (factor * pose.scale),
+                    "a power of two times the input"
+                );
+            }
+            let diagonal = {
+                let (lo, hi) = big
+                    .iter()
+                    .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| {
+                        (lo.min(p), hi.max(p))
+                    });
+                pose.length_to_canonical((hi - lo).length())
+            };
+            assert!((1.0..2.0).contains(&diagonal), "k = {k}: {diagonal}");
+        }
+        assert_eq!(Pose::rescaling(&[]), None);
+        assert_eq!(Pose::rescaling(&[DVec3::ONE; 3]), None);
+        assert_eq!(Pose::rescaling(&[DVec3::ZERO, DVec3::NAN]), None);
     }
 
     #[test]

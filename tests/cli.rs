@@ -355,3 +355,29 @@ fn refining_a_branch_that_does_not_exist_fails_with_one_line() {
     assert!(!nan.status.success());
     assert!(String::from_utf8_lossy(&nan.stderr).contains("--max-hex-size NaN"));
 }
+
+/// A skeleton whose edges are astronomically many radii long would ask resampling for more
+/// joints than memory holds: it is refused with one line before anything is allocated.
+#[test]
+fn skeleton_too_long_for_its_radius_fails_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("thin.skel");
+    std::fs::write(
+        &input,
+        "ID Cx Cy Cz RADIUS #NEIGHBORS NEIGHBORS_LIST\n2\n0 0 0 0 1e-200 1 1\n1 1 0 0 1e-200 1 0\n",
+    )
+    .unwrap();
+    let out_file = dir.path().join("thin.vtu");
+    let out = tubehex()
+        .args(["mesh"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&out_file)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("hexes, more than the 4294967295"), "{err}");
+    assert!(!out_file.exists());
+}

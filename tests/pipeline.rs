@@ -430,3 +430,74 @@ fn observers_see_every_stage_in_order_with_its_place() {
         .collect();
     assert_eq!(timed, names);
 }
+
+/// Inputs and options that would ask for more hexes than 32-bit indices address are refused
+/// with [`PipelineError::TooManyHexes`] before any allocation, whether resampling (a radius far
+/// too small for its edge) or subdivision (levels beyond reason) would make them.
+#[test]
+fn runs_beyond_the_index_space_are_refused() {
+    use tubehex::pipeline::{MAX_HEXES, PipelineError};
+    let thin = Skeleton {
+        positions: vec![DVec3::ZERO, DVec3::X],
+        radii: vec![1e-12; 2],
+        edges: vec![[0, 1]],
+    };
+    match mesh_skeleton(&thin, &MeshOptions::default(), &Silent) {
+        Err(PipelineError::TooManyHexes { estimate }) => {
+            assert!(estimate > f64::from(MAX_HEXES), "{estimate}")
+        }
+        other => panic!("expected TooManyHexes, got {:?}", other.map(|o| o.report)),
+    }
+    let tube = Skeleton {
+        positions: vec![DVec3::ZERO, DVec3::X],
+        radii: vec![0.2; 2],
+        edges: vec![[0, 1]],
+    };
+    let opts = MeshOptions {
+        subdivision_levels: 40,
+        ..MeshOptions::default()
+    };
+    let e = mesh_skeleton(&tube, &opts, &Silent).map(|o| o.report.hex_count);
+    assert!(
+        matches!(e, Err(PipelineError::TooManyHexes { .. })),
+        "{e:?}"
+    );
+    // The same tube with the default options is well inside the bound.
+    let ok = mesh_skeleton(&tube, &MeshOptions::default(), &Silent).map(|o| o.report.hex_count);
+    assert!(ok.is_ok_and(|n| n > 0));
+}
+
+/// A copy of an input scaled by 2^±300 is meshed at an exact power-of-two rescaling and
+/// gets the same mesh, scaled: the quality measures (products of three squared lengths)
+/// would otherwise overflow or underflow. Inputs near unit size take the plain path.
+#[test]
+fn far_from_unit_size_inputs_get_the_same_mesh_scaled() {
+    // A Y whose bounding-box diagonal is in [1, 2), so that the rescaled copies land on it.
+    let y = star(
+        &[
+            DVec3::X,
+            DVec3::new(-0.5, 0.8, 0.1),
+            DVec3::new(-0.4, -0.9, -0.2),
+        ],
+        0.6,
+        4,
+        0.08,
+    );
+    let unit = mesh_skeleton(&y, &MeshOptions::default(), &Silent).expect("unit copy");
+    assert_eq!(unit.report.quality.inverted_count, 0);
+    for k in [-300, 300] {
+        let factor = 2f64.powi(k);
+        let scaled = Skeleton {
+            positions: y.positions.iter().map(|&p| p * factor).collect(),
+            radii: y.radii.iter().map(|&r| r * factor).collect(),
+            edges: y.edges.clone(),
+        };
+        let out = mesh_skeleton(&scaled, &MeshOptions::default(), &Silent).expect("scaled copy");
+        assert_eq!(out.mesh.hexes, unit.mesh.hexes, "k = {k}");
+        for (p, q) in out.mesh.positions.iter().zip(&unit.mesh.positions) {
+            assert_eq!(*p, *q * factor, "k = {k}");
+        }
+        assert_eq!(out.report.quality.min, unit.report.quality.min);
+        assert_eq!(out.report.quality.mean, unit.report.quality.mean);
+    }
+}

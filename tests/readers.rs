@@ -703,6 +703,47 @@ fn skel_bad_radius() {
     ));
 }
 
+/// Coordinates and radii beyond ±1e100 would overflow once cubed (volumes, scaled Jacobians):
+/// they are refused with the place, like non-finite ones.
+#[test]
+fn too_large_coordinates_and_radii_are_refused() {
+    let e = err(&skel(&[S0, "1 1 -3e231 0 0.1 2 0 2", S2]), Skel);
+    assert!(
+        matches!(
+            e,
+            SkeletonError::CoordinateTooLarge {
+                at: Source::Line(4),
+                axis: 1,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "line 4: coordinate 1 is -3e231, beyond ±1e100 (volumes would overflow)"
+    );
+    assert_eq!(e.line(), Some(4));
+    let e = err(&json(V3, "[1, 2e150, 1]", "[[0,1],[1,2]]"), Json);
+    assert!(
+        matches!(
+            e,
+            SkeletonError::RadiusTooLarge {
+                at: Source::Index(1),
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "radii[1]: radius 2e150 is beyond 1e100 (volumes would overflow)"
+    );
+    // The bound itself is accepted.
+    let (s, _) = ok(&skel(&[S0, "1 1 1e100 0 0.1 2 0 2", S2]), Skel);
+    assert_eq!(s.positions[1].y, 1e100);
+}
+
 #[test]
 fn skel_unknown_neighbor() {
     let e = err(&skel(&[S0, "1 1 0 0 0.1 2 0 7", S2]), Skel);

@@ -1,4 +1,5 @@
-//! The pipeline's inputs taken to their canonical pose ([`Pose`]) and its outputs brought back.
+//! The pipeline's inputs taken to their canonical pose ([`Pose`]), or rescaled by a power of
+//! two when far from unit size, and its outputs brought back.
 
 use super::{MeshOptions, MeshOutput};
 use crate::pose::Pose;
@@ -6,12 +7,16 @@ use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
 use glam::DVec3;
 
-/// The canonical pose of an input whose points are `points`, when `opts` asks for it and
-/// the input has one (see [`MeshOptions::canonical_pose`]).
+/// The pose an input whose points are `points` is meshed in: its canonical pose when `opts`
+/// asks for it and the input has one (see [`MeshOptions::canonical_pose`]); else, for an
+/// input too large or too small for the quality measures, an exact power-of-two scaling
+/// ([`Pose::rescaling`]); else None, and the input is meshed as given.
 pub(super) fn chosen(opts: &MeshOptions, points: &[DVec3]) -> Option<Pose> {
-    opts.canonical_pose
-        .then(|| Pose::of_points(points))
-        .flatten()
+    if opts.canonical_pose {
+        Pose::of_points(points)
+    } else {
+        Pose::rescaling(points)
+    }
 }
 
 /// `skeleton` in canonical coordinates.

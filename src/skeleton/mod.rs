@@ -13,7 +13,7 @@ pub use branches::{Branch, branches, branches_between};
 pub use read::{
     ReadOptions, SkeletonError, SkeletonFormat, parse_skeleton, read_skeleton, read_skeleton_as,
 };
-pub use resample::{ResampleOptions, resample};
+pub use resample::{ResampleOptions, resample, resampled_vertex_estimate};
 pub use split::{JunctionSplit, SplitOptions, split_junctions};
 pub use validate::{
     COINCIDENT_TOLERANCE, RawEdge, RawSkeleton, RawVertex, Source, Warning, validate,

@@ -77,11 +77,7 @@ pub fn resample(skeleton: &Skeleton, opts: &ResampleOptions) -> Skeleton {
         let (a, z) = (b.vertices[0], b.vertices[b.vertices.len() - 1]);
         *end_pairs.entry((a.min(z), a.max(z))).or_default() += 1;
     }
-    let sampling = if opts.sampling.is_finite() && opts.sampling > 0.0 {
-        opts.sampling
-    } else {
-        1.0
-    };
+    let sampling = effective_sampling(opts);
     let reach = junction_reach(skeleton, &branch_list, &kept, &degrees);
     for (bi, b) in branch_list.iter().enumerate() {
         let pts: Vec<DVec3> = b
@@ -225,6 +221,31 @@ struct Reach {
 }
 
 /// Joints (position, radius) strictly inside the polyline, evenly spaced in ∫ ds / (s·r).
+/// The sampling [`resample`] uses: the option, or 1 when it is not a positive number.
+fn effective_sampling(opts: &ResampleOptions) -> f64 {
+    if opts.sampling.is_finite() && opts.sampling > 0.0 {
+        opts.sampling
+    } else {
+        1.0
+    }
+}
+
+/// Upper estimate of the vertex count [`resample`] gives with these options: each edge cut
+/// into pieces of `sampling` times its smaller end radius. Plain arithmetic, so it can be
+/// checked against a limit before anything is allocated (an edge 1e200 radii long would ask
+/// for that many joints).
+pub fn resampled_vertex_estimate(skeleton: &Skeleton, opts: &ResampleOptions) -> f64 {
+    let sampling = effective_sampling(opts);
+    let mut n = skeleton.positions.len() as f64;
+    for &[a, b] in &skeleton.edges {
+        let (a, b) = (a as usize, b as usize);
+        let len = skeleton.positions[a].distance(skeleton.positions[b]);
+        let r = skeleton.radii[a].min(skeleton.radii[b]);
+        n += (len / (sampling * r)).ceil();
+    }
+    n
+}
+
 fn place_joints(pts: &[DVec3], rad: &[f64], sampling: f64, min_edges: usize) -> Vec<(DVec3, f64)> {
     // Cumulative measure at each polyline vertex; r is linear along each segment.
     let mut measure = vec![0.0; pts.len()];

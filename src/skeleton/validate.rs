@@ -5,8 +5,10 @@
 //! Checks, in this order (the first failure is reported):
 //!
 //! 1. there is at least one vertex ([`SkeletonError::NoVertices`]);
-//! 2. every coordinate is finite ([`SkeletonError::NonFiniteCoordinate`]) and every radius is
-//!    finite and > 0 ([`SkeletonError::BadRadius`]);
+//! 2. every coordinate is finite ([`SkeletonError::NonFiniteCoordinate`]) and within
+//!    ±[`MAX_COORDINATE`] ([`SkeletonError::CoordinateTooLarge`]); every radius is finite,
+//!    positive ([`SkeletonError::BadRadius`]) and at most [`MAX_COORDINATE`]
+//!    ([`SkeletonError::RadiusTooLarge`]);
 //! 3. every edge end indexes an existing vertex ([`SkeletonError::EdgeOutOfRange`]) and no edge
 //!    joins a vertex to itself ([`SkeletonError::SelfLoop`]);
 //! 4. there is at least one edge ([`SkeletonError::NoEdges`]);
@@ -19,6 +21,7 @@
 
 use super::Skeleton;
 use super::read::SkeletonError;
+use crate::limits::MAX_COORDINATE;
 use glam::DVec3;
 use std::collections::HashMap;
 use std::fmt;
@@ -187,9 +190,22 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
                     value: c,
                 });
             }
+            if c.abs() > MAX_COORDINATE {
+                return Err(SkeletonError::CoordinateTooLarge {
+                    at: v.source,
+                    axis,
+                    value: c,
+                });
+            }
         }
         if !(v.radius.is_finite() && v.radius > 0.0) {
             return Err(SkeletonError::BadRadius {
+                at: v.radius_source,
+                value: v.radius,
+            });
+        }
+        if v.radius > MAX_COORDINATE {
+            return Err(SkeletonError::RadiusTooLarge {
                 at: v.radius_source,
                 value: v.radius,
             });
@@ -726,11 +742,20 @@ mod tests {
             edges: vec![e(0, 0, 1)],
         };
         assert!(validate(raw).is_ok());
-        // Huge coordinates do not overflow into a false "coincident".
+        // Coordinates at the bound do not overflow into a false "coincident"; beyond it they
+        // are refused.
+        let raw = RawSkeleton {
+            vertices: vec![v(0, [-1e100, 0.0, 0.0]), v(1, [1e100, 0.0, 0.0])],
+            edges: vec![e(0, 0, 1)],
+        };
+        assert!(validate(raw).is_ok());
         let raw = RawSkeleton {
             vertices: vec![v(0, [-1e308, 0.0, 0.0]), v(1, [1e308, 0.0, 0.0])],
             edges: vec![e(0, 0, 1)],
         };
-        assert!(validate(raw).is_ok());
+        assert!(matches!(
+            validate(raw),
+            Err(SkeletonError::CoordinateTooLarge { axis: 0, .. })
+        ));
     }
 }

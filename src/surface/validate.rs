@@ -27,10 +27,7 @@
 use super::TriangleSurface;
 use super::read::{SurfaceError, SurfaceReadOptions};
 
-/// The largest coordinate magnitude a surface may have: volumes and the scaled Jacobian cube
-/// lengths, which overflows past about 5.6e102 (a mutated PLY with coordinates of 3e231 gave a
-/// tetrahedron whose volume was NaN).
-pub const MAX_COORDINATE: f64 = 1e100;
+pub use crate::limits::MAX_COORDINATE;
 use glam::DVec3;
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::fmt;

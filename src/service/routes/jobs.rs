@@ -6,7 +6,7 @@
 //! its input stored and its record inserted, and answer 202.
 
 use super::{cache_headers, etag_matches, load_job, retry_after};
-use crate::pipeline::{MeshOptions, named_branches};
+use crate::pipeline::{MeshOptions, hex_count_estimate, named_branches};
 use crate::service::auth::Owner;
 use crate::service::config::Limits;
 use crate::service::error::{ApiError, Problem};
@@ -18,7 +18,9 @@ use crate::service::queue::{ReserveError, StopReason, hex};
 use crate::service::state::AppState;
 use crate::service::store::{CancelOutcome, Inserted, ListQuery};
 use crate::service::surface::{SurfaceRefusal, read_upload, surface_format};
-use crate::skeleton::{ReadOptions, Skeleton, SkeletonFormat, parse_skeleton};
+use crate::skeleton::{
+    ReadOptions, Skeleton, SkeletonFormat, parse_skeleton, resampled_vertex_estimate,
+};
 use crate::surface::SurfaceFormat;
 use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -426,19 +428,6 @@ async fn read_multipart(state: &AppState, req: Request) -> Result<Submission, Ap
     })
 }
 
-/// Upper estimate of the skeleton's vertex count after resampling: each edge cut into pieces
-/// of `sampling` times the smaller end radius.
-fn resampled_estimate(skeleton: &crate::Skeleton, sampling: f64) -> f64 {
-    let mut n = skeleton.positions.len() as f64;
-    for &[a, b] in &skeleton.edges {
-        let (a, b) = (a as usize, b as usize);
-        let len = skeleton.positions[a].distance(skeleton.positions[b]);
-        let r = skeleton.radii[a].min(skeleton.radii[b]);
-        n += (len / (sampling * r)).ceil();
-    }
-    n
-}
-
 fn validate(sub: &Submission, limits: &Limits) -> Result<Checked, ApiError> {
     let mut notes = Vec::new();
     let (mut vertices, mut edges) = (0, 0);
@@ -499,7 +488,7 @@ fn validate_skeleton(
         )));
     }
     let skeleton_vertices = if sub.options.resample {
-        let estimate = resampled_estimate(&skeleton, sub.options.resampling.sampling);
+        let estimate = resampled_vertex_estimate(&skeleton, &sub.options.resampling);
         if estimate > limits.max_vertices as f64 {
             return Err(ApiError::TooLarge(format!(
                 "with options.resampling.sampling = {}, the resampled skeleton would have about \
@@ -511,14 +500,8 @@ fn validate_skeleton(
     } else {
         vertices as f64
     };
-    // Coarse: 4 hexes per skeleton edge; each subdivision level × 8; the locally refined
-    // share × 27; padding up to × 2.
     let refined_share = refined_share(&skeleton, &sub.options)?;
-    let hexes = skeleton_vertices
-        * 4.0
-        * 8f64.powi(sub.options.subdivision_levels as i32)
-        * (1.0 + 26.0 * refined_share)
-        * if sub.options.pad { 2.0 } else { 1.0 };
+    let hexes = hex_count_estimate(skeleton_vertices, refined_share, &sub.options);
     if hexes > limits.max_hexes as f64 {
         return Err(ApiError::TooLarge(format!(
             "the mesh would have about {hexes:.0} hexes, more than the limit of {}; use fewer \

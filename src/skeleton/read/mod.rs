@@ -273,9 +273,29 @@ pub enum SkeletonError {
         /// The value.
         value: f64,
     },
+    /// A coordinate is too large for the geometry to cube
+    /// ([`MAX_COORDINATE`](crate::limits::MAX_COORDINATE)).
+    #[error("{}: coordinate {axis} is {value:e}, beyond ±1e100 (volumes would overflow)", .at.describe("vertices"))]
+    CoordinateTooLarge {
+        /// The vertex.
+        at: Source,
+        /// 0, 1 or 2 for x, y, z.
+        axis: usize,
+        /// The value.
+        value: f64,
+    },
     /// A radius is ≤ 0 or not finite.
     #[error("{}: radius {value} must be > 0", .at.describe("radii"))]
     BadRadius {
+        /// The vertex.
+        at: Source,
+        /// The value.
+        value: f64,
+    },
+    /// A radius is too large for the geometry to cube
+    /// ([`MAX_COORDINATE`](crate::limits::MAX_COORDINATE)).
+    #[error("{}: radius {value:e} is beyond 1e100 (volumes would overflow)", .at.describe("radii"))]
+    RadiusTooLarge {
         /// The vertex.
         at: Source,
         /// The value.
@@ -348,7 +368,9 @@ impl SkeletonError {
             | E::UnsupportedSection { line, .. } => Some(*line),
             E::CountMismatch { line, .. } | E::MissingRadius { line } => *line,
             E::NonFiniteCoordinate { at, .. }
+            | E::CoordinateTooLarge { at, .. }
             | E::BadRadius { at, .. }
+            | E::RadiusTooLarge { at, .. }
             | E::EdgeOutOfRange { at, .. }
             | E::SelfLoop { at, .. }
             | E::CoincidentVertices { at, .. } => match at {
