@@ -62,11 +62,22 @@ pub struct MeshOptions {
     pub optimization: OptimizeOptions,
     /// Skeleton-extraction parameters (surface jobs without a skeleton).
     pub extraction: ExtractOptions,
-    /// When the optimized mesh keeps an inverted hex, the run is repeated with other
-    /// resampling densities (× 0.8, × 1.5, × 0.65, in that order), at most this many times,
-    /// and the first inversion-free mesh (or the one with the fewest inverted hexes) kept.
+    /// When the optimized mesh keeps an inverted hex, or a minimum below
+    /// [`MeshOptions::retry_below`], the run is repeated with other resampling densities
+    /// (× 0.8, × 1.5, × 0.65, in that order), at most this many times, and the first mesh
+    /// without those faults kept, else the one with the fewest inverted hexes, then without
+    /// self-overlap (a boundary quad inside another hex), then with the highest minimum.
     /// Default value: 3.
     pub retries: usize,
+    /// The run is also repeated (see [`MeshOptions::retries`]) while its minimum scaled
+    /// Jacobian is below this, if its first mesh has at most 200 000 hexes (beyond, a run
+    /// takes minutes); 0 repeats only for inverted hexes. Default value: `None`,
+    /// which the pipeline makes 0.5 for skeleton jobs and 0 for surface jobs: on the thin
+    /// trees and their two rigid motions (27 runs) it raised the summed minima 7.62 → 9.56,
+    /// the floor of 0.5 reached on 7 against 3, at up to four times their time; on a surface
+    /// another density trades the distance (santa.off 0.356 → 0.589, but Hausdorff 2.52 →
+    /// 4.87 %).
+    pub retry_below: Option<f64>,
     /// Mesh the input in its canonical pose ([`Pose`](crate::pose::Pose): centred, on its
     /// principal axes, of unit size, rounded to a grid) and move the mesh back: a rigidly
     /// moved or uniformly scaled copy of an input then gets the same mesh, moved and scaled
@@ -86,6 +97,11 @@ pub struct MeshOptions {
 const DEFAULT_TUBE_BLEND: f64 = 0.15;
 /// [`MeshOptions::retries`]' default.
 const DEFAULT_RETRIES: usize = 3;
+/// [`MeshOptions::retry_below`]'s value for skeleton jobs: the floor issue 3 asks for.
+const DEFAULT_RETRY_BELOW: f64 = 0.5;
+/// Runs whose first mesh has more hexes than this are not repeated for a low minimum (see
+/// [`MeshOptions::retry_below`]); the thin trees have up to 121 152.
+const RETRY_BELOW_MAX_HEXES: usize = 200_000;
 
 impl MeshOptions {
     /// The defaults.
@@ -103,6 +119,7 @@ impl MeshOptions {
         optimization: OptimizeOptions::DEFAULT,
         extraction: ExtractOptions::DEFAULT,
         retries: DEFAULT_RETRIES,
+        retry_below: None,
         canonical_pose: false,
     };
 }
@@ -124,6 +141,7 @@ impl MeshOptions {
         optimization: OptimizeOptions::DEFAULT,
         extraction: ExtractOptions::DEFAULT,
         retries: DEFAULT_RETRIES,
+        retry_below: None,
         canonical_pose: false,
     };
 }
@@ -290,6 +308,11 @@ pub struct MeshReport {
     /// The largest edge ratio (longest over shortest edge) of a hex: the aspect ratio.
     #[serde(default)]
     pub max_edge_ratio: f64,
+    /// Boundary quads whose outside lies inside another hex
+    /// ([`boundary_faces_inside_other_hexes`](crate::quality::boundary_faces_inside_other_hexes)):
+    /// 0 unless tubes interpenetrate.
+    #[serde(default)]
+    pub self_overlap_faces: usize,
     /// What the local refinement did, when it ran.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub local_refinement: Option<LocalRefinementReport>,
@@ -322,6 +345,9 @@ pub struct Attempt {
     pub min_scaled_jacobian: f64,
     /// Inverted hexes of its mesh.
     pub inverted_count: usize,
+    /// Boundary quads of its mesh whose outside lies inside another hex.
+    #[serde(default)]
+    pub self_overlap_faces: usize,
     /// Whether its mesh is the one returned.
     pub chosen: bool,
 }
@@ -497,6 +523,7 @@ fn mesh_surface_as_posed(
     // summed Hausdorff distance 45.1 → 37.1 % of the diagonals).
     opts.optimization.carry_interior.get_or_insert(true);
     opts.optimization.close_gaps.get_or_insert(true);
+    opts.retry_below.get_or_insert(0.0);
     let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
     out.report.extraction = stats;
     out.extracted = extracted;
@@ -504,7 +531,8 @@ fn mesh_surface_as_posed(
 }
 
 /// [`mesh_with_target`], run again with other resampling densities while the mesh keeps
-/// inverted hexes (see [`MeshOptions::retries`]). Retries report their time as one `retry`
+/// inverted hexes or a minimum below [`MeshOptions::retry_below`] (see
+/// [`MeshOptions::retries`]). Retries report their time as one `retry`
 /// stage; the chosen run's report is returned, with the first run's stage timings.
 fn mesh_with_retries(
     input: &Skeleton,
@@ -519,6 +547,7 @@ fn mesh_with_retries(
         hex_count: out.report.hex_count,
         min_scaled_jacobian: out.report.quality.min,
         inverted_count: out.report.quality.inverted_count,
+        self_overlap_faces: out.report.self_overlap_faces,
         chosen: false,
     };
     let mut attempts = vec![attempt_of(&best, opts.resampling.sampling)];
@@ -529,7 +558,18 @@ fn mesh_with_retries(
     } else {
         0
     };
-    if best.report.quality.inverted_count > 0 && retries > 0 {
+    // `None` here is a skeleton job (surface jobs set 0 before).
+    let below = opts.retry_below.unwrap_or(DEFAULT_RETRY_BELOW);
+    // A low minimum is retried on meshes of moderate size only: beyond, a run takes minutes
+    // (the 10⁴-edge benchmark tree, 735 936 hexes: 0.364 → 0.440 for three more runs of
+    // about two minutes each). Self-overlap does not ask for a retry (it is mostly the input's
+    // own: tubes that cross), but among the runs made one without it is preferred.
+    let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
+    let unhappy = |m: &MeshOutput| {
+        let r = &m.report;
+        r.quality.inverted_count > 0 || (retry_low && r.quality.min < below)
+    };
+    if unhappy(&best) && retries > 0 {
         let mut clock = Clock::new(observer);
         clock.start("retry")?;
         let quiet = CancelOnly(observer);
@@ -539,12 +579,19 @@ fn mesh_with_retries(
             let inner = Clock::new(&quiet);
             let out = mesh_with_target(input, surface, &o, inner)?;
             attempts.push(attempt_of(&out, o.resampling.sampling));
-            let key = |m: &MeshOutput| (m.report.quality.inverted_count, -m.report.quality.min);
+            let key = |m: &MeshOutput| {
+                let r = &m.report;
+                (
+                    r.quality.inverted_count,
+                    r.self_overlap_faces > 0,
+                    -r.quality.min,
+                )
+            };
             if key(&out) < key(&best) {
                 best = out;
                 chosen = attempts.len() - 1;
             }
-            if best.report.quality.inverted_count == 0 {
+            if !unhappy(&best) {
                 break;
             }
         }
@@ -731,6 +778,7 @@ fn mesh_with_target(
     clock.start("quality")?;
     let scaled_jacobian = current;
     let quality = summarize(&scaled_jacobian);
+    let self_overlap_faces = crate::quality::boundary_faces_inside_other_hexes(&mesh);
     clock.stop();
     // The last stage recorded is the mesh returned: its aspect ratio is already measured.
     let max_edge_ratio = stage_quality.last().map_or(1.0, |s| s.max_edge_ratio);
@@ -753,6 +801,7 @@ fn mesh_with_target(
         timings_ms: clock.timings,
         stage_quality,
         max_edge_ratio,
+        self_overlap_faces,
         local_refinement,
         padding,
         fit,

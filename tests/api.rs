@@ -392,9 +392,16 @@ async fn check_result(s: &TestServer, id: &str, doc: &Value) -> Value {
         "junctions"
     };
     assert_eq!(stages.first(), Some(&first), "{stages:?}");
+    // Runs repeated at other densities (a low minimum, an inverted hex) add one `retry`
+    // stage before the write.
+    let last_stages: Vec<&str> = stages.iter().copied().filter(|&s| s != "retry").collect();
     assert_eq!(
-        stages[stages.len() - 2..],
+        last_stages[last_stages.len() - 2..],
         ["quality", "write"],
+        "{stages:?}"
+    );
+    assert!(
+        stages.iter().filter(|&&s| s == "retry").count() <= 1,
         "{stages:?}"
     );
     let (status, _, q) = s.bytes(&format!("/v1/jobs/{id}/quality")).await;
@@ -748,6 +755,10 @@ async fn api_bad_inputs_get_the_right_4xx() {
         (
             json!({"skeleton": y_skeleton(), "options": {"local_refinement": {"max_hex_size": -1}}}),
             "options.local_refinement.max_hex_size = -1",
+        ),
+        (
+            json!({"skeleton": y_skeleton(), "options": {"retry_below": 1.5}}),
+            "options.retry_below = 1.5: must be between 0 and 1",
         ),
     ];
     for (body, expected) in cases {

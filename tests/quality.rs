@@ -105,6 +105,43 @@ fn default_pipeline_on_self_made_skeletons() {
     }
 }
 
+/// A run whose minimum is below `retry_below` is repeated with the other resampling densities
+/// and the best minimum kept; with 0 (what surface jobs get) an inversion-free run is final.
+#[test]
+fn low_minima_are_retried_and_the_best_run_kept() {
+    let (s, _) = read_skeleton(&data("y.json"), &Default::default()).unwrap();
+    // No mesh of the Y reaches 0.99: every density is tried.
+    let picky = MeshOptions {
+        retry_below: Some(0.99),
+        ..MeshOptions::DEFAULT
+    };
+    let out = mesh_skeleton(&s, &picky, &Silent).unwrap();
+    let attempts = &out.report.attempts;
+    assert_eq!(attempts.len(), 1 + picky.retries, "{attempts:?}");
+    let best = attempts
+        .iter()
+        .map(|a| a.min_scaled_jacobian)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let chosen: Vec<_> = attempts.iter().filter(|a| a.chosen).collect();
+    assert_eq!(chosen.len(), 1, "{attempts:?}");
+    assert_eq!(chosen[0].min_scaled_jacobian, best);
+    assert_eq!(out.report.quality.min, best);
+    assert_eq!(out.report.hex_count, chosen[0].hex_count);
+    // The densities differ, so do the meshes.
+    assert!(
+        attempts
+            .iter()
+            .any(|a| a.hex_count != attempts[0].hex_count)
+    );
+    let content = MeshOptions {
+        retry_below: Some(0.0),
+        ..MeshOptions::DEFAULT
+    };
+    let once = mesh_skeleton(&s, &content, &Silent).unwrap();
+    assert_eq!(once.report.attempts.len(), 1);
+    assert_eq!(once.report.quality.min, attempts[0].min_scaled_jacobian);
+}
+
 /// Branches 25° and 37° apart (`tight.json`): their tubes overlap for 4.5 radii. Besides what
 /// every self-made skeleton gets, every stage from the coarse untangle on is inversion-free
 /// and the first joints lie beyond the overlap.
@@ -147,8 +184,10 @@ fn tight_junctions_are_inversion_free() {
 /// long last step (0.329 → 0.542) to then (0.456: a padding hex flattened to a tenth of its
 /// width where two tubes overlap, as on the other thin trees), and is back on it since the
 /// padding cuts its layer below an eighth only where a hex would invert (0.428 → 0.505;
-/// 0.738 with degree-3 splits from 21°).
-const SHARED_AT_MIN_FLOOR: [&str; 31] = [
+/// 0.738 with degree-3 splits from 21°). tree3, tree5_2, tree_filtered and tri_tore reach it
+/// since a run below 0.5 is repeated at other densities (0.452 → 0.562, 0.441 → 0.570, 0.382
+/// → 0.537, 0.416 → 0.567).
+const SHARED_AT_MIN_FLOOR: [&str; 35] = [
     "cactus.skel",
     "dino.skel",
     "dinopet.skel",
@@ -175,16 +214,20 @@ const SHARED_AT_MIN_FLOOR: [&str; 31] = [
     "test20.cgr",
     "tree00.cgr",
     "tree01.cgr",
+    "tree3.cgr",
     "tree4.cgr",
     "tree5_1.cgr",
+    "tree5_2.cgr",
+    "tree_filtered.cgr",
+    "tri_tore.cgr",
     "truncated_oct.cgr",
     "moebius.cg",
     "stickwoman.cg",
 ];
 
 /// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: tree1's
-/// leaves lie inside their neighbours' tubes (0.880; 0.892 before degree-3 junctions split
-/// from 21°). inter4 reaches it since its tetrahedral 4-way junction, which no template
+/// branches are five radii long and most of its junctions have a pair 20° apart (0.892;
+/// 0.880 before the pair could move out beside a short third arm). inter4 reaches it since its tetrahedral 4-way junction, which no template
 /// fits, is split into two 3-way ones (0.875 → 0.924).
 const SHARED_BELOW_MEAN_FLOOR: [&str; 1] = ["tree1.cgr"];
 
@@ -387,9 +430,15 @@ fn thin_trees_stay_inversion_free_under_rigid_motions() {
         "tri_tore",
     ] {
         let (s, _) = read_skeleton(&dir.join(format!("{name}.cgr")), &opts).unwrap();
+        // Retries for a low minimum only add runs (the kept one never has more inverted
+        // hexes than the first) and would triple this test's time: off here.
+        let mesh_opts = MeshOptions {
+            retry_below: Some(0.0),
+            ..MeshOptions::DEFAULT
+        };
         for (k, &motion) in thin_motions.iter().enumerate() {
             let m = moved(&s, motion);
-            let out = mesh_skeleton(&m, &MeshOptions::DEFAULT, &Silent).unwrap();
+            let out = mesh_skeleton(&m, &mesh_opts, &Silent).unwrap();
             let q = &out.report.quality;
             println!("{name} motion {k}: min {:.3} mean {:.3}", q.min, q.mean);
             assert!(

@@ -1,10 +1,13 @@
 //! The quality stage: the per-hex scaled Jacobian, exactly as VTK's Verdict defines it, and the
-//! summaries reported to users (min, mean, 1st percentile, a fixed-bin histogram, inversions).
+//! summaries reported to users (min, mean, 1st percentile, a fixed-bin histogram, inversions);
+//! and self-overlap, boundary quads whose outside lies inside another hex.
 //!
 //! Input: a [`HexMesh`]. Output: one value per hex, then a [`QualitySummary`].
 
 mod jacobian;
+mod overlap;
 pub(crate) use jacobian::scaled_jacobians_exact_x4;
+pub use overlap::{boundary_faces_inside_other_hexes, point_in_hex};
 
 use crate::hexmesh::HexMesh;
 use glam::DVec3;

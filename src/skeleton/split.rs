@@ -114,6 +114,8 @@ const ANGLE_MARGIN_DEG: f64 = 2.0;
 /// The offset tried only when none of [`OFFSETS`] gives a valid split (short arms, dense
 /// skeletons): the internal edge is then barely longer than the two spheres it joins.
 const FALLBACK_OFFSET: f64 = 2.0;
+/// An arm with no vertex far enough out to be re-attached at (see [`best_candidate`]).
+const NO_ATTACH: usize = usize::MAX;
 /// Candidate distances beyond the sub-centre where a branch is re-attached, in radii.
 const REACHES: [f64; 2] = [1.5, 3.0];
 /// A dropped vertex must lie within this fraction of the local radius from the new tube's
@@ -147,6 +149,9 @@ struct Candidate {
     /// Per arm, its group.
     group: Vec<usize>,
     centres: Vec<DVec3>,
+    /// Per group, whether it is a single branch left attached at the hub, with no
+    /// sub-centre (its centre is then the branch's first vertex).
+    direct: Vec<bool>,
     score: f64,
 }
 
@@ -278,7 +283,12 @@ fn split_pass(
         }
         // Apply it.
         locked[c as usize] = true;
-        for (arm, &attach) in arms.iter().zip(&best.attach) {
+        for (i, (arm, &attach)) in arms.iter().zip(&best.attach).enumerate() {
+            if best.direct[best.group[i]] {
+                // Left as it is: only its first vertex must not move under it.
+                locked[arm.chain[0] as usize] = true;
+                continue;
+            }
             for &v in &arm.chain[..attach] {
                 dropped[v as usize] = true;
                 locked[v as usize] = true;
@@ -291,6 +301,10 @@ fn split_pass(
         let r = skeleton.radii[c as usize];
         let mut group_sizes = vec![0; best.centres.len()];
         for (j, &centre) in best.centres.iter().enumerate() {
+            if best.direct[j] {
+                group_sizes[j] = 1;
+                continue;
+            }
             let id = (n + new_positions.len()) as u32;
             new_positions.push((centre, r));
             new_edges.push([c, id]);
@@ -341,18 +355,30 @@ fn split_pass(
     (out, splits)
 }
 
-/// The valid candidate with the largest smallest angle, if any.
+/// The valid candidate with the largest smallest angle, if any. When no arm layout allows
+/// one at a degree-3 junction (its third arm too short for a sub-centre of its own, e.g.
+/// running into the sub-centre of a neighbour split before: tree1.cgr's 20° pairs), the
+/// third branch may stay attached at the hub, which becomes a joint between it and the
+/// pair's sub-centre. Not at degree 4: test16.cgr's wide 4-way split that way fell 0.747 →
+/// 0.442.
 fn best_candidate(skeleton: &Skeleton, c: u32, arms: &[Arm]) -> Option<Candidate> {
-    best_candidate_among(skeleton, c, arms, &OFFSETS)
-        .or_else(|| best_candidate_among(skeleton, c, arms, &[FALLBACK_OFFSET]))
+    best_candidate_among(skeleton, c, arms, &OFFSETS, false)
+        .or_else(|| best_candidate_among(skeleton, c, arms, &[FALLBACK_OFFSET], false))
+        .or_else(|| {
+            (arms.len() == 3)
+                .then(|| best_candidate_among(skeleton, c, arms, &OFFSETS, true))
+                .flatten()
+        })
 }
 
-/// [`best_candidate`] with the given offsets.
+/// [`best_candidate`] with the given offsets; with `direct_singletons`, a group of one branch
+/// gets no sub-centre and its branch keeps its edge to the hub.
 fn best_candidate_among(
     skeleton: &Skeleton,
     c: u32,
     arms: &[Arm],
     offsets: &[f64],
+    direct_singletons: bool,
 ) -> Option<Candidate> {
     let centre = skeleton.positions[c as usize];
     let r = skeleton.radii[c as usize];
@@ -373,6 +399,8 @@ fn best_candidate_among(
                 match far {
                     Some(i) => attach.push(i),
                     None if end_ok => attach.push(last),
+                    // Only usable if the arm ends up alone in its group.
+                    None if direct_singletons => attach.push(NO_ATTACH),
                     None => break,
                 }
             }
@@ -382,7 +410,9 @@ fn best_candidate_among(
             let ends: Vec<DVec3> = arms
                 .iter()
                 .zip(&attach)
-                .map(|(a, &i)| skeleton.positions[a.chain[i] as usize])
+                .map(|(a, &i)| {
+                    skeleton.positions[a.chain[if i == NO_ATTACH { 0 } else { i }] as usize]
+                })
                 .collect();
             let dirs: Vec<DVec3> = ends.iter().map(|&p| (p - centre).normalize()).collect();
             // Groups of about 2 or 3 branches, or the closest two together and every other
@@ -400,9 +430,37 @@ fn best_candidate_among(
                 if (0..k).any(|j| !group.contains(&j)) {
                     continue;
                 }
-                let centres: Vec<DVec3> = means.iter().map(|&m| centre + offset * r * m).collect();
+                let size = |j: usize| group.iter().filter(|&&g| g == j).count();
+                let direct: Vec<bool> = (0..k).map(|j| direct_singletons && size(j) == 1).collect();
+                if (0..d).any(|i| attach[i] == NO_ATTACH && !direct[group[i]]) {
+                    continue;
+                }
+                // Nothing moves out: the plain split is the same one.
+                if direct.iter().all(|&x| x) {
+                    continue;
+                }
+                let first_vertex = |j: usize| {
+                    let i = group.iter().position(|&g| g == j).unwrap_or(0);
+                    skeleton.positions[arms[i].chain[0] as usize]
+                };
+                let centres: Vec<DVec3> = means
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &m)| {
+                        if direct[j] {
+                            first_vertex(j)
+                        } else {
+                            centre + offset * r * m
+                        }
+                    })
+                    .collect();
+                // A direct branch keeps its first vertex: nothing of it is dropped.
+                let attach: Vec<usize> = (0..d)
+                    .map(|i| if direct[group[i]] { 0 } else { attach[i] })
+                    .collect();
                 // Two branches of one group ending at the same vertex would be one edge twice.
                 let mut pairs: Vec<(usize, u32)> = (0..d)
+                    .filter(|&i| !direct[group[i]])
                     .map(|i| (group[i], arms[i].chain[attach[i]]))
                     .collect();
                 pairs.sort_unstable();
@@ -413,7 +471,7 @@ fn best_candidate_among(
                     continue;
                 }
                 let mut score = min_angle_at(centre, centres.iter().copied());
-                for (j, &s) in centres.iter().enumerate() {
+                for (j, &s) in centres.iter().enumerate().filter(|&(j, _)| !direct[j]) {
                     let branch_ends = std::iter::once(centre)
                         .chain((0..d).filter(|&i| group[i] == j).map(|i| ends[i]));
                     score = score.min(min_angle_at(s, branch_ends));
@@ -425,9 +483,10 @@ fn best_candidate_among(
                 if best.as_ref().is_none_or(|b| score > b.score + margin) {
                     best = Some(Candidate {
                         offset,
-                        attach: attach.clone(),
+                        attach,
                         group,
                         centres,
+                        direct,
                         score,
                     });
                 }
@@ -771,6 +830,55 @@ mod tests {
             -DVec3::X,
         ];
         assert!(split(&star(&dirs, 20), &SplitOptions::DEFAULT).1.is_empty());
+    }
+
+    #[test]
+    fn a_tight_pair_beside_a_short_arm_moves_out_and_the_short_arm_stays() {
+        // A pair 12° apart and a trunk of two unit edges: too short for a sub-centre of its
+        // own at any offset, so the trunk stays attached at the hub.
+        let half = 6f64.to_radians();
+        let mut s = star(
+            &[
+                DVec3::new(half.cos(), half.sin(), 0.0),
+                DVec3::new(half.cos(), -half.sin(), 0.0),
+            ],
+            20,
+        );
+        let trunk = [-DVec3::X, -2.0 * DVec3::X];
+        let mut prev = 0u32;
+        for p in trunk {
+            s.positions.push(p);
+            s.radii.push(1.0);
+            s.edges.push([prev, s.positions.len() as u32 - 1]);
+            prev = s.positions.len() as u32 - 1;
+        }
+        let (out, splits) = split(&s, &SplitOptions::DEFAULT);
+        assert_eq!(splits.len(), 1, "{splits:?}");
+        let mut sizes = splits[0].group_sizes.clone();
+        sizes.sort_unstable();
+        assert_eq!(sizes, vec![1, 2]);
+        assert!(splits[0].min_angle_after_deg > 20.0, "{splits:?}");
+        // The hub is now a joint between the trunk, whose edges stay, and the pair's
+        // sub-centre (the last vertex), out along the pair.
+        let at = |v: u32| out.positions[v as usize];
+        let hub_neighbours: Vec<u32> = out
+            .edges
+            .iter()
+            .filter_map(|&[a, b]| match (a, b) {
+                (0, w) | (w, 0) => Some(w),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(hub_neighbours.len(), 2, "{:?}", out.edges);
+        let sub_centre = out.positions.len() as u32 - 1;
+        assert!(hub_neighbours.contains(&sub_centre));
+        assert!(at(sub_centre).x > 2.0, "{}", at(sub_centre));
+        let trunk_first = *hub_neighbours.iter().find(|&&w| w != sub_centre).unwrap();
+        assert_eq!(at(trunk_first), -DVec3::X);
+        assert!(out.positions.contains(&(-2.0 * DVec3::X)));
+        assert_eq!(out.degrees()[sub_centre as usize], 3);
+        // Still a tree: no vertex joined twice.
+        assert_eq!(out.edges.len(), out.positions.len() - 1);
     }
 
     #[test]

@@ -160,76 +160,8 @@ pub fn point_in_mesh(mesh: &HexMesh, p: DVec3) -> bool {
     })
 }
 
-/// Whether `p` lies inside the hex with corners `x` (VTK order), the hex split into 24
-/// tetrahedra through its centre and face centres: unlike the inversion of the trilinear map,
-/// this cannot converge to a spurious parameter inside a distorted hex.
-pub fn point_in_hex_tets(x: &[DVec3; 8], p: DVec3) -> bool {
-    let (lo, hi) = x
-        .iter()
-        .fold((x[0], x[0]), |(lo, hi), q| (lo.min(*q), hi.max(*q)));
-    if p.cmplt(lo).any() || p.cmpgt(hi).any() {
-        return false;
-    }
-    let centre = x.iter().sum::<DVec3>() / 8.0;
-    tubehex::hexmesh::HEX_FACES.iter().any(|f| {
-        let face = f.iter().map(|&k| x[k]).sum::<DVec3>() / 4.0;
-        (0..4).any(|k| {
-            let m =
-                glam::DMat3::from_cols(face - centre, x[f[k]] - centre, x[f[(k + 1) % 4]] - centre);
-            if m.determinant().abs() < 1e-300 {
-                return false;
-            }
-            let l = m.inverse() * (p - centre);
-            l.min_element() > 0.0 && l.element_sum() < 1.0
-        })
-    })
-}
-
-/// How many boundary quads of `mesh` have their outside inside another hex: the point just
-/// out of the quad's centre (10⁻³ × the square root of its area, along its outward normal)
-/// lies in a hex that shares no vertex with the quad (split into tetrahedra,
-/// [`point_in_hex_tets`]), as in hexcheck's "boundary faces inside the volume". Tubes that
-/// interpenetrate show up here.
-pub fn boundary_faces_inside_other_hexes(mesh: &HexMesh) -> usize {
-    use std::collections::HashMap;
-    let boxes: Vec<(DVec3, DVec3)> = (0..mesh.hexes.len())
-        .map(|h| {
-            let x = mesh.hex_points(h);
-            x.iter()
-                .fold((x[0], x[0]), |(lo, hi), q| (lo.min(*q), hi.max(*q)))
-        })
-        .collect();
-    // A uniform grid of cells as large as the mean hex box.
-    let mean = boxes.iter().map(|(lo, hi)| *hi - *lo).sum::<DVec3>() / boxes.len().max(1) as f64;
-    let cell = mean.max_element().max(f64::MIN_POSITIVE);
-    let key = |p: DVec3| (p / cell).floor().as_i64vec3();
-    let mut grid: HashMap<glam::I64Vec3, Vec<usize>> = HashMap::new();
-    for (h, (lo, hi)) in boxes.iter().enumerate() {
-        let (a, b) = (key(*lo), key(*hi));
-        for i in a.x..=b.x {
-            for j in a.y..=b.y {
-                for k in a.z..=b.z {
-                    grid.entry(glam::I64Vec3::new(i, j, k)).or_default().push(h);
-                }
-            }
-        }
-    }
-    mesh.boundary_quads
-        .iter()
-        .filter(|q| {
-            let p = q.map(|v| mesh.positions[v as usize]);
-            let centre = (p[0] + p[1] + p[2] + p[3]) / 4.0;
-            let cross = (p[2] - p[0]).cross(p[3] - p[1]);
-            let out = centre + cross.normalize_or_zero() * (1e-3 * (0.5 * cross.length()).sqrt());
-            grid.get(&key(out)).is_some_and(|hexes| {
-                hexes.iter().any(|&h| {
-                    !q.iter().any(|v| mesh.hexes[h].contains(v))
-                        && point_in_hex_tets(&mesh.hex_points(h), out)
-                })
-            })
-        })
-        .count()
-}
+/// The library's self-overlap count (hexcheck's "boundary faces inside the volume").
+pub use tubehex::quality::boundary_faces_inside_other_hexes;
 
 /// Asserts that `b` is `a` moved by `motion`: the same hexes, every vertex where the motion
 /// takes `a`'s (to 1e-9 of the mesh's size), the same qualities.

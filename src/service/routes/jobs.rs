@@ -193,6 +193,11 @@ fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
     if !(opts.tube_blend.is_finite() && opts.tube_blend >= 0.0) {
         return bad("tube_blend", opts.tube_blend, "a number ≥ 0");
     }
+    if let Some(below) = opts.retry_below
+        && !(0.0..=1.0).contains(&below)
+    {
+        return bad("retry_below", below, "between 0 and 1 (a scaled Jacobian)");
+    }
     if !opts.padding.thickness.is_finite() {
         return bad(
             "padding.thickness",
