@@ -118,6 +118,18 @@ mod tests {
     }
 
     #[test]
+    fn interpenetrating_cubes_are_seen() {
+        assert_eq!(
+            boundary_faces_inside_other_hexes(&two_cubes(1.0, 1.0, DVec3::new(2.0, 0.0, 0.0))),
+            0
+        );
+        // Shifted by (0.4, 0.3, 0.2), each cube has three faces whose centres lie inside the
+        // other.
+        let through = two_cubes(1.0, 1.0, DVec3::new(0.4, 0.3, 0.2));
+        assert_eq!(boundary_faces_inside_other_hexes(&through), 6);
+    }
+
+    #[test]
     fn hexes_of_very_different_sizes_are_found() {
         // A cube of 0.01 inside one of 100: its six faces are inside, the big one's are not.
         let nested = two_cubes(100.0, 0.01, DVec3::new(37.0, 52.5, 80.0));
