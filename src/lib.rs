@@ -21,6 +21,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod allocator;
+mod bounds;
 pub mod connection;
 mod eigen;
 pub mod extract;

@@ -569,6 +569,16 @@ fn mesh_with_retries(
         let r = &m.report;
         r.quality.inverted_count > 0 || (retry_low && r.quality.min < below)
     };
+    // Which run is kept: fewest inverted hexes, then without self-overlap, then the highest
+    // minimum.
+    let rank = |m: &MeshOutput| {
+        let r = &m.report;
+        (
+            r.quality.inverted_count,
+            r.self_overlap_faces > 0,
+            -r.quality.min,
+        )
+    };
     if unhappy(&best) && retries > 0 {
         let mut clock = Clock::new(observer);
         clock.start("retry")?;
@@ -579,15 +589,7 @@ fn mesh_with_retries(
             let inner = Clock::new(&quiet);
             let out = mesh_with_target(input, surface, &o, inner)?;
             attempts.push(attempt_of(&out, o.resampling.sampling));
-            let key = |m: &MeshOutput| {
-                let r = &m.report;
-                (
-                    r.quality.inverted_count,
-                    r.self_overlap_faces > 0,
-                    -r.quality.min,
-                )
-            };
-            if key(&out) < key(&best) {
+            if rank(&out) < rank(&best) {
                 best = out;
                 chosen = attempts.len() - 1;
             }

@@ -6,6 +6,9 @@
 //! changes take the optimizer down another path (the thin trees' minima moved by ±0.2 under
 //! rigid motions).
 //!
+//! The same transform also serves, without rounding, to mesh an input far from unit size at
+//! an exact power-of-two scale ([`Pose::rescaling`]), when the canonical pose is off.
+//!
 //! Invariance is exact when the input's principal axes are distinct and it is not symmetric
 //! about them (the sign of each axis follows the input's third moment along it). A shape with
 //! a symmetry, like a straight tube or a regular star, is meshed in one of its symmetric poses,
@@ -107,11 +110,7 @@ impl Pose {
     /// which overflow near 1e51 and underflow near 1e-51; a power of two scales without
     /// rounding, both ways, and leaves ordinary inputs untouched.
     pub fn rescaling(points: &[DVec3]) -> Option<Pose> {
-        let (lo, hi) = points
-            .iter()
-            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| {
-                (lo.min(p), hi.max(p))
-            });
+        let (lo, hi) = crate::bounds::bounding_box(points)?;
         let extent = hi - lo;
         // Divided by its largest component first, so that the square cannot overflow.
         let largest = extent.max_element();

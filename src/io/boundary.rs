@@ -3,8 +3,6 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use glam::DVec3;
-
 use super::IoError;
 use crate::hexmesh::{BoundaryTag, HEX_FACES, HexMesh};
 
@@ -144,19 +142,10 @@ pub(super) fn locate_boundary_faces(mesh: &HexMesh) -> BoundaryFaces {
     }
 }
 
-/// Axis-aligned bounds of the positions; the origin twice for an empty mesh.
-pub(super) fn bounding_box(positions: &[DVec3]) -> (DVec3, DVec3) {
-    match positions.first() {
-        None => (DVec3::ZERO, DVec3::ZERO),
-        Some(&first) => positions
-            .iter()
-            .fold((first, first), |(lo, hi), &p| (lo.min(p), hi.max(p))),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec3;
 
     /// Two unit cubes side by side along x, with their 10 boundary quads.
     fn two_cubes() -> HexMesh {

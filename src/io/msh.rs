@@ -8,9 +8,11 @@
 
 use std::io::{self, Write};
 
-use super::boundary::{TagGroup, bounding_box, locate_boundary_faces, tag_groups};
+use super::boundary::{TagGroup, locate_boundary_faces, tag_groups};
 use super::text::{write_float, write_uint};
+use crate::bounds::bounding_box;
 use crate::hexmesh::HexMesh;
+use glam::DVec3;
 
 const GMSH_QUAD: u64 = 3;
 const GMSH_HEX: u64 = 5;
@@ -31,7 +33,8 @@ pub(super) fn write_v41<W: Write>(
 
     // One volume entity, one surface entity per tag (entity tag = physical tag); the bounding
     // boxes are the mesh's, which readers only use as hints.
-    let (lo, hi) = bounding_box(&mesh.positions);
+    // The origin twice for an empty mesh.
+    let (lo, hi) = bounding_box(&mesh.positions).unwrap_or((DVec3::ZERO, DVec3::ZERO));
     let write_box = |w: &mut W| -> io::Result<()> {
         for value in [lo.x, lo.y, lo.z, hi.x, hi.y, hi.z] {
             w.write_all(b" ")?;

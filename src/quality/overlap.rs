@@ -1,6 +1,7 @@
 //! Self-overlap: boundary quads whose outside lies inside another hex, the sign of tubes that
 //! interpenetrate (what hexcheck reports as "boundary faces inside the volume").
 
+use crate::bounds::bounding_box;
 use crate::hexmesh::{HEX_FACES, HexMesh};
 use glam::{DMat3, DVec3, I64Vec3};
 use rayon::prelude::*;
@@ -18,10 +19,9 @@ pub fn boundary_faces_inside_other_hexes(mesh: &HexMesh) -> usize {
     let mut levels: Vec<i32> = Vec::new();
     let key = |p: DVec3, level: i32| (p / 2f64.powi(level)).floor().as_i64vec3();
     for h in 0..mesh.hexes.len() {
-        let x = mesh.hex_points(h);
-        let (lo, hi) = x
-            .iter()
-            .fold((x[0], x[0]), |(lo, hi), q| (lo.min(*q), hi.max(*q)));
+        let Some((lo, hi)) = bounding_box(&mesh.hex_points(h)) else {
+            continue;
+        };
         let extent = (hi - lo).max_element();
         if !(extent.is_finite() && extent > 0.0) {
             continue;
@@ -65,9 +65,9 @@ pub fn boundary_faces_inside_other_hexes(mesh: &HexMesh) -> usize {
 /// tetrahedra through its centre and face centres: unlike the inversion of the trilinear map,
 /// this cannot converge to a spurious parameter inside a distorted hex.
 pub fn point_in_hex(x: &[DVec3; 8], p: DVec3) -> bool {
-    let (lo, hi) = x
-        .iter()
-        .fold((x[0], x[0]), |(lo, hi), q| (lo.min(*q), hi.max(*q)));
+    let Some((lo, hi)) = bounding_box(x) else {
+        return false;
+    };
     if p.cmplt(lo).any() || p.cmpgt(hi).any() {
         return false;
     }

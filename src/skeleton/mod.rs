@@ -120,17 +120,7 @@ impl Skeleton {
 
     /// Length of the diagonal of the axis-aligned bounding box of the positions.
     pub fn bbox_diagonal(&self) -> f64 {
-        let mut lo = DVec3::splat(f64::INFINITY);
-        let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        for p in &self.positions {
-            lo = lo.min(*p);
-            hi = hi.max(*p);
-        }
-        if self.positions.is_empty() {
-            0.0
-        } else {
-            (hi - lo).length()
-        }
+        crate::bounds::bbox_diagonal(&self.positions)
     }
 }
 

@@ -21,6 +21,7 @@
 
 use super::Skeleton;
 use super::read::SkeletonError;
+use crate::bounds::bbox_diagonal;
 use crate::limits::MAX_COORDINATE;
 use glam::DVec3;
 use std::collections::HashMap;
@@ -484,20 +485,6 @@ fn incidence(n: usize, kept: &[([usize; 2], Source)]) -> Vec<Vec<usize>> {
 
 fn source_of(vertices: &[RawVertex], i: usize) -> Source {
     vertices.get(i).map_or(Source::Index(i), |v| v.source)
-}
-
-fn bbox_diagonal(points: &[DVec3]) -> f64 {
-    let mut lo = DVec3::splat(f64::INFINITY);
-    let mut hi = DVec3::splat(f64::NEG_INFINITY);
-    for p in points {
-        lo = lo.min(*p);
-        hi = hi.max(*p);
-    }
-    if points.is_empty() {
-        0.0
-    } else {
-        (hi - lo).length()
-    }
 }
 
 #[cfg(test)]

@@ -31,14 +31,7 @@ pub struct TriangleSurface {
 impl TriangleSurface {
     /// The length of the diagonal of the axis-aligned bounding box (0 when empty).
     pub fn bbox_diagonal(&self) -> f64 {
-        let Some(&first) = self.positions.first() else {
-            return 0.0;
-        };
-        let (lo, hi) = self
-            .positions
-            .iter()
-            .fold((first, first), |(lo, hi), &p| (lo.min(p), hi.max(p)));
-        (hi - lo).length()
+        crate::bounds::bbox_diagonal(&self.positions)
     }
 
     /// The signed volume enclosed (positive when the triangles face outward; meaningful for

@@ -27,6 +27,7 @@
 use super::TriangleSurface;
 use super::read::{SurfaceError, SurfaceReadOptions};
 
+use crate::bounds::bbox_diagonal;
 pub use crate::limits::MAX_COORDINATE;
 use glam::DVec3;
 use std::collections::{HashMap, HashSet, VecDeque};
@@ -651,16 +652,6 @@ fn boundary_loops(triangles: &[[u32; 3]], twins: &[Option<u32>]) -> Option<(usiz
         first.get_or_insert((length, boundary[start].0));
     }
     first.map(|(length, v)| (loops, length, v))
-}
-
-fn bbox_diagonal(points: &[DVec3]) -> f64 {
-    let Some(&p0) = points.first() else {
-        return 0.0;
-    };
-    let (lo, hi) = points
-        .iter()
-        .fold((p0, p0), |(lo, hi), &p| (lo.min(p), hi.max(p)));
-    (hi - lo).length()
 }
 
 /// A topological summary of a triangle surface, computed independently of validation.
