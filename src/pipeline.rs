@@ -328,7 +328,8 @@ pub struct MeshReport {
     /// Surface jobs: distances between the mesh boundary and the input surface.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub surface_distance: Option<SurfaceDistance>,
-    /// Every run made (more than one when a mesh kept inverted hexes), in order; the mesh is
+    /// Every run made (more than one when the first mesh kept inverted hexes or a minimum
+    /// below [`MeshOptions::retry_below`]), in order; the mesh is
     /// the one marked `chosen`.
     #[serde(default)]
     pub attempts: Vec<Attempt>,

@@ -356,8 +356,9 @@ pub struct SkeletonCounts {
 pub struct StageTiming {
     /// Stage name (`extract` for surface jobs without a skeleton, `junctions`, `resample`,
     /// `connections`, `frames`, `chunks`, `untangle`, `subdivide`, `refine` when branches
-    /// are refined locally, `pad`, `fit`, `optimize`, `quality`, `retry` when a mesh kept
-    /// inverted hexes, `write`).
+    /// are refined locally, `pad`, `fit`, `optimize`, `quality`, `retry` when the first mesh
+    /// kept inverted hexes or, for a skeleton job, a minimum below `options.retry_below`,
+    /// `write`).
     pub stage: String,
     /// Milliseconds.
     pub ms: f64,
