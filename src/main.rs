@@ -91,6 +91,10 @@ struct MeshArgs {
     /// Refine 3 × 3 × 3 every branch whose hexes would be wider than this (in model units).
     #[arg(long, value_name = "SIZE")]
     max_hex_size: Option<f64>,
+    /// Repeat a skeleton run at other densities when its minimum scaled Jacobian is below
+    /// this, and keep the best (0: never) [default: 0.5 for skeletons, 0 for surfaces].
+    #[arg(long, value_name = "MIN")]
+    retry_below: Option<f64>,
     /// No padding layer.
     #[arg(long)]
     no_pad: bool,
@@ -239,6 +243,14 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     let size = opts.local_refinement.max_hex_size;
     if !(size.is_finite() && size >= 0.0) {
         anyhow::bail!("--max-hex-size {size}: must be a number ≥ 0 (0: off)");
+    }
+    if let Some(below) = args.retry_below {
+        opts.retry_below = Some(below);
+    }
+    if let Some(below) = opts.retry_below
+        && !(0.0..=1.0).contains(&below)
+    {
+        anyhow::bail!("--retry-below {below}: must be a number from 0 to 1 (0: off)");
     }
     opts.pad &= !args.no_pad;
     opts.optimize &= !args.no_optimize;

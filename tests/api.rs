@@ -276,17 +276,26 @@ fn read_vtk(bytes: &[u8], xml: bool) -> (Vec<f64>, Vec<[u64; 8]>) {
 }
 
 /// Minimum scaled Jacobian recomputed from a VTU file.
-fn vtu_min_scaled_jacobian(bytes: &[u8]) -> (usize, f64) {
+/// Hex count, minimum scaled Jacobian and boundary faces inside other hexes of a VTU
+/// file, computed here from the file's points and cells.
+fn vtu_quality(bytes: &[u8]) -> (usize, f64, usize) {
     let (points, hexes) = read_vtk(bytes, true);
-    let p = |i: u64| {
-        let i = i as usize * 3;
-        glam::DVec3::new(points[i], points[i + 1], points[i + 2])
-    };
+    let positions: Vec<glam::DVec3> = (points.chunks_exact(3))
+        .map(|p| glam::DVec3::new(p[0], p[1], p[2]))
+        .collect();
+    let hexes: Vec<[u32; 8]> = hexes.iter().map(|h| h.map(|i| i as u32)).collect();
     let min = hexes
         .iter()
-        .map(|h| tubehex::quality::scaled_jacobian(&h.map(p)))
+        .map(|h| tubehex::quality::scaled_jacobian(&h.map(|i| positions[i as usize])))
         .fold(f64::INFINITY, f64::min);
-    (hexes.len(), min)
+    let mut mesh = tubehex::hexmesh::HexMesh {
+        positions,
+        hexes,
+        ..Default::default()
+    };
+    mesh.boundary_quads = tubehex::hexmesh::boundary_faces(&mesh);
+    let overlap = tubehex::quality::boundary_faces_inside_other_hexes(&mesh);
+    (mesh.hexes.len(), min, overlap)
 }
 
 /// Number of hexes in a mesh file of any format, parsed here.
@@ -439,13 +448,16 @@ async fn check_result(s: &TestServer, id: &str, doc: &Value) -> Value {
         assert!(headers["etag"].to_str().unwrap().starts_with('"'));
         assert_eq!(hex_count(format, &bytes), hexes, "{format}");
         if format == "vtu" {
-            let (n, min) = vtu_min_scaled_jacobian(&bytes);
+            let (n, min, overlap) = vtu_quality(&bytes);
             assert_eq!(n, hexes);
             let served = q["scaled_jacobian"]["min"].as_f64().unwrap();
             assert!(
                 (served - min).abs() <= 1e-6,
                 "quality min {served} but the VTU gives {min}"
             );
+            // The VTU's coordinates round-trip exactly: the recount is the same.
+            assert_eq!(q["self_overlap_faces"], overlap, "{q}");
+            assert_eq!(doc["quality"]["self_overlap_faces"], overlap, "{doc}");
         }
     }
     q

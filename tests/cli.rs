@@ -381,3 +381,42 @@ fn skeleton_too_long_for_its_radius_fails_with_one_line() {
     assert!(err.contains("hexes, more than the 4294967295"), "{err}");
     assert!(!out_file.exists());
 }
+
+/// `--retry-below` sets the minimum under which a run is repeated at other densities: 0.99
+/// (above the Y's minimum) makes the four runs, 0 one; outside [0, 1] it is refused.
+#[test]
+fn retry_below_flag_sets_the_retries() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_file = dir.path().join("y.vtu");
+    let report = dir.path().join("y.json");
+    let run = |below: &str| {
+        tubehex()
+            .args(["mesh"])
+            .arg(data("y.json"))
+            .arg("-o")
+            .arg(&out_file)
+            .arg("--report")
+            .arg(&report)
+            .args(["--retry-below", below])
+            .output()
+            .unwrap()
+    };
+    let attempts = |below: &str| {
+        let out = run(below);
+        assert!(out.status.success(), "{out:?}");
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        assert!(r["quality"]["min"].as_f64().unwrap() < 0.99, "{r}");
+        r["attempts"].as_array().unwrap().len()
+    };
+    assert_eq!(attempts("0.99"), 4);
+    assert_eq!(attempts("0"), 1);
+    let out = run("1.5");
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("--retry-below 1.5: must be a number from 0 to 1"),
+        "{err}"
+    );
+}

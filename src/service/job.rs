@@ -229,6 +229,10 @@ pub struct Quality {
     pub scaled_jacobian: ScaledJacobianStats,
     /// Hexes with a scaled Jacobian ≤ 0.
     pub inverted_count: usize,
+    /// Boundary quads whose outer side lies inside another hex: tubes that interpenetrate
+    /// where branches meet at a small angle. Null in results stored before it was counted.
+    #[serde(default)]
+    pub self_overlap_faces: Option<usize>,
     /// The largest edge ratio of a hex (longest over shortest edge, Verdict's hex edge
     /// ratio): the aspect ratio. Null for an infinite ratio (an edge of no length).
     #[serde(default)]
@@ -400,6 +404,7 @@ impl JobResult {
                     },
                 },
                 inverted_count: q.inverted_count,
+                self_overlap_faces: Some(report.self_overlap_faces),
                 max_edge_ratio: finite(report.max_edge_ratio),
                 branching_points: report
                     .branching_points
@@ -584,6 +589,9 @@ pub struct QualitySummary {
     pub p01: Option<f64>,
     /// Hexes with a scaled Jacobian ≤ 0.
     pub inverted_count: usize,
+    /// Boundary quads inside another hex (see the quality document). Null in results
+    /// stored before it was counted.
+    pub self_overlap_faces: Option<usize>,
 }
 
 /// The job document: the body of `GET /v1/jobs/{id}` and of completion callbacks.
@@ -649,6 +657,7 @@ impl JobDocument {
                 mean: r.quality.scaled_jacobian.mean,
                 p01: r.quality.scaled_jacobian.p01,
                 inverted_count: r.quality.inverted_count,
+                self_overlap_faces: r.quality.self_overlap_faces,
             }),
             input: job.input.clone(),
             options: serde_json::to_value(&job.options).unwrap_or(serde_json::Value::Null),
@@ -696,6 +705,7 @@ mod tests {
             "inverted_count": 0, "branching_points": []}"#;
         let q: Quality = serde_json::from_str(q).unwrap();
         assert!(q.surface_distance.is_none() && q.extraction.is_none());
+        assert_eq!(q.self_overlap_faces, None, "not counted then");
         assert!(
             !serde_json::to_string(&q)
                 .unwrap()
