@@ -186,8 +186,9 @@ fn tight_junctions_are_inversion_free() {
 /// padding cuts its layer below an eighth only where a hex would invert (0.428 → 0.505;
 /// 0.738 with degree-3 splits from 21°). tree3, tree5_2, tree_filtered and tri_tore reach it
 /// since a run below 0.5 is repeated at other densities (0.452 → 0.562, 0.441 → 0.570, 0.382
-/// → 0.537, 0.416 → 0.567).
-const SHARED_AT_MIN_FLOOR: [&str; 35] = [
+/// → 0.537, 0.416 → 0.567). big_tree0 since the reader drops a leaf beside its neighbour
+/// (`Warning::EnclosedBranch`: 0.316 → 0.752).
+const SHARED_AT_MIN_FLOOR: [&str; 36] = [
     "cactus.skel",
     "dino.skel",
     "dinopet.skel",
@@ -195,6 +196,7 @@ const SHARED_AT_MIN_FLOOR: [&str; 35] = [
     "2_3s_1_4.cgr",
     "2_3s_1_5.cgr",
     "2_3s_1_6.cgr",
+    "big_tree0.cgr",
     "crasher0.cgr",
     "crasher1.cgr",
     "crasher3.cgr",
@@ -279,8 +281,8 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
             let overlapping = crate::util::boundary_faces_inside_other_hexes(&out.mesh);
             eprintln!("{name}: {overlapping} boundary faces inside other hexes");
             if SHARED_SELF_OVERLAP.contains(&file) {
-                // The check sees it (29 and 277 faces; hexcheck 30 and 278); once it is
-                // gone, the file leaves the list.
+                // The check sees it (29 faces; hexcheck 30); once it is gone, the file
+                // leaves the list.
                 assert!(overlapping > 0, "{name}: no overlap any more");
                 overlapped += 1;
             } else {
@@ -301,8 +303,9 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
 /// agrees), which moved the thin trees' paths as any change does. tree1 left it (41 faces →
 /// none, hexcheck agrees) with the untangling's leash and the padding's eighth (seventeenth
 /// session), tree0 (5 faces → none) and tree2 (1 → none) when degree-3 junctions split from
-/// 21° (was 18°).
-const SHARED_SELF_OVERLAP: [&str; 2] = ["tree5.cgr", "tree6.cgr"];
+/// 21° (was 18°). tree6 left it (277 faces → none) when the reader began dropping the
+/// terminal branches that run beside a neighbour (four there).
+const SHARED_SELF_OVERLAP: [&str; 1] = ["tree5.cgr"];
 
 /// Three fixed rigid motions with uniform scalings: (rotation, scale, shift).
 fn motions() -> [(glam::DQuat, f64, glam::DVec3); 3] {
@@ -448,5 +451,61 @@ fn thin_trees_stay_inversion_free_under_rigid_motions() {
             );
             assert_valid_topology(&out.mesh, m.cycle_count(), m.component_count());
         }
+    }
+}
+
+/// A Y whose third branch (length `length`, radius 0.5 like the others) leaves beside the
+/// branch along x, its end `offset` from that branch's axis. Those ending within 1.5 radii
+/// (0.75) are dropped by the reader, as the two tubes never part (at 0.45–0.65 from the axis
+/// they left inverted hexes before: `Warning::EnclosedBranch`); those ending farther are
+/// meshed, and neither may fold.
+#[test]
+fn a_branch_beside_its_neighbour_never_folds_the_mesh() {
+    use tubehex::skeleton::{ReadOptions, SkeletonFormat, Warning, parse_skeleton};
+    for (length, offset) in [
+        (2.0f64, 0.07),
+        (2.0, 0.35),
+        (5.0, 0.52),
+        (8.0, 0.45),
+        (8.0, 0.65),
+        (3.0, 0.85),
+        (5.0, 1.0),
+        (8.0, 0.85),
+    ] {
+        let angle = (offset / length).asin();
+        let json = format!(
+            r#"{{"vertices": [[0, 0, 0], [0, 0, -6], [10, 0, 0], [{}, {}, 0]],
+                "radii": [0.5, 0.5, 0.5, 0.5], "edges": [[0, 1], [0, 2], [0, 3]]}}"#,
+            length * angle.cos(),
+            length * angle.sin()
+        );
+        let (s, warnings) = parse_skeleton(
+            json.as_bytes(),
+            SkeletonFormat::Json,
+            &ReadOptions::default(),
+        )
+        .unwrap();
+        let beside = offset < 0.75;
+        assert_eq!(
+            s.edges.len(),
+            if beside { 2 } else { 3 },
+            "{length} {offset}"
+        );
+        assert_eq!(
+            warnings
+                .iter()
+                .filter(|w| matches!(w, Warning::EnclosedBranch { .. }))
+                .count(),
+            usize::from(beside)
+        );
+        let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
+        let q = &out.report.quality;
+        eprintln!("length {length}, offset {offset}: min {:.3}", q.min);
+        assert_eq!(
+            q.inverted_count, 0,
+            "length {length}, offset {offset}: {q:?}"
+        );
+        assert!(q.min > 0.2, "length {length}, offset {offset}: {q:?}");
+        assert_valid_topology(&out.mesh, 0, 1);
     }
 }

@@ -219,9 +219,11 @@ fn shared_graph_files_load() {
         let (s, w) = read_skeleton(path, &with_radius(0.1)).unwrap_or_else(|e| panic!("{e}"));
         assert_invariants(&s);
         // tree1.cgr has two equal edges leaving a vertex in one direction: their far ends are
-        // one point, merged; big_tree0.cgr and tree_filtered.cgr have a one-edge branch
-        // ending inside its branching point's ball, dropped. No other shared graph needs a
-        // repair.
+        // one point, merged; big_tree0.cgr has a one-edge branch ending inside its branching
+        // point's ball, dropped; tree6.cgr has four terminal branches beside a neighbour
+        // (3°–20° apart), big_tree0.cgr one and tree_filtered.cgr two (two-radius twigs whose
+        // ends' balls overlap; with the first gone, the stub that used to end inside that
+        // junction's ball continues the trunk instead), dropped. No other shared graph needs a repair.
         let overlaps = w
             .iter()
             .filter(|w| matches!(w, Warning::OverlappingEdge { .. }))
@@ -234,25 +236,34 @@ fn shared_graph_files_load() {
             .iter()
             .filter(|w| matches!(w, Warning::BuriedBranch { .. }))
             .count();
+        let enclosed = w
+            .iter()
+            .filter(|w| matches!(w, Warning::EnclosedBranch { .. }))
+            .count();
         assert_eq!(
-            (overlaps, dropped, buried),
+            (overlaps, dropped, buried, enclosed),
             (
                 usize::from(file == "tree1.cgr"),
                 overlaps,
-                usize::from(file == "big_tree0.cgr" || file == "tree_filtered.cgr")
+                usize::from(file == "big_tree0.cgr"),
+                match file {
+                    "tree6.cgr" => 4,
+                    "big_tree0.cgr" => 1,
+                    "tree_filtered.cgr" => 2,
+                    _ => 0,
+                }
             ),
             "{file}: {w:?}"
         );
-        assert_eq!(
-            (s.positions.len(), s.edges.len()),
-            (
-                count("v ") - dropped - buried,
-                count("e ") - overlaps - buried
-            )
-        );
+        // A dropped terminal branch takes as many vertices as edges with it, one at least.
+        let removed_vertices = count("v ") - dropped - s.positions.len();
+        let removed_edges = count("e ") - overlaps - s.edges.len();
+        assert_eq!(removed_vertices, removed_edges, "{file}");
+        assert!(removed_vertices >= buried + enclosed, "{file}");
+        assert_eq!(buried + enclosed == 0, removed_vertices == 0, "{file}");
         let no_default = read_skeleton(path, &NO_DEFAULT);
         if file.ends_with(".cgr") {
-            assert_eq!(w.len(), 2 * overlaps + buried, "{file}: {w:?}");
+            assert_eq!(w.len(), 2 * overlaps + buried + enclosed, "{file}: {w:?}");
             let (s2, _) = no_default.unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(s2, s);
             assert!(s.radii.iter().all(|&r| r != 0.1 || text.contains(" 0.1")));

@@ -16,7 +16,9 @@
 //!    [`COINCIDENT_TOLERANCE`] × the bounding-box diagonal ([`SkeletonError::CoincidentVertices`]).
 //!
 //! Repairs, reported as [`Warning`]s: a duplicate edge (either orientation) is merged into the
-//! first; a vertex without edges is dropped and the remaining vertices are renumbered in order.
+//! first; a vertex without edges is dropped and the remaining vertices are renumbered in order;
+//! an edge along a shorter one is rerouted; a terminal branch buried in its branching point's
+//! ball or in the tubes of the other branches there is dropped.
 //! Disconnected skeletons are allowed.
 
 use super::Skeleton;
@@ -124,6 +126,16 @@ pub enum Warning {
         /// Where the branching point is.
         junction: Source,
     },
+    /// A terminal branch lies inside the tubes of the other branches at the branching point
+    /// it leaves (its axis within half its radius of their round cones: it adds at most 1.5
+    /// times its radius outside them, and two tubes that never part cannot be meshed as two
+    /// without folding); it was dropped.
+    EnclosedBranch {
+        /// Where its extremity is.
+        at: Source,
+        /// Where the branching point is.
+        junction: Source,
+    },
     /// Only some vertices of the file give a radius; the others got the default radius.
     PartialRadius {
         /// Number of vertices that give a radius.
@@ -158,6 +170,13 @@ impl fmt::Display for Warning {
             Warning::BuriedBranch { at, junction } => write!(
                 f,
                 "{}: extremity inside the ball of the branching point at {}, its branch dropped",
+                at.describe("vertices"),
+                junction.describe("vertices")
+            ),
+            Warning::EnclosedBranch { at, junction } => write!(
+                f,
+                "{}: extremity of a branch inside the tube of another branch of the branching \
+                 point at {}, its branch dropped",
                 at.describe("vertices"),
                 junction.describe("vertices")
             ),
@@ -387,13 +406,14 @@ fn reroute_overlapping(
 }
 
 /// Drops every terminal branch whose extremity lies inside the ball of the branching point
-/// it leaves (distance < that point's radius), the lowest-numbered extremity first, again
-/// while some do; returns the sources of the vertices so dropped. `scaled` positions are the
-/// input's times `inv`.
+/// it leaves (distance < that point's radius), or whose axis lies inside the tubes of the
+/// other branches there ([`burial`]), the lowest-numbered extremity first, again while some
+/// do; returns the sources of the vertices so dropped. `scaled` positions are the input's
+/// times `inv`.
 ///
 /// A drop changes nothing for other extremities unless its branching point falls to degree
-/// 2: then the extremities of the two branches left there walk further, and are looked at
-/// again. So each extremity is looked at once plus once per such change, where searching
+/// 2 (it removes tubes, so a branch kept stays kept): then the extremities of the two
+/// branches left there walk further, and are looked at again. So each extremity is looked at once plus once per such change, where searching
 /// all extremities again after every drop was quadratic: `tubehex mesh --coarse` on a chain
 /// of 20 000 branching points each with a buried stub took 23 s, now 3.5 s.
 fn drop_buried_branches(
@@ -437,15 +457,21 @@ fn drop_buried_branches(
             continue;
         };
         let (mut edges, junction) = walk(&incident, leaf, first);
-        let radius = vertices.get(junction).map_or(0.0, |x| x.radius);
-        let buried =
-            incident[junction].len() >= 3 && scaled[leaf].distance(scaled[junction]) / inv < radius;
-        if !buried {
+        let Some(burial) = burial(
+            scaled, inv, vertices, kept, &incident, leaf, junction, &edges,
+        ) else {
             continue; // another extremity (an isolated chain), or a branch that sticks out
-        }
-        warnings.push(Warning::BuriedBranch {
-            at: source_of(vertices, leaf),
-            junction: source_of(vertices, junction),
+        };
+        let (at, junction_at) = (source_of(vertices, leaf), source_of(vertices, junction));
+        warnings.push(match burial {
+            Burial::InBall => Warning::BuriedBranch {
+                at,
+                junction: junction_at,
+            },
+            Burial::InTubes => Warning::EnclosedBranch {
+                at,
+                junction: junction_at,
+            },
         });
         // The branch's inner vertices and the leaf lose all their edges.
         edges.sort_unstable();
@@ -471,6 +497,121 @@ fn drop_buried_branches(
     let mut alive = alive.into_iter();
     kept.retain(|_| alive.next().unwrap_or(true));
     dropped
+}
+
+/// Why a terminal branch adds nothing that can be meshed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Burial {
+    /// Its extremity is inside its branching point's ball.
+    InBall,
+    /// Its axis is inside the tubes of the other branches there.
+    InTubes,
+}
+
+/// At most this many edges around a branching point are looked at for [`Burial::InTubes`]
+/// (so that a star of thousands of leaves stays linear); beyond, a branch is kept.
+const MAX_ENCLOSING_EDGES: usize = 1024;
+/// At most this many samples per edge of a terminal branch's axis.
+const MAX_AXIS_SAMPLES: usize = 64;
+/// How far a terminal branch's axis may stand out of the other tubes and still count as
+/// inside them ([`Burial::InTubes`]), in units of its own radius. Such a branch's tube
+/// overlaps its neighbour's over most of its width along its whole length: the two never
+/// part, so the crotch between them that the mesh's topology has has no room. Measured on
+/// a Y whose third branch runs beside another (radius 0.5, lengths 2 to 10, 2°–37° apart),
+/// 10 of 46 such inputs kept inverted hexes through the retries when no branch beside a
+/// neighbour was dropped, 2 at a slack of 0 (axes ending 0.52 and 0.65 from the neighbour's),
+/// none at 0.5 (the dropped ones' meshes: 0.757); on the thin trees 0.5 dropped four such
+/// leaves of tree6.cgr, whose 232 boundary faces inside other hexes went (0.145 → 0.174),
+/// and two of big_tree0.cgr (0.316 → 0.752). 1 dropped five more on tree0–2 for summed
+/// minima 1.78 → 1.87, at a larger loss of shape.
+const ENCLOSURE_SLACK: f64 = 0.5;
+
+/// Whether the terminal branch `edges` (walked from the extremity `leaf` to `junction`) is
+/// buried, and how. [`Burial::InTubes`] samples its axis, from the extremity, at most half its
+/// smaller radius apart, and asks every sample to lie in the junction's ball or in the round
+/// cone (the radius interpolated along the edge, as the fitting's tube), grown by
+/// [`ENCLOSURE_SLACK`] times the sample's radius except where the junction itself is nearest,
+/// of an edge reached from the junction within twice the branch's length plus four radii of
+/// path.
+#[allow(clippy::too_many_arguments)]
+fn burial(
+    scaled: &[DVec3],
+    inv: f64,
+    vertices: &[RawVertex],
+    kept: &[([usize; 2], Source)],
+    incident: &[Vec<usize>],
+    leaf: usize,
+    junction: usize,
+    edges: &[usize],
+) -> Option<Burial> {
+    if incident[junction].len() < 3 {
+        return None;
+    }
+    let radius = |v: usize| vertices.get(v).map_or(0.0, |x| x.radius) * inv;
+    let centre = scaled[junction];
+    let in_ball = |p: DVec3| p.distance(centre) < radius(junction);
+    if in_ball(scaled[leaf]) {
+        return Some(Burial::InBall);
+    }
+    // The axis, from the extremity: (start, end) of each edge.
+    let mut axis = Vec::with_capacity(edges.len());
+    let (mut at, mut length, mut widest) = (leaf, 0.0, radius(junction));
+    for &e in edges {
+        let [a, b] = kept[e].0;
+        let next = if a == at { b } else { a };
+        axis.push((at, next));
+        length += scaled[at].distance(scaled[next]);
+        widest = f64::max(widest, radius(at));
+        at = next;
+    }
+    // The edges near the junction, breadth first along the graph, without the branch's own.
+    let reach = 2.0 * length + 4.0 * widest;
+    let mut near: Vec<usize> = Vec::new();
+    let mut seen_edge = std::collections::HashSet::new();
+    let mut seen_vertex = std::collections::HashSet::from([junction]);
+    let mut queue = std::collections::VecDeque::from([(junction, 0.0)]);
+    'search: while let Some((v, path)) = queue.pop_front() {
+        for &e in &incident[v] {
+            if edges.contains(&e) || !seen_edge.insert(e) {
+                continue;
+            }
+            if near.len() == MAX_ENCLOSING_EDGES {
+                break 'search;
+            }
+            near.push(e);
+            let [a, b] = kept[e].0;
+            let w = if a == v { b } else { a };
+            let path = path + scaled[v].distance(scaled[w]);
+            if path <= reach && seen_vertex.insert(w) {
+                queue.push_back((w, path));
+            }
+        }
+    }
+    let in_cone = |p: DVec3, extra: f64, e: usize| {
+        let [a, b] = kept[e].0;
+        let (pa, pb) = (scaled[a], scaled[b]);
+        let ab = pb - pa;
+        let t = ((p - pa).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+        // Nearest to the junction itself, the cone is its ball: no slack there, or a stubby
+        // branch ending just outside the ball would count as beside a neighbour.
+        let at_junction = (t == 0.0 && a == junction) || (t == 1.0 && b == junction);
+        let extra = if at_junction { 0.0 } else { extra };
+        p.distance(pa + ab * t) < radius(a) + (radius(b) - radius(a)) * t + extra
+    };
+    for &(a, b) in &axis {
+        let (pa, pb) = (scaled[a], scaled[b]);
+        let step = 0.5 * radius(a).min(radius(b));
+        let samples = ((pa.distance(pb) / step).ceil() as usize).clamp(1, MAX_AXIS_SAMPLES);
+        for k in 0..samples {
+            let t = k as f64 / samples as f64;
+            let p = pa.lerp(pb, t);
+            let extra = ENCLOSURE_SLACK * (radius(a) + (radius(b) - radius(a)) * t);
+            if !(in_ball(p) || near.iter().any(|&e| in_cone(p, extra, e))) {
+                return None;
+            }
+        }
+    }
+    Some(Burial::InTubes)
 }
 
 /// For each vertex, the indices of the `kept` edges at it, in edge order.
@@ -541,7 +682,7 @@ mod tests {
         scaled: &[DVec3],
         vertices: &[RawVertex],
         kept: &mut Vec<([usize; 2], Source)>,
-    ) -> Vec<(usize, usize)> {
+    ) -> Vec<(usize, usize, Burial)> {
         let mut drops = Vec::new();
         loop {
             let incident = incidence(scaled.len(), kept);
@@ -562,8 +703,10 @@ mod tests {
                             edges.push(e);
                         }
                         d if d >= 3 => {
-                            if scaled[leaf].distance(scaled[w]) < vertices[w].radius {
-                                found = Some((leaf, w, edges));
+                            if let Some(how) =
+                                burial(scaled, 1.0, vertices, kept, &incident, leaf, w, &edges)
+                            {
+                                found = Some((leaf, w, edges, how));
                                 break 'leaves;
                             }
                             break;
@@ -572,10 +715,10 @@ mod tests {
                     }
                 }
             }
-            let Some((leaf, junction, mut edges)) = found else {
+            let Some((leaf, junction, mut edges, how)) = found else {
                 return drops;
             };
-            drops.push((leaf, junction));
+            drops.push((leaf, junction, how));
             edges.sort_unstable();
             for &e in edges.iter().rev() {
                 kept.remove(e);
@@ -620,9 +763,12 @@ mod tests {
             proptest::prop_assert_eq!(&fast, &slow);
             let expected: Vec<Warning> = drops
                 .iter()
-                .map(|&(leaf, junction)| Warning::BuriedBranch {
-                    at: Source::Index(leaf),
-                    junction: Source::Index(junction),
+                .map(|&(leaf, junction, how)| {
+                    let (at, junction) = (Source::Index(leaf), Source::Index(junction));
+                    match how {
+                        Burial::InBall => Warning::BuriedBranch { at, junction },
+                        Burial::InTubes => Warning::EnclosedBranch { at, junction },
+                    }
                 })
                 .collect();
             proptest::prop_assert_eq!(warnings, expected);
@@ -661,6 +807,73 @@ mod tests {
                 assert!(warnings.is_empty(), "{warnings:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_branch_inside_a_neighbours_tube_is_dropped() {
+        // Vertex 0 (radius 1) has a trunk down and a branch along x; a leaf of length 8
+        // leaves along x too, at an angle: at 3° its end is 0.42 from the branch's axis
+        // (inside its tube), at 10° 1.39 (outside, by less than half its radius), at 12°
+        // 1.66 (by more).
+        for (degrees, dropped) in [(3.0f64, true), (10.0, true), (12.0, false)] {
+            let a = degrees.to_radians();
+            let raw = RawSkeleton {
+                vertices: vec![
+                    v(0, [0.0; 3]),
+                    v(1, [0.0, -10.0, 0.0]),
+                    v(2, [20.0, 0.0, 0.0]),
+                    v(3, [8.0 * a.cos(), 8.0 * a.sin(), 0.0]),
+                ],
+                edges: vec![e(0, 0, 1), e(1, 0, 2), e(2, 0, 3)],
+            };
+            let (sk, warnings) = validate(raw).unwrap();
+            if dropped {
+                assert_eq!(sk.edges, vec![[0, 1], [0, 2]]);
+                assert_eq!(
+                    warnings,
+                    vec![Warning::EnclosedBranch {
+                        at: Source::Index(3),
+                        junction: Source::Index(0)
+                    }]
+                );
+                let text = warnings[0].to_string();
+                assert!(
+                    text.contains("vertices[3]") && text.contains("tube"),
+                    "{text}"
+                );
+            } else {
+                assert_eq!(sk.edges.len(), 3);
+                assert!(warnings.is_empty(), "{warnings:?}");
+            }
+        }
+        // A stubby leaf ending just outside the junction's ball, away from the other
+        // branches, is kept: the slack is for tubes side by side.
+        let raw = RawSkeleton {
+            vertices: vec![
+                v(0, [0.0; 3]),
+                v(1, [0.0, -10.0, 0.0]),
+                v(2, [20.0, 0.0, 0.0]),
+                v(3, [-1.2, 0.0, 0.0]),
+            ],
+            edges: vec![e(0, 0, 1), e(1, 0, 2), e(2, 0, 3)],
+        };
+        let (sk, warnings) = validate(raw).unwrap();
+        assert_eq!(sk.edges.len(), 3);
+        assert!(warnings.is_empty(), "{warnings:?}");
+        // A leaf that runs out of the tube and back into it is kept: its middle sticks out.
+        let raw = RawSkeleton {
+            vertices: vec![
+                v(0, [0.0; 3]),
+                v(1, [0.0, -10.0, 0.0]),
+                v(2, [20.0, 0.0, 0.0]),
+                v(3, [4.0, 3.0, 0.0]),
+                v(4, [8.0, 0.5, 0.0]),
+            ],
+            edges: vec![e(0, 0, 1), e(1, 0, 2), e(2, 0, 3), e(3, 3, 4)],
+        };
+        let (sk, warnings) = validate(raw).unwrap();
+        assert_eq!(sk.edges.len(), 4);
+        assert!(warnings.is_empty(), "{warnings:?}");
     }
 
     #[test]
