@@ -2232,3 +2232,41 @@ async fn api_shared_surface_cactus() {
     assert_eq!(check_skeleton_doc(&sk).2, 0, "the cactus is a tree");
     s.stop().await;
 }
+
+/// The reader's repairs reach the job document: a duplicate edge and a branch beside its
+/// neighbour (dropped) are listed in `warnings`, each naming the JSON index, and the
+/// skeleton the job meshed lacks the dropped branch.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_job_lists_the_readers_repairs() {
+    let s = TestServer::start().await;
+    let skeleton = json!({
+        "vertices": [[0, 0, 0], [0, 0, -6], [10, 0, 0], [5.0, 0.2, 0]],
+        "radii": [0.5, 0.5, 0.5, 0.5],
+        "edges": [[0, 1], [0, 2], [0, 3], [1, 0]]
+    });
+    let id = s
+        .submit(&json!({ "skeleton": skeleton, "options": coarse() }))
+        .await;
+    let doc = s.wait(&id).await;
+    assert_eq!(doc["status"], "succeeded", "{doc}");
+    let warnings: Vec<&str> = doc["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(
+        warnings[0].contains("edges[3]") && warnings[0].contains("duplicate"),
+        "{warnings:?}"
+    );
+    assert!(
+        warnings[1].contains("vertices[3]") && warnings[1].contains("tube of another branch"),
+        "{warnings:?}"
+    );
+    let (status, _, body) = s.bytes(&format!("/v1/jobs/{id}/skeleton")).await;
+    assert_eq!(status, StatusCode::OK);
+    let sk: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(sk["edges"].as_array().unwrap().len(), 2, "{sk}");
+    s.stop().await;
+}
