@@ -227,11 +227,12 @@ const SHARED_AT_MIN_FLOOR: [&str; 36] = [
     "stickwoman.cg",
 ];
 
-/// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: tree1's
-/// branches are five radii long and most of its junctions have a pair 20° apart (0.892;
-/// 0.880 before the pair could move out beside a short third arm). inter4 reaches it since its tetrahedral 4-way junction, which no template
-/// fits, is split into two 3-way ones (0.875 → 0.924).
-const SHARED_BELOW_MEAN_FLOOR: [&str; 1] = ["tree1.cgr"];
+/// Shared inputs whose meshes do not reach the mean floor (mean SJ ≥ 0.90) yet: none since
+/// degree-3 junctions split from 24° (tree1's branches are five radii long and most of its
+/// junctions have a pair 20°–24° apart: 0.892 → 0.907). inter4 reaches it since its
+/// tetrahedral 4-way junction, which no template fits, is split into two 3-way ones (0.875 →
+/// 0.924).
+const SHARED_BELOW_MEAN_FLOOR: [&str; 0] = [];
 
 /// The default pipeline on every file of `../shared/data/skeletons` and `../shared/data/graphs`
 /// (`--radius 0.05` where a file gives none): a valid mesh without a single inverted hex, and
@@ -281,8 +282,8 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
             let overlapping = crate::util::boundary_faces_inside_other_hexes(&out.mesh);
             eprintln!("{name}: {overlapping} boundary faces inside other hexes");
             if SHARED_SELF_OVERLAP.contains(&file) {
-                // The check sees it (29 faces; hexcheck 30); once it is gone, the file
-                // leaves the list.
+                // The check sees it (hexcheck agreed on the last ones: tree5 29 faces, 30);
+                // once it is gone, the file leaves the list.
                 assert!(overlapping > 0, "{name}: no overlap any more");
                 overlapped += 1;
             } else {
@@ -304,8 +305,9 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
 /// none, hexcheck agrees) with the untangling's leash and the padding's eighth (seventeenth
 /// session), tree0 (5 faces → none) and tree2 (1 → none) when degree-3 junctions split from
 /// 21° (was 18°). tree6 left it (277 faces → none) when the reader began dropping the
-/// terminal branches that run beside a neighbour (four there).
-const SHARED_SELF_OVERLAP: [&str; 1] = ["tree5.cgr"];
+/// terminal branches that run beside a neighbour (four there), tree5 (29 → none) when
+/// degree-3 junctions split from 24°: its 22.4° pair's crotch.
+const SHARED_SELF_OVERLAP: [&str; 0] = [];
 
 /// Three fixed rigid motions with uniform scalings: (rotation, scale, shift).
 fn motions() -> [(glam::DQuat, f64, glam::DVec3); 3] {
@@ -455,8 +457,8 @@ fn thin_trees_stay_inversion_free_under_rigid_motions() {
 }
 
 /// A Y whose third branch (length `length`, radius 0.5 like the others) leaves beside the
-/// branch along x, its end `offset` from that branch's axis. Those ending within 1.5 radii
-/// (0.75) are dropped by the reader, as the two tubes never part (at 0.45–0.65 from the axis
+/// branch along x, its end `offset` from that branch's axis. Those ending within 2 radii
+/// (1.0) are dropped by the reader, as the two tubes never part (at 0.45–0.65 from the axis
 /// they left inverted hexes before: `Warning::EnclosedBranch`); those ending farther are
 /// meshed, and neither may fold.
 #[test]
@@ -469,8 +471,9 @@ fn a_branch_beside_its_neighbour_never_folds_the_mesh() {
         (8.0, 0.45),
         (8.0, 0.65),
         (3.0, 0.85),
-        (5.0, 1.0),
-        (8.0, 0.85),
+        (3.0, 1.2),
+        (5.0, 1.2),
+        (8.0, 1.2),
     ] {
         let angle = (offset / length).asin();
         let json = format!(
@@ -485,7 +488,7 @@ fn a_branch_beside_its_neighbour_never_folds_the_mesh() {
             &ReadOptions::default(),
         )
         .unwrap();
-        let beside = offset < 0.75;
+        let beside = offset < 1.0;
         assert_eq!(
             s.edges.len(),
             if beside { 2 } else { 3 },

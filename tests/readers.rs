@@ -221,8 +221,8 @@ fn shared_graph_files_load() {
         // tree1.cgr has two equal edges leaving a vertex in one direction: their far ends are
         // one point, merged; big_tree0.cgr has a one-edge branch ending inside its branching
         // point's ball, dropped; tree6.cgr has four terminal branches beside a neighbour
-        // (3°–20° apart), big_tree0.cgr one and tree_filtered.cgr two (two-radius twigs whose
-        // ends' balls overlap; with the first gone, the stub that used to end inside that
+        // (3°–20° apart), big_tree0.cgr and tree1.cgr two, tree0.cgr and tree2.cgr one, and
+        // tree_filtered.cgr two (two-radius twigs whose ends' balls overlap; with the first gone, the stub that used to end inside that
         // junction's ball continues the trunk instead), dropped. No other shared graph needs a repair.
         let overlaps = w
             .iter()
@@ -248,8 +248,8 @@ fn shared_graph_files_load() {
                 usize::from(file == "big_tree0.cgr"),
                 match file {
                     "tree6.cgr" => 4,
-                    "big_tree0.cgr" => 1,
-                    "tree_filtered.cgr" => 2,
+                    "big_tree0.cgr" | "tree1.cgr" | "tree_filtered.cgr" => 2,
+                    "tree0.cgr" | "tree2.cgr" => 1,
                     _ => 0,
                 }
             ),

@@ -43,11 +43,16 @@ pub struct SplitOptions {
     pub tight_angle_deg: f64,
     /// Degree-3 branching points are split (the two close branches moved out to a
     /// sub-centre of their own) when two of their branches are closer than this angle
-    /// (degrees). Default value: 21: since the untangling keeps its vertices on a leash,
+    /// (degrees). Default value: 24: since the untangling keeps its vertices on a leash,
     /// 21° raised the thin trees (tree2.cgr 0.172 → 0.432, tree4.cgr 0.505 → 0.738; summed
     /// minima over the 55 skeleton inputs 35.48 → 36.24, over nine thin trees under two rigid
     /// motions 6.61 → 7.59) with no inverted hex; 20° gained less (35.75) and 24° left
-    /// tree6.cgr an inverted hex. tree1.cgr's mean falls (0.892 → 0.878).
+    /// tree6.cgr an inverted hex then. Since the reader drops the terminal branches beside a
+    /// neighbour, 24° (twentieth session): tree1.cgr's 20°–24° pairs split, its mean 0.892 →
+    /// 0.907, and tree5.cgr's 22.4° pair, whose crotch had 29 boundary faces inside other
+    /// hexes (none now; 0.186 → 0.317); tree3.cgr 0.562 → 0.607, but tree6.cgr 0.174 →
+    /// 0.072; 27° lifted tree1.cgr to 0.400 and tree2.cgr to 0.547 but dropped tree3.cgr to
+    /// 0.380.
     pub tight_angle_deg_degree_3: f64,
     /// Degree-4 branching points that no template fits (neither the cube nor the orange
     /// slice: the tetrahedral 4-way of inter4.cgr) are split into two of degree 3 when all
@@ -64,7 +69,7 @@ impl SplitOptions {
     pub const DEFAULT: SplitOptions = SplitOptions {
         min_degree: 5,
         tight_angle_deg: 30.0,
-        tight_angle_deg_degree_3: 21.0,
+        tight_angle_deg_degree_3: 24.0,
         wide_angle_deg_degree_4: 70.0,
     };
 

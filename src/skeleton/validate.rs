@@ -127,8 +127,8 @@ pub enum Warning {
         junction: Source,
     },
     /// A terminal branch lies inside the tubes of the other branches at the branching point
-    /// it leaves (its axis within half its radius of their round cones: it adds at most 1.5
-    /// times its radius outside them, and two tubes that never part cannot be meshed as two
+    /// it leaves (its axis within its radius of their round cones: it adds at most twice
+    /// its radius outside them, and two tubes that never part cannot be meshed as two
     /// without folding); it was dropped.
     EnclosedBranch {
         /// Where its extremity is.
@@ -514,17 +514,19 @@ const MAX_ENCLOSING_EDGES: usize = 1024;
 /// At most this many samples per edge of a terminal branch's axis.
 const MAX_AXIS_SAMPLES: usize = 64;
 /// How far a terminal branch's axis may stand out of the other tubes and still count as
-/// inside them ([`Burial::InTubes`]), in units of its own radius. Such a branch's tube
-/// overlaps its neighbour's over most of its width along its whole length: the two never
-/// part, so the crotch between them that the mesh's topology has has no room. Measured on
-/// a Y whose third branch runs beside another (radius 0.5, lengths 2 to 10, 2°–37° apart),
-/// 10 of 46 such inputs kept inverted hexes through the retries when no branch beside a
-/// neighbour was dropped, 2 at a slack of 0 (axes ending 0.52 and 0.65 from the neighbour's),
-/// none at 0.5 (the dropped ones' meshes: 0.757); on the thin trees 0.5 dropped four such
-/// leaves of tree6.cgr, whose 232 boundary faces inside other hexes went (0.145 → 0.174),
-/// and two of big_tree0.cgr (0.316 → 0.752). 1 dropped five more on tree0–2 for summed
-/// minima 1.78 → 1.87, at a larger loss of shape.
-const ENCLOSURE_SLACK: f64 = 0.5;
+/// inside them ([`Burial::InTubes`]), in units of its own radius: 1, so that its tube
+/// overlaps its neighbour's along its whole length. The two never part, so the crotch
+/// between them that the mesh's topology has has no room. Measured on a Y whose third
+/// branch runs beside another (radius 0.5, lengths 2 to 10, 2°–37° apart): 10 of 46 such
+/// inputs kept inverted hexes through the retries when no branch beside a neighbour was
+/// dropped, 2 at a slack of 0 (axes ending 0.52 and 0.65 from the neighbour's), none at 0.5
+/// (the dropped ones' meshes: 0.757); those between 0.5 and 1 were meshed at 0.24–0.45.
+/// On the thin trees 0.5 dropped four leaves of tree6.cgr, whose 232 boundary faces inside
+/// other hexes went (0.145 → 0.174), and two of big_tree0.cgr (0.316 → 0.752); 1 dropped
+/// one more on tree0.cgr and tree2.cgr and two on tree1.cgr, and with degree-3 splits from
+/// 24° ([`SplitOptions`](super::SplitOptions)) that kept tree0.cgr's leaf from overlapping
+/// its neighbour (7 faces at 0.5).
+const ENCLOSURE_SLACK: f64 = 1.0;
 
 /// Whether the terminal branch `edges` (walked from the extremity `leaf` to `junction`) is
 /// buried, and how. [`Burial::InTubes`] samples its axis, from the extremity, at most half its
@@ -813,9 +815,9 @@ mod tests {
     fn a_branch_inside_a_neighbours_tube_is_dropped() {
         // Vertex 0 (radius 1) has a trunk down and a branch along x; a leaf of length 8
         // leaves along x too, at an angle: at 3° its end is 0.42 from the branch's axis
-        // (inside its tube), at 10° 1.39 (outside, by less than half its radius), at 12°
-        // 1.66 (by more).
-        for (degrees, dropped) in [(3.0f64, true), (10.0, true), (12.0, false)] {
+        // (inside its tube), at 12° 1.66 (outside, by less than its radius), at 16° 2.21
+        // (by more).
+        for (degrees, dropped) in [(3.0f64, true), (12.0, true), (16.0, false)] {
             let a = degrees.to_radians();
             let raw = RawSkeleton {
                 vertices: vec![
