@@ -811,24 +811,33 @@ mod tests {
         }
     }
 
+    /// Vertex 0 (radius 1) with a trunk down and a branch along x, and a leaf from 0
+    /// through `leaf`'s points.
+    fn y_with_leaf(leaf: &[[f64; 3]]) -> RawSkeleton {
+        let mut vertices = vec![
+            v(0, [0.0; 3]),
+            v(1, [0.0, -10.0, 0.0]),
+            v(2, [20.0, 0.0, 0.0]),
+        ];
+        let mut edges = vec![e(0, 0, 1), e(1, 0, 2)];
+        for (k, &p) in leaf.iter().enumerate() {
+            let i = vertices.len();
+            vertices.push(v(i, p));
+            let from = if k == 0 { 0 } else { i as i64 - 1 };
+            edges.push(e(edges.len(), from, i as i64));
+        }
+        RawSkeleton { vertices, edges }
+    }
+
     #[test]
     fn a_branch_inside_a_neighbours_tube_is_dropped() {
-        // Vertex 0 (radius 1) has a trunk down and a branch along x; a leaf of length 8
-        // leaves along x too, at an angle: at 3° its end is 0.42 from the branch's axis
-        // (inside its tube), at 12° 1.66 (outside, by less than its radius), at 16° 2.21
-        // (by more).
+        // A leaf of length 8 along x too, at an angle: at 3° its end is 0.42 from the
+        // branch's axis (inside its tube), at 12° 1.66 (outside, by less than its radius),
+        // at 16° 2.21 (by more).
         for (degrees, dropped) in [(3.0f64, true), (12.0, true), (16.0, false)] {
             let a = degrees.to_radians();
-            let raw = RawSkeleton {
-                vertices: vec![
-                    v(0, [0.0; 3]),
-                    v(1, [0.0, -10.0, 0.0]),
-                    v(2, [20.0, 0.0, 0.0]),
-                    v(3, [8.0 * a.cos(), 8.0 * a.sin(), 0.0]),
-                ],
-                edges: vec![e(0, 0, 1), e(1, 0, 2), e(2, 0, 3)],
-            };
-            let (sk, warnings) = validate(raw).unwrap();
+            let (sk, warnings) =
+                validate(y_with_leaf(&[[8.0 * a.cos(), 8.0 * a.sin(), 0.0]])).unwrap();
             if dropped {
                 assert_eq!(sk.edges, vec![[0, 1], [0, 2]]);
                 assert_eq!(
@@ -848,34 +857,14 @@ mod tests {
                 assert!(warnings.is_empty(), "{warnings:?}");
             }
         }
-        // A stubby leaf ending just outside the junction's ball, away from the other
-        // branches, is kept: the slack is for tubes side by side.
-        let raw = RawSkeleton {
-            vertices: vec![
-                v(0, [0.0; 3]),
-                v(1, [0.0, -10.0, 0.0]),
-                v(2, [20.0, 0.0, 0.0]),
-                v(3, [-1.2, 0.0, 0.0]),
-            ],
-            edges: vec![e(0, 0, 1), e(1, 0, 2), e(2, 0, 3)],
-        };
-        let (sk, warnings) = validate(raw).unwrap();
-        assert_eq!(sk.edges.len(), 3);
-        assert!(warnings.is_empty(), "{warnings:?}");
-        // A leaf that runs out of the tube and back into it is kept: its middle sticks out.
-        let raw = RawSkeleton {
-            vertices: vec![
-                v(0, [0.0; 3]),
-                v(1, [0.0, -10.0, 0.0]),
-                v(2, [20.0, 0.0, 0.0]),
-                v(3, [4.0, 3.0, 0.0]),
-                v(4, [8.0, 0.5, 0.0]),
-            ],
-            edges: vec![e(0, 0, 1), e(1, 0, 2), e(2, 0, 3), e(3, 3, 4)],
-        };
-        let (sk, warnings) = validate(raw).unwrap();
-        assert_eq!(sk.edges.len(), 4);
-        assert!(warnings.is_empty(), "{warnings:?}");
+        // Kept: a stubby leaf ending just outside the junction's ball, away from the other
+        // branches (the slack is for tubes side by side), and a leaf that runs out of the
+        // tube and back into it (its middle sticks out).
+        for leaf in [&[[-1.2, 0.0, 0.0]][..], &[[4.0, 3.0, 0.0], [8.0, 0.5, 0.0]]] {
+            let (sk, warnings) = validate(y_with_leaf(leaf)).unwrap();
+            assert_eq!(sk.edges.len(), 2 + leaf.len(), "{leaf:?}");
+            assert!(warnings.is_empty(), "{warnings:?}");
+        }
     }
 
     #[test]
