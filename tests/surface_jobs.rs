@@ -5,7 +5,7 @@
 
 use crate::util::{assert_valid_topology, shared_data};
 use tubehex::pipeline::{MeshOptions, MeshOutput, Silent, mesh_surface};
-use tubehex::skeleton::{ReadOptions, read_skeleton};
+use tubehex::skeleton::{ReadOptions, Warning, read_skeleton};
 use tubehex::surface::{TriangleSurface, read_surface};
 
 /// (file, genus, paper's min SJ, paper's mean SJ, paper's hex count)
@@ -51,6 +51,16 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
         // cycles (fertility: 4).
         assert_valid_topology(&out.mesh, genus, 1);
         assert_eq!(out.extracted.as_ref().map(|s| s.cycle_count()), Some(genus));
+        // The extracted skeleton had the reader's repairs: a second one drops nothing.
+        let extracted = out.extracted.as_ref().unwrap();
+        let (_, again) = tubehex::skeleton::repair(extracted).unwrap();
+        assert!(
+            !again.iter().any(|w| matches!(
+                w,
+                Warning::BuriedBranch { .. } | Warning::EnclosedBranch { .. }
+            )),
+            "{name}: {again:?}"
+        );
         // No tube runs inside another (fertility had 531 such faces with a first version of
         // the extremities' march).
         assert_eq!(

@@ -16,7 +16,7 @@ pub use read::{
 pub use resample::{ResampleOptions, resample, resampled_vertex_estimate};
 pub use split::{JunctionSplit, SplitOptions, split_junctions};
 pub use validate::{
-    COINCIDENT_TOLERANCE, RawEdge, RawSkeleton, RawVertex, Source, Warning, validate,
+    COINCIDENT_TOLERANCE, RawEdge, RawSkeleton, RawVertex, Source, Warning, repair, validate,
 };
 
 use glam::DVec3;

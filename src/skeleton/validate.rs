@@ -339,6 +339,30 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
     Ok((skeleton, warnings))
 }
 
+/// The repairs [`validate`] makes, applied to a skeleton built in code (an extracted one):
+/// edges along shorter ones rerouted, branches buried in a junction's ball or beside a
+/// neighbour's tube dropped, vertices renumbered. `None` when it is not valid input (the
+/// caller keeps it as it is); the warnings' sources are vertex and edge indices.
+pub fn repair(skeleton: &Skeleton) -> Option<(Skeleton, Vec<Warning>)> {
+    let raw = RawSkeleton {
+        vertices: (skeleton.positions.iter().zip(&skeleton.radii).enumerate())
+            .map(|(i, (p, &radius))| RawVertex {
+                position: p.to_array(),
+                radius,
+                source: Source::Index(i),
+                radius_source: Source::Index(i),
+            })
+            .collect(),
+        edges: (skeleton.edges.iter().enumerate())
+            .map(|(i, &[a, b])| RawEdge {
+                ends: [i64::from(a), i64::from(b)],
+                source: Source::Index(i),
+            })
+            .collect(),
+    };
+    validate(raw).ok()
+}
+
 /// Two edges of a vertex closer than this angle (radians) count as overlapping.
 const OVERLAP_ANGLE: f64 = 1e-2;
 
@@ -865,6 +889,34 @@ mod tests {
             assert_eq!(sk.edges.len(), 2 + leaf.len(), "{leaf:?}");
             assert!(warnings.is_empty(), "{warnings:?}");
         }
+    }
+
+    #[test]
+    fn repair_drops_what_the_reader_drops_from_a_skeleton_built_in_code() {
+        // The Y of `y_with_leaf` with a leaf 0.3 from the branch along x, built as is.
+        let built = Skeleton {
+            positions: vec![
+                DVec3::ZERO,
+                DVec3::new(0.0, -10.0, 0.0),
+                DVec3::new(20.0, 0.0, 0.0),
+                DVec3::new(8.0, 0.3, 0.0),
+            ],
+            radii: vec![1.0; 4],
+            edges: vec![[0, 1], [0, 2], [0, 3]],
+        };
+        let (repaired, warnings) = repair(&built).unwrap();
+        assert_eq!(repaired.edges, vec![[0, 1], [0, 2]]);
+        assert_eq!(
+            warnings,
+            vec![Warning::EnclosedBranch {
+                at: Source::Index(3),
+                junction: Source::Index(0)
+            }]
+        );
+        // Not valid input (the ends of an edge coincide): nothing to repair from.
+        let mut bad = built;
+        bad.positions[3] = bad.positions[0];
+        assert!(repair(&bad).is_none());
     }
 
     #[test]
