@@ -2060,6 +2060,12 @@ async fn api_surface_jobs() {
     let expected_diag = ((2.0 * (big + small)).powi(2) * 2.0 + (2.0 * small).powi(2)).sqrt();
     assert!((diag - expected_diag).abs() < 0.01 * expected_diag, "{d}");
     assert_eq!(q["extraction"]["cycles"], 1, "{}", q["extraction"]);
+    // A ring has no terminal branch to drop.
+    assert_eq!(
+        q["extraction"]["dropped_branches"], 0,
+        "{}",
+        q["extraction"]
+    );
     assert_eq!(q["inverted_count"], 0, "{q}");
     assert_eq!(
         doc["links"]["skeleton"],

@@ -307,6 +307,10 @@ pub struct Extraction {
     pub extremities: usize,
     /// Vertices of degree ≥ 3.
     pub junctions: usize,
+    /// Terminal branches dropped after cleaning, as a skeleton reader drops them (buried in
+    /// a junction's ball, or beside a neighbour's tube); the counts above are after it.
+    #[serde(default)]
+    pub dropped_branches: usize,
 }
 
 impl Extraction {
@@ -321,6 +325,7 @@ impl Extraction {
             cycles: s.cycles,
             extremities: s.extremities,
             junctions: s.junctions,
+            dropped_branches: s.cleaning.dropped_branches,
         }
     }
 }
