@@ -545,8 +545,9 @@ const MAX_AXIS_SAMPLES: usize = 64;
 /// inputs kept inverted hexes through the retries when no branch beside a neighbour was
 /// dropped, 2 at a slack of 0 (axes ending 0.52 and 0.65 from the neighbour's), none at 0.5
 /// (the dropped ones' meshes: 0.757); those between 0.5 and 1 were meshed at 0.24–0.45.
-/// On the thin trees 0.5 dropped four leaves of tree6.cgr, whose 232 boundary faces inside
-/// other hexes went (0.145 → 0.174), and two of big_tree0.cgr (0.316 → 0.752); 1 dropped
+/// On the thin trees 0.5 dropped four leaves of tree6.cgr, whose boundary faces inside
+/// other hexes went (277 before any drop, 232 at a slack of 0; its minimum 0.151, 0.145 →
+/// 0.174), and two of big_tree0.cgr (0.316 → 0.752); 1 dropped
 /// one more on tree0.cgr and tree2.cgr and two on tree1.cgr, and with degree-3 splits from
 /// 24° ([`SplitOptions`](super::SplitOptions)) that kept tree0.cgr's leaf from overlapping
 /// its neighbour (7 faces at 0.5).
@@ -593,12 +594,13 @@ fn burial(
     // The edges near the junction, breadth first along the graph, without the branch's own.
     let reach = 2.0 * length + 4.0 * widest;
     let mut near: Vec<usize> = Vec::new();
-    let mut seen_edge = std::collections::HashSet::new();
+    // The branch's own edges count as seen: they are never among the enclosing ones.
+    let mut seen_edge: std::collections::HashSet<usize> = edges.iter().copied().collect();
     let mut seen_vertex = std::collections::HashSet::from([junction]);
     let mut queue = std::collections::VecDeque::from([(junction, 0.0)]);
     'search: while let Some((v, path)) = queue.pop_front() {
         for &e in &incident[v] {
-            if edges.contains(&e) || !seen_edge.insert(e) {
+            if !seen_edge.insert(e) {
                 continue;
             }
             if near.len() == MAX_ENCLOSING_EDGES {
