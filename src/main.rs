@@ -171,6 +171,25 @@ fn read_surface_file(path: &std::path::Path) -> anyhow::Result<TriangleSurface> 
     Ok(surface)
 }
 
+/// An option outside its range, said in the words the user wrote it in: the flag when a flag
+/// set it, else the options file and the field.
+fn option_error_text(e: &tubehex::pipeline::OptionError, args: &MeshArgs) -> String {
+    let flag = match e.field {
+        "resampling.sampling" if args.sampling.is_some() => Some("--sampling"),
+        "connection.flat_threshold" if args.flat_threshold.is_some() => Some("--flat-threshold"),
+        "connection.cube_angle_deg" if args.cube_angle.is_some() => Some("--cube-angle"),
+        "subdivision_levels" if args.subdivide.is_some() => Some("--subdivide"),
+        "local_refinement.max_hex_size" if args.max_hex_size.is_some() => Some("--max-hex-size"),
+        "retry_below" if args.retry_below.is_some() => Some("--retry-below"),
+        _ => None,
+    };
+    match (flag, &args.options) {
+        (Some(flag), _) => format!("{flag} {}: must be {}", e.value, e.rule),
+        (None, Some(path)) => format!("{}: {e}", path.display()),
+        (None, None) => e.to_string(),
+    }
+}
+
 fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     let format = match MeshFormat::from_extension(&args.output) {
         Some(MeshFormat::Msh41) if args.msh_version == "2.2" => MeshFormat::Msh22,
@@ -240,17 +259,8 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     if let Some(size) = args.max_hex_size {
         opts.local_refinement.max_hex_size = size;
     }
-    let size = opts.local_refinement.max_hex_size;
-    if !(size.is_finite() && size >= 0.0) {
-        anyhow::bail!("--max-hex-size {size}: must be a number ≥ 0 (0: off)");
-    }
     if let Some(below) = args.retry_below {
         opts.retry_below = Some(below);
-    }
-    if let Some(below) = opts.retry_below
-        && !(0.0..=1.0).contains(&below)
-    {
-        anyhow::bail!("--retry-below {below}: must be a number from 0 to 1 (0: off)");
     }
     opts.pad &= !args.no_pad;
     opts.optimize &= !args.no_optimize;
@@ -263,16 +273,8 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
             ..MeshOptions::COARSE
         };
     }
-    if opts.subdivision_levels > 3 {
-        anyhow::bail!(
-            "subdivision level {} would multiply the hexes by 8^{}: at most 3",
-            opts.subdivision_levels,
-            opts.subdivision_levels
-        );
-    }
-    let sampling = opts.resampling.sampling;
-    if !(sampling.is_finite() && sampling > 0.0) {
-        anyhow::bail!("sampling {sampling} must be a positive number");
+    if let Err(e) = opts.check() {
+        anyhow::bail!("{}", option_error_text(&e, &args));
     }
     let bar = std::io::stderr().is_terminal().then(|| {
         let bar = indicatif::ProgressBar::new(1);

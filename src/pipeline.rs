@@ -26,8 +26,10 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
 
+mod check;
 mod local_refinement;
 mod pose;
+pub use check::{MAX_SUBDIVISION_LEVELS, OptionError};
 use local_refinement::refine_branches;
 pub use local_refinement::{LocalRefinementOptions, LocalRefinementReport, named_branches};
 
@@ -169,6 +171,9 @@ impl Observer for Silent {}
 /// Why a run stopped without a mesh.
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
+    /// An option is outside its range ([`MeshOptions::check`]).
+    #[error(transparent)]
+    Options(#[from] OptionError),
     /// The observer asked to stop.
     #[error("canceled during stage {stage}")]
     Canceled {
@@ -440,6 +445,7 @@ pub fn mesh_skeleton(
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
+    opts.check()?;
     let clock = Clock::new(observer);
     let pose = pose::chosen(opts, &input.positions);
     let Some(pose) = pose else {
@@ -461,6 +467,7 @@ pub fn mesh_surface(
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
+    opts.check()?;
     let pose = pose::chosen(opts, &surface.positions);
     let mut out = if let Some(pose) = pose {
         let posed_surface = pose::surface_to_canonical(&pose, surface);

@@ -772,6 +772,10 @@ async fn api_bad_inputs_get_the_right_4xx() {
             json!({"skeleton": y_skeleton(), "options": {"retry_below": 1.5}}),
             "options.retry_below = 1.5: must be between 0 and 1",
         ),
+        (
+            json!({"skeleton": y_skeleton(), "options": {"junctions": {"tight_angle_deg_degree_3": 200}}}),
+            "options.junctions.tight_angle_deg_degree_3 = 200: must be between 0 and 180",
+        ),
     ];
     for (body, expected) in cases {
         let resp = s.post("/v1/jobs").json(&body).send().await.unwrap();

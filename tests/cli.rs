@@ -203,6 +203,23 @@ fn options_file_sets_the_pipeline_and_flags_override_it() {
     assert!(!bad.status.success());
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("o.json") && err.contains("padd"), "{err}");
+
+    // A value out of range in the file is refused by the pipeline's rules, naming the file and
+    // the field; the same value from a flag is named by the flag.
+    std::fs::write(&options, r#"{"tube_blend": -1, "subdivision_levels": 7}"#).unwrap();
+    let bad = run(&["--subdivide", "1"]);
+    assert_eq!(bad.status.code(), Some(1), "{bad:?}");
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("o.json: options.tube_blend = -1: must be a number ≥ 0"),
+        "{err}"
+    );
+    std::fs::write(&options, "{}").unwrap();
+    let bad = run(&["--subdivide", "7"]);
+    assert_eq!(bad.status.code(), Some(1), "{bad:?}");
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("--subdivide 7: must be at most 3"), "{err}");
 }
 
 #[test]
@@ -416,7 +433,7 @@ fn retry_below_flag_sets_the_retries() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     assert!(
-        err.contains("--retry-below 1.5: must be a number from 0 to 1"),
+        err.contains("--retry-below 1.5: must be between 0 and 1"),
         "{err}"
     );
 }

@@ -433,7 +433,9 @@ fn observers_see_every_stage_in_order_with_its_place() {
 
 /// Inputs and options that would ask for more hexes than 32-bit indices address are refused
 /// with [`PipelineError::TooManyHexes`] before any allocation, whether resampling (a radius far
-/// too small for its edge) or subdivision (levels beyond reason) would make them.
+/// too small for its edge) or subdivision would make them; levels beyond
+/// [`MAX_SUBDIVISION_LEVELS`](tubehex::pipeline::MAX_SUBDIVISION_LEVELS) are refused by the
+/// options' range rules first.
 #[test]
 fn runs_beyond_the_index_space_are_refused() {
     use tubehex::pipeline::{MAX_HEXES, PipelineError};
@@ -457,7 +459,22 @@ fn runs_beyond_the_index_space_are_refused() {
         subdivision_levels: 40,
         ..MeshOptions::default()
     };
+    // So many levels are refused by the options' range rules before any estimate.
     let e = mesh_skeleton(&tube, &opts, &Silent).map(|o| o.report.hex_count);
+    assert!(
+        matches!(&e, Err(PipelineError::Options(o)) if o.field == "subdivision_levels"),
+        "{e:?}"
+    );
+    // Three levels, within the rules, on a tube a few million radii long.
+    let long = Skeleton {
+        radii: vec![1e-7; 2],
+        ..tube.clone()
+    };
+    let opts = MeshOptions {
+        subdivision_levels: 3,
+        ..MeshOptions::default()
+    };
+    let e = mesh_skeleton(&long, &opts, &Silent).map(|o| o.report.hex_count);
     assert!(
         matches!(e, Err(PipelineError::TooManyHexes { .. })),
         "{e:?}"

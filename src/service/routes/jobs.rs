@@ -135,8 +135,6 @@ struct Checked {
     surface: Option<SurfaceInput>,
 }
 
-/// Most global subdivisions a job may ask for.
-const MAX_SUBDIVISION_LEVELS: u32 = 3;
 /// Most optimizer sweeps of each kind a job may ask for (the job time limit is only checked
 /// between stages).
 const MAX_SWEEPS: usize = 1000;
@@ -148,63 +146,9 @@ const MAX_EXTRACTION_ITERATIONS: u32 = 1000;
 fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
     let opts: MeshOptions =
         serde_json::from_str(text).map_err(|e| ApiError::Unprocessable(format!("options: {e}")))?;
-    let r = &opts.resampling;
-    let c = &opts.connection;
-    let bad = |what: &str, v: f64, rule: &str| {
-        Err(ApiError::Unprocessable(format!(
-            "options.{what} = {v}: must be {rule}"
-        )))
-    };
-    if !(r.sampling.is_finite() && r.sampling > 0.0) {
-        return bad("resampling.sampling", r.sampling, "a positive number");
-    }
-    if !(r.clearance.is_finite() && r.clearance >= 0.0) {
-        return bad("resampling.clearance", r.clearance, "a number ≥ 0");
-    }
-    if !(c.flat_threshold.is_finite() && c.flat_threshold >= 0.0) {
-        return bad(
-            "connection.flat_threshold",
-            c.flat_threshold,
-            "a number ≥ 0",
-        );
-    }
-    if !(c.cube_angle_deg.is_finite() && (0.0..=90.0).contains(&c.cube_angle_deg)) {
-        return bad(
-            "connection.cube_angle_deg",
-            c.cube_angle_deg,
-            "between 0 and 90",
-        );
-    }
-    if opts.subdivision_levels > MAX_SUBDIVISION_LEVELS {
-        return Err(ApiError::Unprocessable(format!(
-            "options.subdivision_levels = {}: at most {MAX_SUBDIVISION_LEVELS} \
-             (each level multiplies the hexes by 8)",
-            opts.subdivision_levels
-        )));
-    }
-    let local = &opts.local_refinement;
-    if !(local.max_hex_size.is_finite() && local.max_hex_size >= 0.0) {
-        return bad(
-            "local_refinement.max_hex_size",
-            local.max_hex_size,
-            "a number ≥ 0 (0: off)",
-        );
-    }
-    if !(opts.tube_blend.is_finite() && opts.tube_blend >= 0.0) {
-        return bad("tube_blend", opts.tube_blend, "a number ≥ 0");
-    }
-    if let Some(below) = opts.retry_below
-        && !(0.0..=1.0).contains(&below)
-    {
-        return bad("retry_below", below, "between 0 and 1 (a scaled Jacobian)");
-    }
-    if !opts.padding.thickness.is_finite() {
-        return bad(
-            "padding.thickness",
-            opts.padding.thickness,
-            "a finite number",
-        );
-    }
+    // The pipeline's range rules first, then what this shared machine allows.
+    opts.check()
+        .map_err(|e| ApiError::Unprocessable(e.to_string()))?;
     let o = &opts.optimization;
     for (what, v) in [
         ("untangle_sweeps", o.untangle_sweeps),
@@ -219,14 +163,6 @@ fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
             )));
         }
     }
-    for (what, v) in [
-        ("keep_threshold", o.keep_threshold),
-        ("active_below", o.active_below),
-    ] {
-        if !(v.is_finite() && (-1.0..=1.0).contains(&v)) {
-            return bad(&format!("optimization.{what}"), v, "between -1 and 1");
-        }
-    }
     let x = &opts.extraction;
     if x.target_vertices > MAX_EXTRACTION_VERTICES {
         return Err(ApiError::Unprocessable(format!(
@@ -239,35 +175,6 @@ fn parse_options(text: &str) -> Result<MeshOptions, ApiError> {
             "options.extraction.max_iterations = {}: at most {MAX_EXTRACTION_ITERATIONS}",
             x.max_iterations
         )));
-    }
-    for (what, v) in [
-        ("laplacian_weight", x.laplacian_weight),
-        ("velocity_weight", x.velocity_weight),
-        ("medial_weight", x.medial_weight),
-        ("fixed_weight", x.fixed_weight),
-        ("min_edge_rel", x.min_edge_rel),
-        ("area_ratio_stop", x.area_ratio_stop),
-        ("area_variation_stop", x.area_variation_stop),
-        ("prune_ratio", x.prune_ratio),
-        ("merge_ratio", x.merge_ratio),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            return bad(&format!("extraction.{what}"), v, "a number ≥ 0");
-        }
-    }
-    if x.laplacian_weight == 0.0 {
-        return bad(
-            "extraction.laplacian_weight",
-            x.laplacian_weight,
-            "a positive number",
-        );
-    }
-    if !(x.flip_angle_deg.is_finite() && (0.0..=180.0).contains(&x.flip_angle_deg)) {
-        return bad(
-            "extraction.flip_angle_deg",
-            x.flip_angle_deg,
-            "between 0 and 180",
-        );
     }
     if x.smoothing_iterations > MAX_SWEEPS as u32 {
         return Err(ApiError::Unprocessable(format!(
