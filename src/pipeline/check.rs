@@ -28,18 +28,23 @@ enum Rule {
     Positive,
     NonNegative,
     NonNegativeOff,
+    /// ≥ 0, infinity included: an angle threshold above 180° that never applies.
+    Threshold,
     Between(f64, f64, &'static str),
     Finite,
 }
 
 impl Rule {
     fn admits(self, v: f64) -> bool {
+        if let Rule::Threshold = self {
+            return v >= 0.0;
+        }
         v.is_finite()
             && match self {
                 Rule::Positive => v > 0.0,
                 Rule::NonNegative | Rule::NonNegativeOff => v >= 0.0,
                 Rule::Between(lo, hi, _) => (lo..=hi).contains(&v),
-                Rule::Finite => true,
+                Rule::Finite | Rule::Threshold => true,
             }
     }
 
@@ -48,6 +53,7 @@ impl Rule {
             Rule::Positive => "a positive number",
             Rule::NonNegative => "a number ≥ 0",
             Rule::NonNegativeOff => "a number ≥ 0 (0: off)",
+            Rule::Threshold => "a number ≥ 0 (degrees; above 180: never)",
             Rule::Between(_, _, text) => text,
             Rule::Finite => "a finite number",
         }
@@ -81,7 +87,7 @@ impl MeshOptions {
             (
                 "resampling.sharp_bend_deg",
                 r.sharp_bend_deg,
-                Rule::NonNegative,
+                Rule::Threshold,
             ),
             ("junctions.tight_angle_deg", j.tight_angle_deg, ANGLE),
             (
@@ -92,7 +98,7 @@ impl MeshOptions {
             (
                 "junctions.wide_angle_deg_degree_4",
                 j.wide_angle_deg_degree_4,
-                Rule::NonNegative,
+                Rule::Threshold,
             ),
             (
                 "connection.flat_threshold",
@@ -183,6 +189,11 @@ mod tests {
     fn the_presets_pass() {
         assert_eq!(MeshOptions::DEFAULT.check(), Ok(()));
         assert_eq!(MeshOptions::COARSE.check(), Ok(()));
+        let unsplit = MeshOptions {
+            junctions: crate::skeleton::SplitOptions::OFF,
+            ..MeshOptions::DEFAULT
+        };
+        assert_eq!(unsplit.check(), Ok(()));
     }
 
     /// Each rule refuses a value just outside it, naming the field, and admits its edges.
@@ -206,7 +217,7 @@ mod tests {
                 o.junctions.tight_angle_deg_degree_3 = -1.0
             }),
             ("junctions.wide_angle_deg_degree_4", |o| {
-                o.junctions.wide_angle_deg_degree_4 = f64::INFINITY
+                o.junctions.wide_angle_deg_degree_4 = f64::NAN
             }),
             ("connection.flat_threshold", |o| {
                 o.connection.flat_threshold = -1e-9
@@ -274,7 +285,7 @@ mod tests {
             assert_eq!(err.field, field);
             assert!(err.to_string().starts_with(&format!("options.{field} = ")));
         }
-        let admitted: [Set; 8] = [
+        let admitted: [Set; 9] = [
             |o| o.subdivision_levels = MAX_SUBDIVISION_LEVELS,
             |o| o.connection.cube_angle_deg = 90.0,
             |o| o.connection.cube_angle_deg = 0.0,
@@ -282,6 +293,7 @@ mod tests {
             |o| o.retry_below = Some(0.0),
             |o| o.local_refinement.max_hex_size = 0.0,
             |o| o.junctions.wide_angle_deg_degree_4 = 200.0,
+            |o| o.resampling.sharp_bend_deg = f64::INFINITY,
             |o| o.optimization.keep_threshold = -1.0,
         ];
         for set in admitted {
