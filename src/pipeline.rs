@@ -93,6 +93,19 @@ pub struct MeshOptions {
     /// ([`Pose::rescaling`](crate::pose::Pose::rescaling)), as the quality measures would
     /// overflow or underflow.
     pub canonical_pose: bool,
+    /// With more than one subdivision level, fit the wall to the target and optimize after
+    /// each level but the last, so that the wall the next level splits already lies on the
+    /// target: otherwise the new wall vertices sit on the coarse wall's chords, across the
+    /// bulges between its vertices, further than the last fit can move them without folding
+    /// a hex. Default value: `None`, which the pipeline makes true for surface jobs and false
+    /// for skeleton jobs. Measured with `--subdivide 2` on santa.off, its two rigid motions,
+    /// horse.off and fertility.off: the Hausdorff distance fell on all five (santa.off 4.54 →
+    /// 1.89 % of its diagonal; summed 18.9 → 13.0 %), the means stayed (summed 4.665 →
+    /// 4.664), the minima fell (santa.off 0.251 → 0.224; summed 1.363 → 1.016): on a surface
+    /// job the distance is what a finer level is asked for. On the tube of a skeleton, which
+    /// subdivision follows anyway, it lowered the minima (dinopet.skel 0.669 → 0.611, star7.json
+    /// 0.760 → 0.724). With one level (the default) it changes nothing.
+    pub fit_between_levels: Option<bool>,
 }
 
 /// [`MeshOptions::tube_blend`]'s default.
@@ -123,6 +136,7 @@ impl MeshOptions {
         retries: DEFAULT_RETRIES,
         retry_below: None,
         canonical_pose: false,
+        fit_between_levels: None,
     };
 }
 
@@ -145,6 +159,7 @@ impl MeshOptions {
         retries: DEFAULT_RETRIES,
         retry_below: None,
         canonical_pose: false,
+        fit_between_levels: None,
     };
 }
 
@@ -532,6 +547,7 @@ fn mesh_surface_as_posed(
     opts.optimization.carry_interior.get_or_insert(true);
     opts.optimization.close_gaps.get_or_insert(true);
     opts.retry_below.get_or_insert(0.0);
+    opts.fit_between_levels.get_or_insert(true);
     let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
     out.report.extraction = stats;
     out.extracted = extracted;
@@ -736,7 +752,23 @@ fn mesh_with_target(
     }
     if opts.subdivision_levels > 0 {
         clock.start("subdivide")?;
-        mesh = subdivide(&mesh, opts.subdivision_levels);
+        match target {
+            Some(target) if opts.fit_between_levels == Some(true) => {
+                for level in 1..=opts.subdivision_levels {
+                    mesh = subdivide(&mesh, 1);
+                    if level < opts.subdivision_levels {
+                        fit_boundary(&mut mesh, target, &intermediate);
+                        let stats = optimize_until(&mut mesh, Some(target), &intermediate, &|| {
+                            observer.canceled()
+                        });
+                        if stats.stopped {
+                            return Err(PipelineError::Canceled { stage: "subdivide" });
+                        }
+                    }
+                }
+            }
+            _ => mesh = subdivide(&mesh, opts.subdivision_levels),
+        }
         // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
         // then some of its children are inverted: repair them before padding builds on them.
         let mut q = scaled_jacobians(&mesh);

@@ -149,6 +149,33 @@ fn closing_the_gaps_brings_the_wall_nearer_to_the_surface() {
     }
 }
 
+/// With two subdivision levels, fitting the wall between them keeps the second level's new
+/// wall vertices off the first level's chords across santa's bulges (measured: Hausdorff
+/// 4.54 → 1.89 % of the diagonal).
+#[test]
+fn fitting_between_levels_follows_the_bulges() {
+    let Some(dir) = shared_data("surfaces") else {
+        return;
+    };
+    let name = "santa.off";
+    let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
+    let run = |between: Option<bool>| {
+        mesh_changed(&surface, name, |o| {
+            o.subdivision_levels = 2;
+            o.fit_between_levels = between;
+        })
+    };
+    let (fitted, chords) = (run(None), run(Some(false)));
+    let distance = |out: &MeshOutput| out.report.surface_distance.unwrap();
+    eprintln!(
+        "{name}: fitted between levels {:?}, not {:?}",
+        distance(&fitted),
+        distance(&chords)
+    );
+    assert_eq!(fitted.report.hex_count, chords.report.hex_count);
+    assert!(distance(&fitted).hausdorff < 0.6 * distance(&chords).hausdorff);
+}
+
 #[test]
 fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     // The cactus's elbows and flat base used to defeat the extraction (radii a tenth of the
