@@ -2,7 +2,8 @@
 //! forms in the parent module are tested against bit for bit (tests only; the optimizer runs
 //! those forms).
 
-use super::{CornerMeasure, Energy, small_power};
+use super::CornerMeasure;
+use super::energy::{Energy, small_power};
 use glam::DVec3;
 
 /// Energy of one corner and its gradient with respect to the corner's 4 nodes (c, a, b, d):
