@@ -1496,6 +1496,12 @@ fn arb_skeleton() -> impl Strategy<Value = Skeleton> {
                 .iter()
                 .all(|&[a, b]| s.positions[a as usize].distance(s.positions[b as usize]) > 1e-6)
         })
+        // nor may validation have anything to repair: a terminal branch buried in its
+        // junction's ball or inside a neighbour's tube (radii up to 10 make one now and then)
+        // is dropped with a warning, which the validation tests check
+        .prop_filter("the reader would repair it", |s| {
+            tubehex::skeleton::repair(s).is_some_and(|(_, warnings)| warnings.is_empty())
+        })
 }
 
 proptest! {
