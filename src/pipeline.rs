@@ -639,6 +639,22 @@ impl Observer for CancelOnly<'_> {
 }
 
 /// The stages after the skeleton is known; `surface` replaces the skeleton's tube as target.
+/// Optimizes `mesh` against `target`; a stop the observer asks for ends the run as canceled
+/// during `stage`.
+fn improve(
+    mesh: &mut HexMesh,
+    target: &dyn Target,
+    opts: &OptimizeOptions,
+    observer: &dyn Observer,
+    stage: &'static str,
+) -> Result<OptimizeStats, PipelineError> {
+    let stats = optimize_until(mesh, Some(target), opts, &|| observer.canceled());
+    if stats.stopped {
+        return Err(PipelineError::Canceled { stage });
+    }
+    Ok(stats)
+}
+
 fn mesh_with_target(
     input: &Skeleton,
     surface: Option<&SurfaceTarget>,
@@ -723,16 +739,12 @@ fn mesh_with_target(
         // hexes, and moving few vertices is cheap.
         clock.start("untangle")?;
         fit_boundary(&mut mesh, target, &intermediate);
-        let mut stats = optimize_until(&mut mesh, Some(target), &intermediate, &|| {
-            observer.canceled()
-        });
+        improve(&mut mesh, target, &intermediate, observer, "untangle")?;
         // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
         // subdivision would then invert some of its children: if any would be, the coarse
         // mesh is optimized again judging each hex by its children (8 times the work per
         // hex, so half the sweeps).
-        if opts.subdivision_levels > 0
-            && !stats.stopped
-            && children_scaled_jacobians(&mesh).iter().any(|&s| s <= 0.0)
+        if opts.subdivision_levels > 0 && children_scaled_jacobians(&mesh).iter().any(|&s| s <= 0.0)
         {
             let o = &intermediate;
             let coarse = OptimizeOptions {
@@ -743,10 +755,7 @@ fn mesh_with_target(
                 finish_sweeps: o.finish_sweeps / 2,
                 ..*o
             };
-            stats = optimize_until(&mut mesh, Some(target), &coarse, &|| observer.canceled());
-        }
-        if stats.stopped {
-            return Err(PipelineError::Canceled { stage: "untangle" });
+            improve(&mut mesh, target, &coarse, observer, "untangle")?;
         }
         current = measure("untangle", &mesh, &mut stage_quality);
     }
@@ -758,12 +767,7 @@ fn mesh_with_target(
                     mesh = subdivide(&mesh, 1);
                     if level < opts.subdivision_levels {
                         fit_boundary(&mut mesh, target, &intermediate);
-                        let stats = optimize_until(&mut mesh, Some(target), &intermediate, &|| {
-                            observer.canceled()
-                        });
-                        if stats.stopped {
-                            return Err(PipelineError::Canceled { stage: "subdivide" });
-                        }
+                        improve(&mut mesh, target, &intermediate, observer, "subdivide")?;
                     }
                 }
             }
@@ -775,12 +779,7 @@ fn mesh_with_target(
         if let Some(target) = target
             && q.iter().any(|&s| s <= 0.0)
         {
-            let stats = optimize_until(&mut mesh, Some(target), &intermediate, &|| {
-                observer.canceled()
-            });
-            if stats.stopped {
-                return Err(PipelineError::Canceled { stage: "subdivide" });
-            }
+            improve(&mut mesh, target, &intermediate, observer, "subdivide")?;
             q = scaled_jacobians(&mesh);
         }
         stage_quality.push(stage_quality_from("subdivide", &mesh, &q));
@@ -808,13 +807,13 @@ fn mesh_with_target(
         fit = Some(fit_boundary(&mut mesh, target, &opts.optimization));
         measure("fit", &mesh, &mut stage_quality);
         clock.start("optimize")?;
-        let stats = optimize_until(&mut mesh, Some(target), &opts.optimization, &|| {
-            observer.canceled()
-        });
-        if stats.stopped {
-            return Err(PipelineError::Canceled { stage: "optimize" });
-        }
-        optimization = Some(stats);
+        optimization = Some(improve(
+            &mut mesh,
+            target,
+            &opts.optimization,
+            observer,
+            "optimize",
+        )?);
         current = measure("optimize", &mesh, &mut stage_quality);
     }
     clock.start("quality")?;
