@@ -12,6 +12,15 @@ fn data(name: &str) -> std::path::PathBuf {
         .join(name)
 }
 
+/// The message of a run refused as the CLI refuses bad input: exit code 1, one line on
+/// stderr.
+fn one_line_failure(out: &std::process::Output) -> String {
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    err
+}
+
 #[test]
 fn mesh_writes_the_file_and_the_report() {
     let dir = tempfile::tempdir().unwrap();
@@ -92,9 +101,7 @@ fn bad_input_fails_with_one_line_naming_file_and_line() {
         .arg(dir.path().join("o.vtu"))
         .output()
         .unwrap();
-    assert!(!s.status.success());
-    let err = String::from_utf8_lossy(&s.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let err = one_line_failure(&s);
     assert!(
         err.contains("bad.skel") && err.contains("line 4") && err.contains("radius"),
         "{err}"
@@ -208,17 +215,14 @@ fn options_file_sets_the_pipeline_and_flags_override_it() {
     // the field; the same value from a flag is named by the flag.
     std::fs::write(&options, r#"{"tube_blend": -1, "subdivision_levels": 7}"#).unwrap();
     let bad = run(&["--subdivide", "1"]);
-    assert_eq!(bad.status.code(), Some(1), "{bad:?}");
-    let err = String::from_utf8_lossy(&bad.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let err = one_line_failure(&bad);
     assert!(
         err.contains("o.json: options.tube_blend = -1: must be a number ≥ 0"),
         "{err}"
     );
     std::fs::write(&options, "{}").unwrap();
     let bad = run(&["--subdivide", "7"]);
-    assert_eq!(bad.status.code(), Some(1), "{bad:?}");
-    let err = String::from_utf8_lossy(&bad.stderr);
+    let err = one_line_failure(&bad);
     assert!(err.contains("--subdivide 7: must be at most 3"), "{err}");
 }
 
@@ -358,9 +362,7 @@ fn refining_a_branch_that_does_not_exist_fails_with_one_line() {
             .unwrap()
     };
     let out = mesh_y(["--refine-branch", "0,7"]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let err = one_line_failure(&out);
     assert!(
         err.contains("branch 7 does not exist (the skeleton has 3 branches)"),
         "{err}"
@@ -392,9 +394,7 @@ fn skeleton_too_long_for_its_radius_fails_with_one_line() {
         .arg(&out_file)
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1), "{out:?}");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let err = one_line_failure(&out);
     assert!(err.contains("hexes, more than the 4294967295"), "{err}");
     assert!(!out_file.exists());
 }
@@ -429,9 +429,7 @@ fn retry_below_flag_sets_the_retries() {
     assert_eq!(attempts("0.99"), 4);
     assert_eq!(attempts("0"), 1);
     let out = run("1.5");
-    assert_eq!(out.status.code(), Some(1), "{out:?}");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let err = one_line_failure(&out);
     assert!(
         err.contains("--retry-below 1.5: must be between 0 and 1"),
         "{err}"
