@@ -94,6 +94,32 @@ pub struct RawSkeleton {
     pub edges: Vec<RawEdge>,
 }
 
+impl RawSkeleton {
+    /// A skeleton given as arrays (JSON's, or one built in code): every vertex, radius and
+    /// edge is found at its index.
+    pub fn indexed(
+        vertices: impl IntoIterator<Item = ([f64; 3], f64)>,
+        edges: impl IntoIterator<Item = [i64; 2]>,
+    ) -> RawSkeleton {
+        RawSkeleton {
+            vertices: (vertices.into_iter().enumerate())
+                .map(|(i, (position, radius))| RawVertex {
+                    position,
+                    radius,
+                    source: Source::Index(i),
+                    radius_source: Source::Index(i),
+                })
+                .collect(),
+            edges: (edges.into_iter().enumerate())
+                .map(|(i, ends)| RawEdge {
+                    ends,
+                    source: Source::Index(i),
+                })
+                .collect(),
+        }
+    }
+}
+
 /// Something odd in the input that was repaired; the skeleton is still returned.
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
@@ -344,22 +370,10 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
 /// neighbour's tube dropped, vertices renumbered. `None` when it is not valid input (the
 /// caller keeps it as it is); the warnings' sources are vertex and edge indices.
 pub fn repair(skeleton: &Skeleton) -> Option<(Skeleton, Vec<Warning>)> {
-    let raw = RawSkeleton {
-        vertices: (skeleton.positions.iter().zip(&skeleton.radii).enumerate())
-            .map(|(i, (p, &radius))| RawVertex {
-                position: p.to_array(),
-                radius,
-                source: Source::Index(i),
-                radius_source: Source::Index(i),
-            })
-            .collect(),
-        edges: (skeleton.edges.iter().enumerate())
-            .map(|(i, &[a, b])| RawEdge {
-                ends: [i64::from(a), i64::from(b)],
-                source: Source::Index(i),
-            })
-            .collect(),
-    };
+    let raw = RawSkeleton::indexed(
+        (skeleton.positions.iter().zip(&skeleton.radii)).map(|(p, &r)| (p.to_array(), r)),
+        (skeleton.edges.iter()).map(|&[a, b]| [i64::from(a), i64::from(b)]),
+    );
     validate(raw).ok()
 }
 

@@ -20,7 +20,7 @@
 //! path.
 
 use super::{ReadOptions, SkeletonError, shorten};
-use crate::skeleton::validate::{RawEdge, RawSkeleton, RawVertex, Source, Warning};
+use crate::skeleton::validate::{RawSkeleton, Warning};
 
 #[derive(serde::Deserialize)]
 struct JsonSkeleton {
@@ -64,28 +64,10 @@ pub fn parse(
         (None, None, Some(r)) => vec![r; n],
         (None, None, None) => return Err(SkeletonError::MissingRadius { line: None }),
     };
-    let vertices = doc
-        .vertices
-        .into_iter()
-        .zip(radii)
-        .enumerate()
-        .map(|(i, (position, radius))| RawVertex {
-            position,
-            radius,
-            source: Source::Index(i),
-            radius_source: Source::Index(i),
-        })
-        .collect();
-    let edges = doc
-        .edges
-        .into_iter()
-        .enumerate()
-        .map(|(i, ends)| RawEdge {
-            ends,
-            source: Source::Index(i),
-        })
-        .collect();
-    Ok((RawSkeleton { vertices, edges }, Vec::new()))
+    Ok((
+        RawSkeleton::indexed(doc.vertices.into_iter().zip(radii), doc.edges),
+        Vec::new(),
+    ))
 }
 
 fn json_error(bytes: &[u8], e: &serde_json::Error) -> SkeletonError {
