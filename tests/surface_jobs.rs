@@ -55,10 +55,7 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
         let extracted = out.extracted.as_ref().unwrap();
         let (_, again) = tubehex::skeleton::repair(extracted).unwrap();
         assert!(
-            !again.iter().any(|w| matches!(
-                w,
-                Warning::BuriedBranch { .. } | Warning::EnclosedBranch { .. }
-            )),
+            !again.iter().any(Warning::drops_a_branch),
             "{name}: {again:?}"
         );
         // No tube runs inside another (fertility had 531 such faces with a first version of

@@ -356,15 +356,8 @@ fn extract(
     // Hausdorff distance 5.14 → 4.81 %).
     let skeleton = match crate::skeleton::repair(&skeleton) {
         Some((repaired, warnings)) => {
-            stats.cleaning.dropped_branches = (warnings.iter())
-                .filter(|w| {
-                    matches!(
-                        w,
-                        crate::skeleton::Warning::BuriedBranch { .. }
-                            | crate::skeleton::Warning::EnclosedBranch { .. }
-                    )
-                })
-                .count();
+            stats.cleaning.dropped_branches =
+                warnings.iter().filter(|w| w.drops_a_branch()).count();
             repaired
         }
         None => skeleton,

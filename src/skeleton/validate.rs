@@ -173,6 +173,17 @@ pub enum Warning {
     },
 }
 
+impl Warning {
+    /// Whether the repair dropped a terminal branch ([`Warning::BuriedBranch`] or
+    /// [`Warning::EnclosedBranch`]).
+    pub fn drops_a_branch(&self) -> bool {
+        matches!(
+            self,
+            Warning::BuriedBranch { .. } | Warning::EnclosedBranch { .. }
+        )
+    }
+}
+
 impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
