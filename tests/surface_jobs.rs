@@ -195,9 +195,11 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
         return;
     };
     assert_near_the_surface_within_budget("vessel.off", &out, 24592);
-    // Since the optimizer closes the fit's gaps its minimum beats Table 1's 0.615 (measured
-    // 0.676; 0.599 before); its mean, 0.92994, is just short of the paper's 0.930.
-    assert!(out.report.quality.min >= 0.615, "{:?}", out.report.quality);
+    // Table 1: 0.615 / 0.930. The minimum beats it since the optimizer closes the fit's gaps
+    // (measured 0.676; 0.599 before), the mean since the finish straightens the hexes up to
+    // 0.98 (measured 0.9322 in the three poses of the README's runs; 0.92994 at 0.95).
+    let q = &out.report.quality;
+    assert!(q.min >= 0.615 && q.mean >= 0.930, "{q:?}");
 }
 
 #[test]

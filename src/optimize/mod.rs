@@ -576,7 +576,8 @@ pub fn optimize_until(
     stats.untangled = q.iter().all(|&s| s > 0.0);
     trace_phase("untangle", stats.untangle_sweeps, &q);
     // A sweep of the quality phase and of the finish: a vertex is tried again only if a hex
-    // around it changed in the previous sweep and is below `active_below`.
+    // around it changed in the previous sweep and is below `active_below` (in the finish with
+    // the inverse scaled Jacobian, `finish_active_below`).
     let sweep_changed = |mesh: &mut HexMesh,
                          q: &mut [f64],
                          changed: &[bool],
@@ -584,13 +585,14 @@ pub fn optimize_until(
                          energy: Energy,
                          keep: f64,
                          steps: Option<&mut [f64]>| {
-        let active = active_changed(mesh, &adj, q, changed, opts.active_below);
-        // The mean ratio sees edge lengths; the finish's measure needs the guard.
-        let stretch = if energy.measure == CornerMeasure::MeanRatio {
-            0.0
+        // The mean ratio sees edge lengths; the finish's measure needs the guard, and it
+        // straightens hexes the mean ratio leaves alone.
+        let (below, stretch) = if energy.measure == CornerMeasure::MeanRatio {
+            (opts.active_below, 0.0)
         } else {
-            opts.max_stretch
+            (opts.finish_active_below, opts.max_stretch)
         };
+        let active = active_changed(mesh, &adj, q, changed, below);
         sweep(
             mesh, &adj, q, &classes, &active, freedom, target, energy, None, keep, stretch, steps,
         )

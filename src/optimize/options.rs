@@ -19,6 +19,13 @@ pub struct OptimizeOptions {
     /// Only vertices of hexes whose scaled Jacobian is below this move in the quality phase.
     /// Default value: 0.95.
     pub active_below: f64,
+    /// Only vertices of hexes whose scaled Jacobian is below this move in the finish with the
+    /// inverse scaled Jacobian (the last mesh's; a mean-ratio finish takes `active_below`).
+    /// Default value: 0.98: the finish then also straightens the hexes between 0.95 and 0.98,
+    /// which the mean counts as much as any (twenty-second session: the mean rose on 51 of the
+    /// 55 skeleton inputs and on all 15 surface runs, by 0.002 on average, vessel.off 0.92994
+    /// → 0.9322, for 7–18 % more time; the Hausdorff distances did not change).
+    pub finish_active_below: f64,
     /// Let wall vertices slide on the target (when one is given). Default value: true.
     pub slide_boundary: bool,
     /// Let cap vertices slide on the target too, instead of keeping the caps flat (surface
@@ -98,6 +105,7 @@ impl OptimizeOptions {
         quality_sweeps: 5,
         keep_threshold: 0.7,
         active_below: 0.95,
+        finish_active_below: 0.98,
         slide_boundary: true,
         fit_caps: false,
         polish_sweeps: 20,

@@ -741,3 +741,36 @@ fn live_qualities_follow_every_move_bit_for_bit() {
     // The finish remembered steps: some below the first one.
     assert!(steps.iter().any(|&s| s < FIRST_STEP));
 }
+
+/// The finish straightens the hexes up to `finish_active_below`, above the quality phase's
+/// `active_below`: on a block whose jitter left a fifth of its hexes between 0.95 and 0.98,
+/// the finish alone (no quality phase, no polish) ends with a higher mean than one that
+/// stops at `active_below`, and neither lowers the minimum.
+#[test]
+fn the_finish_straightens_hexes_above_the_quality_threshold() {
+    let m = jittered_block(5, 23, 0.15);
+    let start = Adjacency::new(&m, Judge::Verdict).qualities(&m);
+    let between = start.iter().filter(|&&s| (0.95..0.98).contains(&s)).count();
+    assert!(between * 5 > start.len(), "{between} of {}", start.len());
+    let run = |finish_active_below: f64| {
+        let mut m = m.clone();
+        let opts = OptimizeOptions {
+            quality_sweeps: 0,
+            polish_sweeps: 0,
+            refinish_sweeps: 0,
+            finish_active_below,
+            ..OptimizeOptions::DEFAULT
+        };
+        let stats = optimize(&mut m, None, &opts);
+        let q = Adjacency::new(&m, Judge::Verdict).qualities(&m);
+        (stats.min_after, mean(&q))
+    };
+    let (min_low, mean_low) = run(OptimizeOptions::DEFAULT.active_below);
+    let (min_default, mean_default) = run(OptimizeOptions::DEFAULT.finish_active_below);
+    assert!(
+        mean_default > mean_low + 1e-3,
+        "{mean_default} vs {mean_low}"
+    );
+    assert!(min_default >= minimum(&start), "{min_default}");
+    assert!(min_low >= minimum(&start), "{min_low}");
+}

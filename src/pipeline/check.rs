@@ -133,6 +133,11 @@ impl MeshOptions {
                 Rule::Between(-1.0, 1.0, "between -1 and 1 (a scaled Jacobian)"),
             ),
             (
+                "optimization.finish_active_below",
+                o.finish_active_below,
+                Rule::Between(-1.0, 1.0, "between -1 and 1 (a scaled Jacobian)"),
+            ),
+            (
                 "optimization.max_stretch",
                 o.max_stretch,
                 Rule::NonNegativeOff,
@@ -200,7 +205,7 @@ mod tests {
     #[test]
     fn each_rule_names_its_field() {
         type Set = fn(&mut MeshOptions);
-        let refused: [(&str, Set); 30] = [
+        let refused: [(&str, Set); 31] = [
             ("subdivision_levels", |o| {
                 o.subdivision_levels = MAX_SUBDIVISION_LEVELS + 1
             }),
@@ -237,6 +242,9 @@ mod tests {
             }),
             ("optimization.active_below", |o| {
                 o.optimization.active_below = -2.0
+            }),
+            ("optimization.finish_active_below", |o| {
+                o.optimization.finish_active_below = 1.5
             }),
             ("optimization.max_stretch", |o| {
                 o.optimization.max_stretch = -1.0
