@@ -396,6 +396,47 @@ fn dinopet_beats_table_1_under_rigid_motions() {
     }
 }
 
+/// The other two Table-1 skeletons beat the paper (min / mean SJ) at no more than twice its
+/// hex count, unmoved and under the three motions: cactus.skel with the defaults (.635 /
+/// .930, 2 400 hexes), santa_edited.skel at two subdivision levels (.514 / .965, 21 312
+/// hexes: the paper's Santa is that fine; ours at one level has 3 456 hexes and a mean of
+/// 0.929). Measured unmoved: 0.815 / 0.937 at 2 336 hexes, 0.665 / 0.967 at 20 736; the
+/// finish's straightening up to 0.98 lifted santa's mean from 0.957.
+#[test]
+fn cactus_and_santa_beat_table_1_under_rigid_motions() {
+    let Some(dir) = crate::util::shared_data("skeletons") else {
+        return;
+    };
+    let two_levels = MeshOptions {
+        subdivision_levels: 2,
+        ..MeshOptions::DEFAULT
+    };
+    for (file, opts, min, mean, paper_hexes) in [
+        ("cactus.skel", &MeshOptions::DEFAULT, 0.635, 0.930, 2400),
+        ("santa_edited.skel", &two_levels, 0.514, 0.965, 21312),
+    ] {
+        let (s, _) = read_skeleton(&dir.join(file), &Default::default()).unwrap();
+        let unmoved = (glam::DQuat::IDENTITY, 1.0, glam::DVec3::ZERO);
+        for (k, motion) in std::iter::once(unmoved).chain(motions()).enumerate() {
+            let out = mesh_skeleton(&moved(&s, motion), opts, &Silent).unwrap();
+            let q = &out.report.quality;
+            println!(
+                "{file} motion {k}: {} hexes, min {:.3} mean {:.4}",
+                q.hex_count, q.min, q.mean
+            );
+            assert!(
+                q.min >= min && q.mean >= mean && q.inverted_count == 0,
+                "{file} motion {k}: {q:?}"
+            );
+            assert!(
+                q.hex_count <= 2 * paper_hexes,
+                "{file} motion {k}: {}",
+                q.hex_count
+            );
+        }
+    }
+}
+
 /// The thin trees, whose tubes overlap at tight junctions, stay free of inverted hexes
 /// under two more rigid motions with scaling (with their own radii, 0.05 where a file gives
 /// none). Under the second, tree6.cgr's coarse mesh used to spread over 300 radii while it
