@@ -65,11 +65,18 @@ pub struct MeshOptions {
     /// Skeleton-extraction parameters (surface jobs without a skeleton).
     pub extraction: ExtractOptions,
     /// When the optimized mesh keeps an inverted hex, or a minimum below
-    /// [`MeshOptions::retry_below`], the run is repeated with other resampling densities
-    /// (× 0.8, × 1.5, × 0.65, in that order), at most this many times, and the first mesh
-    /// without those faults kept, else the one with the fewest inverted hexes, then without
-    /// self-overlap (a boundary quad inside another hex), then with the highest minimum.
-    /// Default value: 3.
+    /// [`MeshOptions::retry_below`], the run is repeated, at most this many times: first with
+    /// degree-3 branching points split from 40° (when
+    /// [`SplitOptions::tight_angle_deg_degree_3`] is below that but not 0, and the split
+    /// changes anything; otherwise this retry is not made), then with other resampling
+    /// densities (× 0.8, × 1.5, × 0.65, in that order). The first mesh without those faults
+    /// is kept, else the one with the fewest inverted hexes, then without self-overlap (a
+    /// boundary quad inside another hex), then with the highest minimum. Default value: 4.
+    /// The wider split (twenty-second session) lifted tree1.cgr 0.212 → 0.726 and tree2.cgr
+    /// 0.413 → 0.519, over the floor of 0.5, and tree0.cgr 0.200 → 0.368: the pairs 24°–40°
+    /// apart at their junctions overlap for 3–5 radii, and split they leave a sub-centre
+    /// twice as wide apart. By default it is not the first run's, as it lowers others (27°
+    /// dropped tree3.cgr 0.562 → 0.380).
     pub retries: usize,
     /// The run is also repeated (see [`MeshOptions::retries`]) while its minimum scaled
     /// Jacobian is below this, if its first mesh has at most 200 000 hexes (beyond, a run
@@ -111,7 +118,7 @@ pub struct MeshOptions {
 /// [`MeshOptions::tube_blend`]'s default.
 const DEFAULT_TUBE_BLEND: f64 = 0.15;
 /// [`MeshOptions::retries`]' default.
-const DEFAULT_RETRIES: usize = 3;
+const DEFAULT_RETRIES: usize = 4;
 /// [`MeshOptions::retry_below`]'s value for skeleton jobs: the floor issue 3 asks for.
 const DEFAULT_RETRY_BELOW: f64 = 0.5;
 /// Runs whose first mesh has more hexes than this are not repeated for a low minimum (see
@@ -360,6 +367,10 @@ pub struct MeshReport {
 pub struct Attempt {
     /// The resampling density used.
     pub sampling: f64,
+    /// The angle below which degree-3 branching points were split
+    /// ([`SplitOptions::tight_angle_deg_degree_3`]).
+    #[serde(default = "default_tight_angle_deg_degree_3")]
+    pub tight_angle_deg_degree_3: f64,
     /// Hexes of its mesh.
     pub hex_count: usize,
     /// Smallest scaled Jacobian of its mesh.
@@ -373,8 +384,27 @@ pub struct Attempt {
     pub chosen: bool,
 }
 
-/// Density factors of the retries, in order (see [`MeshOptions::retries`]).
-const RETRY_SAMPLING: [f64; 3] = [0.8, 1.5, 0.65];
+/// Reports stored before attempts said their split angle had the default one.
+fn default_tight_angle_deg_degree_3() -> f64 {
+    SplitOptions::DEFAULT.tight_angle_deg_degree_3
+}
+
+/// What a retry changes in the first run's options (see [`MeshOptions::retries`]).
+#[derive(Debug, Clone, Copy)]
+enum Retry {
+    /// Degree-3 branching points split from this angle (degrees) on, if wider than asked.
+    WiderDegree3Split(f64),
+    /// The resampling density times this factor.
+    Sampling(f64),
+}
+
+/// The retries, in order (see [`MeshOptions::retries`]).
+const RETRIES: [Retry; 4] = [
+    Retry::WiderDegree3Split(40.0),
+    Retry::Sampling(0.8),
+    Retry::Sampling(1.5),
+    Retry::Sampling(0.65),
+];
 
 /// The quality sweeps of a mesh that will be subdivided or padded: those stages want
 /// near-isotropic hexes, which the mean ratio shapes and the finish does not.
@@ -566,19 +596,21 @@ fn mesh_with_retries(
 ) -> Result<MeshOutput, PipelineError> {
     let observer = clock.observer;
     let mut best = mesh_with_target(input, surface, opts, clock)?;
-    let attempt_of = |out: &MeshOutput, sampling: f64| Attempt {
-        sampling,
+    let attempt_of = |out: &MeshOutput, o: &MeshOptions| Attempt {
+        sampling: o.resampling.sampling,
+        tight_angle_deg_degree_3: o.junctions.tight_angle_deg_degree_3,
         hex_count: out.report.hex_count,
         min_scaled_jacobian: out.report.quality.min,
         inverted_count: out.report.quality.inverted_count,
         self_overlap_faces: out.report.self_overlap_faces,
         chosen: false,
     };
-    let mut attempts = vec![attempt_of(&best, opts.resampling.sampling)];
+    let mut attempts = vec![attempt_of(&best, opts)];
+    let first_splits = best.report.junction_splits.clone();
     let mut chosen = 0;
     let mut timings = std::mem::take(&mut best.report.timings_ms);
     let retries = if opts.resample && opts.optimize {
-        opts.retries.min(RETRY_SAMPLING.len())
+        opts.retries.min(RETRIES.len())
     } else {
         0
     };
@@ -607,12 +639,26 @@ fn mesh_with_retries(
         let mut clock = Clock::new(observer);
         clock.start("retry")?;
         let quiet = CancelOnly(observer);
-        for factor in &RETRY_SAMPLING[..retries] {
+        for retry in &RETRIES[..retries] {
             let mut o = opts.clone();
-            o.resampling.sampling *= factor;
+            match *retry {
+                Retry::WiderDegree3Split(angle) => {
+                    let j = &mut o.junctions;
+                    if j.tight_angle_deg_degree_3 <= 0.0 || j.tight_angle_deg_degree_3 >= angle {
+                        continue;
+                    }
+                    j.tight_angle_deg_degree_3 = angle;
+                    // The splits are cheap to find; the run is made only if they differ.
+                    let fits = |dirs: &[DVec3]| connection::fits_template(dirs, &o.connection);
+                    if split_junctions(input, &o.junctions, &fits).1 == first_splits {
+                        continue;
+                    }
+                }
+                Retry::Sampling(factor) => o.resampling.sampling *= factor,
+            }
             let inner = Clock::new(&quiet);
             let out = mesh_with_target(input, surface, &o, inner)?;
-            attempts.push(attempt_of(&out, o.resampling.sampling));
+            attempts.push(attempt_of(&out, &o));
             if rank(&out) < rank(&best) {
                 best = out;
                 chosen = attempts.len() - 1;
