@@ -66,17 +66,20 @@ pub struct MeshOptions {
     pub extraction: ExtractOptions,
     /// When the optimized mesh keeps an inverted hex, or a minimum below
     /// [`MeshOptions::retry_below`], the run is repeated, at most this many times: first with
-    /// degree-3 branching points split from 40° (when
+    /// degree-3 branching points split from 45° (when
     /// [`SplitOptions::tight_angle_deg_degree_3`] is below that but not 0, and the split
     /// changes anything; otherwise this retry is not made), then with other resampling
     /// densities (× 0.8, × 1.5, × 0.65, in that order). The first mesh without those faults
     /// is kept, else the one with the fewest inverted hexes, then without self-overlap (a
     /// boundary quad inside another hex), then with the highest minimum. Default value: 4.
-    /// The wider split (twenty-second session) lifted tree1.cgr 0.212 → 0.726 and tree2.cgr
-    /// 0.413 → 0.519, over the floor of 0.5, and tree0.cgr 0.200 → 0.368: the pairs 24°–40°
-    /// apart at their junctions overlap for 3–5 radii, and split they leave a sub-centre
-    /// twice as wide apart. By default it is not the first run's, as it lowers others (27°
-    /// dropped tree3.cgr 0.562 → 0.380).
+    /// The wider split (twenty-second session) lifted tree1.cgr 0.212 → 0.736, tree2.cgr
+    /// 0.413 → 0.519 and tree5.cgr 0.314 → 0.686 over the floor of 0.5: their worst hexes sat
+    /// in the crotch of a degree-3 pair 24°–45° apart (tree5: 44.2°), and split, the pair
+    /// leaves a sub-centre of its own twice as wide apart. From 40° instead, tree5 was
+    /// unchanged and tree0.cgr rose 0.200 → 0.368 (at 45° its run has boundary faces inside
+    /// other hexes, and is not kept). It is not the first run's threshold, as it lowers
+    /// others: from 45°, tree3.cgr's first run falls 0.429 → 0.343 (27° dropped it 0.562 →
+    /// 0.380 in the twentieth session).
     pub retries: usize,
     /// The run is also repeated (see [`MeshOptions::retries`]) while its minimum scaled
     /// Jacobian is below this, if its first mesh has at most 200 000 hexes (beyond, a run
@@ -400,7 +403,7 @@ enum Retry {
 
 /// The retries, in order (see [`MeshOptions::retries`]).
 const RETRIES: [Retry; 4] = [
-    Retry::WiderDegree3Split(40.0),
+    Retry::WiderDegree3Split(45.0),
     Retry::Sampling(0.8),
     Retry::Sampling(1.5),
     Retry::Sampling(0.65),

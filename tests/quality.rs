@@ -111,7 +111,7 @@ fn default_pipeline_on_self_made_skeletons() {
 fn low_minima_are_retried_and_the_best_run_kept() {
     let (s, _) = read_skeleton(&data("y.json"), &Default::default()).unwrap();
     // No mesh of the Y reaches 0.99: every density is tried. Its branches are 120° apart, so
-    // splitting degree-3 points from 40° changes nothing, and that retry is not made.
+    // splitting degree-3 points from 45° changes nothing, and that retry is not made.
     let picky = MeshOptions {
         retry_below: Some(0.99),
         ..MeshOptions::DEFAULT
@@ -150,9 +150,10 @@ fn low_minima_are_retried_and_the_best_run_kept() {
     assert_eq!(once.report.quality.min, attempts[0].min_scaled_jacobian);
 }
 
-/// The first retry splits degree-3 branching points from 40° instead of 24°: on the 25° and
+/// The first retry splits degree-3 branching points from 45° instead of 24°: on the 25° and
 /// 37° pairs of `tight.json` it is made (before the densities), at the first run's density,
-/// and its junctions differ; with the split switched off (0°) it is not.
+/// and its junctions differ from the first run's; with the split switched off (0°) it is
+/// not made.
 #[test]
 fn the_first_retry_splits_wider_degree_3_junctions() {
     let (s, _) = read_skeleton(&data("tight.json"), &Default::default()).unwrap();
@@ -165,7 +166,7 @@ fn the_first_retry_splits_wider_degree_3_junctions() {
     assert_eq!(attempts.len(), 1 + picky.retries, "{attempts:?}");
     let (first, wider) = (&attempts[0], &attempts[1]);
     assert_eq!(first.tight_angle_deg_degree_3, 24.0);
-    assert_eq!(wider.tight_angle_deg_degree_3, 40.0);
+    assert_eq!(wider.tight_angle_deg_degree_3, 45.0);
     assert_eq!(wider.sampling, first.sampling);
     assert!(
         attempts[2..]
@@ -183,10 +184,10 @@ fn the_first_retry_splits_wider_degree_3_junctions() {
         };
         mesh_skeleton(&s, &o, &Silent).unwrap()
     };
-    let (at_24, at_40) = (split_at(24.0), split_at(40.0));
-    assert_ne!(at_24.report.junction_splits, at_40.report.junction_splits);
-    assert_eq!(at_40.report.hex_count, wider.hex_count);
-    assert_eq!(at_40.report.quality.min, wider.min_scaled_jacobian);
+    let (at_24, at_45) = (split_at(24.0), split_at(45.0));
+    assert_ne!(at_24.report.junction_splits, at_45.report.junction_splits);
+    assert_eq!(at_45.report.hex_count, wider.hex_count);
+    assert_eq!(at_45.report.quality.min, wider.min_scaled_jacobian);
     let never = MeshOptions {
         junctions: SplitOptions {
             tight_angle_deg_degree_3: 0.0,
@@ -245,9 +246,9 @@ fn tight_junctions_are_inversion_free() {
 /// 0.738 with degree-3 splits from 21°). tree3, tree5_2, tree_filtered and tri_tore reach it
 /// since a run below 0.5 is repeated at other densities (0.452 → 0.562, 0.441 → 0.570, 0.382
 /// → 0.537, 0.416 → 0.567). big_tree0 since the reader drops a leaf beside its neighbour
-/// (`Warning::EnclosedBranch`: 0.316 → 0.752). tree1 and tree2 since the first retry splits
-/// degree-3 points from 40° (0.212 → 0.726, 0.413 → 0.519).
-const SHARED_AT_MIN_FLOOR: [&str; 38] = [
+/// (`Warning::EnclosedBranch`: 0.316 → 0.752). tree1, tree2 and tree5 since the first retry
+/// splits degree-3 points from 45° (0.212 → 0.736, 0.413 → 0.519, 0.314 → 0.686).
+const SHARED_AT_MIN_FLOOR: [&str; 39] = [
     "cactus.skel",
     "dino.skel",
     "dinopet.skel",
@@ -279,6 +280,7 @@ const SHARED_AT_MIN_FLOOR: [&str; 38] = [
     "tree2.cgr",
     "tree3.cgr",
     "tree4.cgr",
+    "tree5.cgr",
     "tree5_1.cgr",
     "tree5_2.cgr",
     "tree_filtered.cgr",
