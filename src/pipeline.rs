@@ -68,8 +68,8 @@ pub struct MeshOptions {
     /// [`MeshOptions::retry_below`], the run is repeated, at most this many times: first with
     /// degree-3 branching points split from 45° (when
     /// [`SplitOptions::tight_angle_deg_degree_3`] is below that but not 0, and the split
-    /// changes anything; otherwise this retry is not made), then with other resampling
-    /// densities (× 0.8, × 1.5, × 0.65, in that order). The first mesh without those faults
+    /// changes anything; otherwise this retry is not made, nor counted), then with other
+    /// resampling densities (× 0.8, × 1.5, × 0.65, in that order). The first mesh without those faults
     /// is kept, else the one with the fewest inverted hexes, then without self-overlap (a
     /// boundary quad inside another hex), then with the highest minimum. Default value: 4.
     /// The wider split (twenty-second session) lifted tree1.cgr 0.212 → 0.736, tree2.cgr
@@ -642,7 +642,12 @@ fn mesh_with_retries(
         let mut clock = Clock::new(observer);
         clock.start("retry")?;
         let quiet = CancelOnly(observer);
-        for retry in &RETRIES[..retries] {
+        // A retry that would change nothing is not made, and does not count.
+        let mut made = 0;
+        for retry in &RETRIES {
+            if made == retries {
+                break;
+            }
             let mut o = opts.clone();
             match *retry {
                 Retry::WiderDegree3Split(angle) => {
@@ -659,6 +664,7 @@ fn mesh_with_retries(
                 }
                 Retry::Sampling(factor) => o.resampling.sampling *= factor,
             }
+            made += 1;
             let inner = Clock::new(&quiet);
             let out = mesh_with_target(input, surface, &o, inner)?;
             attempts.push(attempt_of(&out, &o));

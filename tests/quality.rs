@@ -141,6 +141,18 @@ fn low_minima_are_retried_and_the_best_run_kept() {
             .iter()
             .any(|a| a.hex_count != attempts[0].hex_count)
     );
+    // A retry not made does not count: one retry on the Y is the first density.
+    let one = MeshOptions {
+        retries: 1,
+        ..picky.clone()
+    };
+    let out = mesh_skeleton(&s, &one, &Silent).unwrap();
+    let attempts_of_one = &out.report.attempts;
+    assert_eq!(attempts_of_one.len(), 2, "{attempts_of_one:?}");
+    assert_eq!(
+        attempts_of_one[1].sampling,
+        0.8 * attempts_of_one[0].sampling
+    );
     let content = MeshOptions {
         retry_below: Some(0.0),
         ..MeshOptions::DEFAULT
