@@ -653,7 +653,7 @@ async fn api_etags_gzip_and_listing() {
             Some(c) => format!("/v1/jobs?limit=2&cursor={c}"),
             None => "/v1/jobs?limit=2".to_string(),
         };
-        let page: Value = s.get(&path).send().await.unwrap().json().await.unwrap();
+        let page = s.get_json(&path).await;
         for j in page["jobs"].as_array().unwrap() {
             seen.push(j["id"].as_str().unwrap().to_string());
         }
@@ -664,23 +664,9 @@ async fn api_etags_gzip_and_listing() {
     }
     let newest_first: Vec<String> = ids.iter().rev().cloned().collect();
     assert_eq!(seen, newest_first);
-    let page: Value = s
-        .get("/v1/jobs?status=failed")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let page = s.get_json("/v1/jobs?status=failed").await;
     assert_eq!(page["jobs"].as_array().unwrap().len(), 0);
-    let page: Value = s
-        .get("/v1/jobs?status=succeeded&limit=100")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let page = s.get_json("/v1/jobs?status=succeeded&limit=100").await;
     assert_eq!(page["jobs"].as_array().unwrap().len(), 5);
     s.stop().await;
 }

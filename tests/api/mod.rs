@@ -158,6 +158,11 @@ impl TestServer {
         self.req(reqwest::Method::GET, path)
     }
 
+    /// GET `path` and read its body as JSON (whatever the status).
+    async fn get_json(&self, path: &str) -> Value {
+        self.get(path).send().await.unwrap().json().await.unwrap()
+    }
+
     fn post(&self, path: &str) -> reqwest::RequestBuilder {
         self.req(reqwest::Method::POST, path)
     }

@@ -51,24 +51,10 @@ async fn api_keys_isolate_jobs() {
         StatusCode::NOT_FOUND,
     )
     .await;
-    let list: Value = s
-        .get("/v1/jobs")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let list = s.get_json("/v1/jobs").await;
     assert_eq!(list["jobs"].as_array().unwrap().len(), 0);
     s.key = Some("alpha-key".into());
-    let list: Value = s
-        .get("/v1/jobs")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let list = s.get_json("/v1/jobs").await;
     assert_eq!(list["jobs"][0]["id"], id.as_str());
     assert_eq!(s.job(&id).await.0, StatusCode::OK);
     s.stop().await;
@@ -79,14 +65,7 @@ async fn api_health_metrics_openapi() {
     let s = TestServer::start().await;
     let id = s.submit(&y_job()).await;
     s.wait(&id).await;
-    let health: Value = s
-        .get("/healthz")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let health = s.get_json("/healthz").await;
     assert_eq!(health["status"], "ok");
     let ready = s.get("/readyz").send().await.unwrap();
     assert_eq!(ready.status(), StatusCode::OK);
