@@ -399,8 +399,9 @@ fn skeleton_too_long_for_its_radius_fails_with_one_line() {
     assert!(!out_file.exists());
 }
 
-/// `--retry-below` sets the minimum under which a run is repeated at other densities: 0.99
-/// (above the Y's minimum) makes the four runs, 0 one; outside [0, 1] it is refused.
+/// `--retry-below` sets the minimum under which a run is repeated: 0.99 (above the Y's
+/// minimum) makes four runs (the first and the three densities: the Y has no tight pair to
+/// split wider), 0 one; outside [0, 1] it is refused.
 #[test]
 fn retry_below_flag_sets_the_retries() {
     let dir = tempfile::tempdir().unwrap();
