@@ -244,14 +244,20 @@ pub const MAX_HEXES: u32 = u32::MAX;
 
 /// Upper estimate of a run's hex count from the (resampled) skeleton's vertex count: 4 hexes
 /// per skeleton edge, ×8 per subdivision level, the locally refined share (0 to 1 of the
-/// edges) ×27, padding up to ×2. Plain arithmetic on `f64`, so absurd options give a large
-/// number rather than an overflow.
+/// edges) ×27, padding up to ×2 (×3 laid before the subdivision: a coarse hex has up to two
+/// faces on the boundary). Plain arithmetic on `f64`, so absurd options give a large number
+/// rather than an overflow.
 pub fn hex_count_estimate(skeleton_vertices: f64, refined_share: f64, opts: &MeshOptions) -> f64 {
+    let padding = match (opts.pad, opts.padding.before_subdivision) {
+        (false, _) => 1.0,
+        (true, false) => 2.0,
+        (true, true) => 3.0,
+    };
     skeleton_vertices
         * 4.0
         * 8f64.powf(f64::from(opts.subdivision_levels))
         * (1.0 + 26.0 * refined_share)
-        * if opts.pad { 2.0 } else { 1.0 }
+        * padding
 }
 
 /// How a branching point was connected.
@@ -814,6 +820,24 @@ fn mesh_with_target(
         }
         current = measure("untangle", &mesh, &mut stage_quality);
     }
+    // The layer laid on the coarse mesh ([`PadOptions::before_subdivision`]) is fitted and
+    // optimized with it, as the untangling does for the chunks: subdivision wants valid,
+    // near-isotropic hexes, and the padding leaves its outer wall off the target.
+    let pad_first = opts.pad
+        && opts.padding.before_subdivision
+        && opts.subdivision_levels > 0
+        && !opts.local_refinement.any();
+    if pad_first {
+        clock.start("pad")?;
+        let (padded, stats) = pad(&mesh, &opts.padding);
+        mesh = padded;
+        padding = Some(stats);
+        if let Some(target) = target {
+            fit_boundary(&mut mesh, target, &intermediate);
+            improve(&mut mesh, target, &intermediate, observer, "pad")?;
+        }
+        current = measure("pad", &mesh, &mut stage_quality);
+    }
     if opts.subdivision_levels > 0 {
         clock.start("subdivide")?;
         match target {
@@ -850,7 +874,7 @@ fn mesh_with_target(
             current = measure("refine", &mesh, &mut stage_quality);
         }
     }
-    if opts.pad {
+    if opts.pad && !pad_first {
         clock.start("pad")?;
         let (padded, stats) = pad(&mesh, &opts.padding);
         mesh = padded;

@@ -560,3 +560,56 @@ fn refine_padding_moves_respect_the_bounds() {
         );
     }
 }
+
+/// Padding before the subdivision (`padding.before_subdivision`) lays the layer on the coarse
+/// mesh, and the subdivision splits it in two: each coarse wall quad gives 8 hexes instead of
+/// the 4 the subdivided wall's padding gives it, no hex keeps two wall faces, and a smaller
+/// share of each section's hexes touches its four valence-3 edges, which raises the mean.
+#[test]
+fn padding_before_subdivision_lays_two_layers_and_raises_the_mean() {
+    let first = MeshOptions {
+        padding: PadOptions {
+            before_subdivision: true,
+            ..PadOptions::DEFAULT
+        },
+        ..MeshOptions::DEFAULT
+    };
+    for name in ["straight_tube", "y", "star7"] {
+        let path = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data"))
+            .join(format!("{name}.json"));
+        let (s, _) = read_skeleton(&path, &ReadOptions::default()).unwrap();
+        let coarse = mesh_skeleton(&s, &MeshOptions::COARSE, &Silent)
+            .unwrap()
+            .mesh;
+        let hexes = coarse.hexes.len();
+        let walls = faces_on(&coarse, is_wall).iter().sum::<usize>();
+        let after = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
+        let before = mesh_skeleton(&s, &first, &Silent).unwrap();
+        assert_eq!(after.report.hex_count, 8 * hexes + 4 * walls, "{name}");
+        assert_eq!(before.report.hex_count, 8 * (hexes + walls), "{name}");
+        assert_eq!(
+            before.report.padding.as_ref().map(|p| p.padded_quads),
+            Some(walls)
+        );
+        // The padding is a stage of the coarse mesh, before the subdivision.
+        let stages: Vec<&str> = (before.report.stage_quality.iter())
+            .map(|s| s.stage.as_str())
+            .collect();
+        assert_eq!(
+            stages,
+            ["chunks", "untangle", "pad", "subdivide", "fit", "optimize"],
+            "{name}"
+        );
+        let t = check_topology(&before.mesh);
+        assert!(t.is_valid(), "{name}: {t:?}");
+        assert_eq!(shape(&t), shape(&check_topology(&after.mesh)), "{name}");
+        assert!(
+            faces_on(&before.mesh, is_wall).iter().all(|&n| n <= 1),
+            "{name}"
+        );
+        let (q, q_after) = (&before.report.quality, &after.report.quality);
+        eprintln!("{name}: padded first {q:?}, after the subdivision {q_after:?}");
+        assert_eq!(q.inverted_count, 0, "{name}");
+        assert!(q.min >= 0.5 && q.mean > q_after.mean, "{name}");
+    }
+}

@@ -173,6 +173,32 @@ fn fitting_between_levels_follows_the_bulges() {
     assert!(distance(&fitted).hausdorff < 0.6 * distance(&chords).hausdorff);
 }
 
+/// Padding before the subdivision (`padding.before_subdivision`) splits the layer in two, so a
+/// smaller share of each section's hexes touches its valence-3 edges: horse.off beats Table 1
+/// on both numbers and santa.off on its minimum, within the hex budget (measured 0.489 /
+/// 0.9206 at 9 600 hexes and 0.525 / 0.919 at 6 688; 0.469 / 0.905 and 0.356 / 0.903 with the
+/// default padding). It is not the default: cactus.obj's Hausdorff distance grows 1.32 →
+/// 1.76 %, over the bound, as its flat base's rim rounds across the thicker layer.
+#[test]
+fn padding_before_subdivision_beats_table_1_on_horse() {
+    let Some(dir) = shared_data("surfaces") else {
+        return;
+    };
+    for name in ["horse.off", "santa.off"] {
+        let (_, _, min, mean, paper_hexes) = TABLE_1.into_iter().find(|t| t.0 == name).unwrap();
+        let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
+        let first = mesh_changed(&surface, name, |o| o.padding.before_subdivision = true);
+        let after = mesh_changed(&surface, name, |_| {});
+        let (q, q_after) = (&first.report.quality, &after.report.quality);
+        eprintln!("{name}: padded first {q:?}, after the subdivision {q_after:?}");
+        assert!(q.min >= min && q.mean > q_after.mean, "{name}");
+        assert!(first.report.hex_count <= 2 * paper_hexes, "{name}");
+        if name == "horse.off" {
+            assert!(q.mean >= mean, "{name}: {q:?}");
+        }
+    }
+}
+
 #[test]
 fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     // The cactus's elbows and flat base used to defeat the extraction (radii a tenth of the

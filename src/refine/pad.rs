@@ -52,6 +52,13 @@ pub struct PadOptions {
     /// Pad the caps too. When false, caps stay flat (for inlet and outlet conditions) and grow
     /// by the ring of the layer's side faces. Default value: false.
     pub pad_caps: bool,
+    /// Lay the layer on the coarse mesh, before the subdivision, which then splits it into
+    /// two layers (the pipeline fits and optimizes the padded coarse mesh first). Topologically
+    /// a second layer at the cost of half the hexes again; the section's four valence-3 edges
+    /// then touch 12 of its 48 hexes instead of 12 of 32, which caps a tube's mean higher
+    /// (README, Status). Without subdivision, or with local refinement, the layer is laid
+    /// after them as usual. Default value: false.
+    pub before_subdivision: bool,
 }
 
 impl PadOptions {
@@ -59,6 +66,7 @@ impl PadOptions {
     pub const DEFAULT: PadOptions = PadOptions {
         thickness: 0.25,
         pad_caps: false,
+        before_subdivision: false,
     };
 }
 
@@ -897,6 +905,7 @@ mod tests {
         let opts = PadOptions {
             thickness: 3.0,
             pad_caps: true,
+            ..PadOptions::DEFAULT
         };
         let (p, stats) = pad(&m, &opts);
         assert!(stats.limited_vertices > 0, "{stats:?}");
@@ -916,6 +925,7 @@ mod tests {
         let opts = PadOptions {
             thickness,
             pad_caps: false,
+            ..PadOptions::DEFAULT
         };
         let (p, stats) = pad(&m, &opts);
         let sj = scaled_jacobians(&p);
@@ -956,6 +966,7 @@ mod tests {
                 &PadOptions {
                     thickness,
                     pad_caps: false,
+                    ..PadOptions::DEFAULT
                 },
             );
             assert_eq!(a, b);
