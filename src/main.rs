@@ -92,8 +92,8 @@ struct MeshArgs {
     #[arg(long, value_name = "SIZE")]
     max_hex_size: Option<f64>,
     /// Repeat a skeleton run (with degree-3 junctions split from 45°, then at other
-    /// densities) when its minimum scaled Jacobian is below this, and keep the best (0:
-    /// never) [default: 0.5 for skeletons, 0 for surfaces].
+    /// densities, then padded before the subdivision) when its minimum scaled Jacobian is
+    /// below this, and keep the best (0: never) [default: 0.5 for skeletons, 0 for surfaces].
     #[arg(long, value_name = "MIN")]
     retry_below: Option<f64>,
     /// No padding layer.

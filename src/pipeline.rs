@@ -69,9 +69,14 @@ pub struct MeshOptions {
     /// degree-3 branching points split from 45° (when
     /// [`SplitOptions::tight_angle_deg_degree_3`] is below that but not 0, and the split
     /// changes anything; otherwise this retry is not made, nor counted), then with other
-    /// resampling densities (× 0.8, × 1.5, × 0.65, in that order). The first mesh without those faults
-    /// is kept, else the one with the fewest inverted hexes, then without self-overlap (a
-    /// boundary quad inside another hex), then with the highest minimum. Default value: 4.
+    /// resampling densities (× 0.8, × 1.5, × 0.65, in that order), last with the best run's
+    /// options and its padding laid before the subdivision ([`PadOptions::before_subdivision`];
+    /// not made, nor counted, when it already was or cannot be). The first mesh without those
+    /// faults is kept, else the one with the fewest inverted hexes, then without self-overlap (a
+    /// boundary quad inside another hex), then with the highest minimum. Default value: 5.
+    /// The padding retry (twenty-third session) lifted block.skel 0.461 → 0.518 over the floor
+    /// (its 0.8 density); not the first run's padding, as it lowers others: tree3.cgr 0.606 →
+    /// 0.490, tri_tore.cgr 0.555 → 0.451 with all of their retries padded first.
     /// The wider split (twenty-second session) lifted tree1.cgr 0.212 → 0.736, tree2.cgr
     /// 0.413 → 0.519 and tree5.cgr 0.314 → 0.686 over the floor of 0.5: their worst hexes sat
     /// in the crotch of a degree-3 pair 24°–45° apart (tree5: 44.2°), and split, the pair
@@ -121,7 +126,7 @@ pub struct MeshOptions {
 /// [`MeshOptions::tube_blend`]'s default.
 const DEFAULT_TUBE_BLEND: f64 = 0.15;
 /// [`MeshOptions::retries`]' default.
-const DEFAULT_RETRIES: usize = 4;
+const DEFAULT_RETRIES: usize = 5;
 /// [`MeshOptions::retry_below`]'s value for skeleton jobs: the floor issue 3 asks for.
 const DEFAULT_RETRY_BELOW: f64 = 0.5;
 /// Runs whose first mesh has more hexes than this are not repeated for a low minimum (see
@@ -389,6 +394,10 @@ pub struct Attempt {
     /// Boundary quads of its mesh whose outside lies inside another hex.
     #[serde(default)]
     pub self_overlap_faces: usize,
+    /// Whether its padding was laid before the subdivision
+    /// ([`PadOptions::before_subdivision`]).
+    #[serde(default)]
+    pub padded_before_subdivision: bool,
     /// Whether its mesh is the one returned.
     pub chosen: bool,
 }
@@ -405,14 +414,17 @@ enum Retry {
     WiderDegree3Split(f64),
     /// The resampling density times this factor.
     Sampling(f64),
+    /// The best run so far, its padding laid before the subdivision, if it was not.
+    PaddingFirst,
 }
 
 /// The retries, in order (see [`MeshOptions::retries`]).
-const RETRIES: [Retry; 4] = [
+const RETRIES: [Retry; 5] = [
     Retry::WiderDegree3Split(45.0),
     Retry::Sampling(0.8),
     Retry::Sampling(1.5),
     Retry::Sampling(0.65),
+    Retry::PaddingFirst,
 ];
 
 /// The quality sweeps of a mesh that will be subdivided or padded: those stages want
@@ -612,11 +624,13 @@ fn mesh_with_retries(
         min_scaled_jacobian: out.report.quality.min,
         inverted_count: out.report.quality.inverted_count,
         self_overlap_faces: out.report.self_overlap_faces,
+        padded_before_subdivision: pads_before_subdivision(o),
         chosen: false,
     };
     let mut attempts = vec![attempt_of(&best, opts)];
     let first_splits = best.report.junction_splits.clone();
     let mut chosen = 0;
+    let mut best_opts = opts.clone();
     let mut timings = std::mem::take(&mut best.report.timings_ms);
     let retries = if opts.resample && opts.optimize {
         opts.retries.min(RETRIES.len())
@@ -669,6 +683,13 @@ fn mesh_with_retries(
                     }
                 }
                 Retry::Sampling(factor) => o.resampling.sampling *= factor,
+                Retry::PaddingFirst => {
+                    o = best_opts.clone();
+                    o.padding.before_subdivision = true;
+                    if pads_before_subdivision(&best_opts) || !pads_before_subdivision(&o) {
+                        continue;
+                    }
+                }
             }
             made += 1;
             let inner = Clock::new(&quiet);
@@ -676,6 +697,7 @@ fn mesh_with_retries(
             attempts.push(attempt_of(&out, &o));
             if rank(&out) < rank(&best) {
                 best = out;
+                best_opts = o;
                 chosen = attempts.len() - 1;
             }
             if !unhappy(&best) {
@@ -689,6 +711,15 @@ fn mesh_with_retries(
     best.report.timings_ms = timings;
     best.report.attempts = attempts;
     Ok(best)
+}
+
+/// Whether a run with `opts` lays its padding before the subdivision: when asked, with at
+/// least one level and no local refinement ([`PadOptions::before_subdivision`]).
+fn pads_before_subdivision(opts: &MeshOptions) -> bool {
+    opts.pad
+        && opts.padding.before_subdivision
+        && opts.subdivision_levels > 0
+        && !opts.local_refinement.any()
 }
 
 /// Forwards only cancellation: retries must not move the progress an observer shows back.
@@ -823,10 +854,7 @@ fn mesh_with_target(
     // The layer laid on the coarse mesh ([`PadOptions::before_subdivision`]) is fitted and
     // optimized with it, as the untangling does for the chunks: subdivision wants valid,
     // near-isotropic hexes, and the padding leaves its outer wall off the target.
-    let pad_first = opts.pad
-        && opts.padding.before_subdivision
-        && opts.subdivision_levels > 0
-        && !opts.local_refinement.any();
+    let pad_first = pads_before_subdivision(opts);
     if pad_first {
         clock.start("pad")?;
         let (padded, stats) = pad(&mesh, &opts.padding);

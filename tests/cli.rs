@@ -400,8 +400,9 @@ fn skeleton_too_long_for_its_radius_fails_with_one_line() {
 }
 
 /// `--retry-below` sets the minimum under which a run is repeated: 0.99 (above the Y's
-/// minimum) makes four runs (the first and the three densities: the Y has no tight pair to
-/// split wider), 0 one; outside [0, 1] it is refused.
+/// minimum) makes five runs (the first, the three densities and the best of them padded
+/// before the subdivision: the Y has no tight pair to split wider), 0 one; outside [0, 1] it
+/// is refused.
 #[test]
 fn retry_below_flag_sets_the_retries() {
     let dir = tempfile::tempdir().unwrap();
@@ -427,7 +428,7 @@ fn retry_below_flag_sets_the_retries() {
         assert!(r["quality"]["min"].as_f64().unwrap() < 0.99, "{r}");
         r["attempts"].as_array().unwrap().len()
     };
-    assert_eq!(attempts("0.99"), 4);
+    assert_eq!(attempts("0.99"), 5);
     assert_eq!(attempts("0"), 1);
     let out = run("1.5");
     let err = one_line_failure(&out);

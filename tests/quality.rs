@@ -110,8 +110,9 @@ fn default_pipeline_on_self_made_skeletons() {
 #[test]
 fn low_minima_are_retried_and_the_best_run_kept() {
     let (s, _) = read_skeleton(&data("y.json"), &Default::default()).unwrap();
-    // No mesh of the Y reaches 0.99: every density is tried. Its branches are 120° apart, so
-    // splitting degree-3 points from 45° changes nothing, and that retry is not made.
+    // No mesh of the Y reaches 0.99: every density is tried, then the padding before the
+    // subdivision. Its branches are 120° apart, so splitting degree-3 points from 45° changes
+    // nothing, and that retry is not made.
     let picky = MeshOptions {
         retry_below: Some(0.99),
         ..MeshOptions::DEFAULT
@@ -141,6 +142,16 @@ fn low_minima_are_retried_and_the_best_run_kept() {
             .iter()
             .any(|a| a.hex_count != attempts[0].hex_count)
     );
+    // The last retry is the best of the others, its padding laid before the subdivision.
+    let (last, others) = attempts.split_last().unwrap();
+    let best_other = others
+        .iter()
+        .max_by(|a, b| a.min_scaled_jacobian.total_cmp(&b.min_scaled_jacobian))
+        .unwrap();
+    assert!(last.padded_before_subdivision, "{attempts:?}");
+    assert!(others.iter().all(|a| !a.padded_before_subdivision));
+    assert_eq!(last.sampling, best_other.sampling);
+    assert_ne!(last.hex_count, best_other.hex_count);
     // A retry not made does not count: one retry on the Y is the first density.
     let one = MeshOptions {
         retries: 1,
@@ -180,10 +191,18 @@ fn the_first_retry_splits_wider_degree_3_junctions() {
     assert_eq!(first.tight_angle_deg_degree_3, 24.0);
     assert_eq!(wider.tight_angle_deg_degree_3, 45.0);
     assert_eq!(wider.sampling, first.sampling);
-    assert!(
-        attempts[2..]
-            .iter()
-            .all(|a| a.tight_angle_deg_degree_3 == 24.0)
+    // The densities keep the user's angle; the last retry, padded before the subdivision,
+    // has the best run's.
+    let (padded, densities) = attempts[2..].split_last().unwrap();
+    assert!(densities.iter().all(|a| a.tight_angle_deg_degree_3 == 24.0));
+    let best = attempts[..attempts.len() - 1]
+        .iter()
+        .max_by(|a, b| a.min_scaled_jacobian.total_cmp(&b.min_scaled_jacobian))
+        .unwrap();
+    assert!(padded.padded_before_subdivision, "{attempts:?}");
+    assert_eq!(
+        (padded.tight_angle_deg_degree_3, padded.sampling),
+        (best.tight_angle_deg_degree_3, best.sampling)
     );
     let split_at = |angle: f64| {
         let o = MeshOptions {
@@ -259,8 +278,10 @@ fn tight_junctions_are_inversion_free() {
 /// since a run below 0.5 is repeated at other densities (0.452 → 0.562, 0.441 → 0.570, 0.382
 /// → 0.537, 0.416 → 0.567). big_tree0 since the reader drops a leaf beside its neighbour
 /// (`Warning::EnclosedBranch`: 0.316 → 0.752). tree1, tree2 and tree5 since the first retry
-/// splits degree-3 points from 45° (0.212 → 0.736, 0.413 → 0.519, 0.314 → 0.686).
-const SHARED_AT_MIN_FLOOR: [&str; 39] = [
+/// splits degree-3 points from 45° (0.212 → 0.736, 0.413 → 0.519, 0.314 → 0.686). block
+/// since the last retry pads its best run before the subdivision (0.461 → 0.518).
+const SHARED_AT_MIN_FLOOR: [&str; 40] = [
+    "block.skel",
     "cactus.skel",
     "dino.skel",
     "dinopet.skel",
