@@ -99,6 +99,10 @@ struct MeshArgs {
     /// No padding layer.
     #[arg(long)]
     no_pad: bool,
+    /// Lay the padding layer on the coarse mesh, before the subdivision splits it in two:
+    /// half the hexes again, and higher means (horse.off 0.905 → 0.921).
+    #[arg(long)]
+    pad_before_subdivision: bool,
     /// No fitting and no optimization (the coarse mesh, subdivided and padded as asked).
     #[arg(long)]
     no_optimize: bool,
@@ -264,6 +268,7 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
         opts.retry_below = Some(below);
     }
     opts.pad &= !args.no_pad;
+    opts.padding.before_subdivision |= args.pad_before_subdivision;
     opts.optimize &= !args.no_optimize;
     if args.coarse {
         opts = MeshOptions {

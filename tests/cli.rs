@@ -437,3 +437,43 @@ fn retry_below_flag_sets_the_retries() {
         "{err}"
     );
 }
+
+/// `--pad-before-subdivision` lays the layer on the coarse mesh: the report's stages put the
+/// padding before the subdivision, and the mesh has more hexes (the layer is split in two).
+#[test]
+fn pad_before_subdivision_flag_pads_the_coarse_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_file = dir.path().join("y.vtu");
+    let report = dir.path().join("y.json");
+    let run = |flags: &[&str]| {
+        let out = tubehex()
+            .args(["mesh"])
+            .arg(data("y.json"))
+            .arg("-o")
+            .arg(&out_file)
+            .arg("--report")
+            .arg(&report)
+            .args(flags)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{out:?}");
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        let stages: Vec<String> = r["stage_quality"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["stage"].as_str().unwrap().to_owned())
+            .collect();
+        (stages, r["hex_count"].as_u64().unwrap())
+    };
+    let (stages, hexes) = run(&[]);
+    let (first_stages, first_hexes) = run(&["--pad-before-subdivision"]);
+    let at = |list: &[String], name: &str| list.iter().position(|s| s == name).unwrap();
+    assert!(at(&stages, "subdivide") < at(&stages, "pad"), "{stages:?}");
+    assert!(
+        at(&first_stages, "pad") < at(&first_stages, "subdivide"),
+        "{first_stages:?}"
+    );
+    assert!(first_hexes > hexes, "{first_hexes} {hexes}");
+}
