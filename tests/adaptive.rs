@@ -1,21 +1,14 @@
 //! Resolution: hexes keep their aspect ratio along a tube whose radius falls 5×, and chosen
 //! branches are refined 3 × 3 × 3, joined to the rest by conforming transitions.
 
-use crate::util::{assert_valid_topology, boundary_faces_inside_other_hexes};
+use crate::util::{assert_valid_topology, boundary_faces_inside_other_hexes, self_made};
 use glam::DVec3;
 use tubehex::hexmesh::BoundaryTag;
 use tubehex::pipeline::{
     LocalRefinementOptions, MeshOptions, MeshOutput, PipelineError, Silent, mesh_skeleton,
 };
 use tubehex::quality::{edge_ratio, max_edge_ratio};
-use tubehex::skeleton::{Skeleton, branches, read_skeleton};
-
-fn self_made(name: &str) -> Skeleton {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(format!("{name}.json"));
-    read_skeleton(&path, &Default::default()).unwrap().0
-}
+use tubehex::skeleton::branches;
 
 fn refined(branches: Vec<u32>, max_hex_size: f64) -> MeshOptions {
     MeshOptions {

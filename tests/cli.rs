@@ -406,31 +406,16 @@ fn skeleton_too_long_for_its_radius_fails_with_one_line() {
 #[test]
 fn retry_below_flag_sets_the_retries() {
     let dir = tempfile::tempdir().unwrap();
-    let out_file = dir.path().join("y.vtu");
-    let report = dir.path().join("y.json");
-    let run = |below: &str| {
-        tubehex()
-            .args(["mesh"])
-            .arg(data("y.json"))
-            .arg("-o")
-            .arg(&out_file)
-            .arg("--report")
-            .arg(&report)
-            .args(["--retry-below", below])
-            .output()
-            .unwrap()
-    };
     let attempts = |below: &str| {
-        let out = run(below);
+        let (out, r) = mesh_y_with_report(dir.path(), &["--retry-below", below]);
         assert!(out.status.success(), "{out:?}");
-        let r: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        let r = r.unwrap();
         assert!(r["quality"]["min"].as_f64().unwrap() < 0.99, "{r}");
         r["attempts"].as_array().unwrap().len()
     };
     assert_eq!(attempts("0.99"), 5);
     assert_eq!(attempts("0"), 1);
-    let out = run("1.5");
+    let (out, _) = mesh_y_with_report(dir.path(), &["--retry-below", "1.5"]);
     let err = one_line_failure(&out);
     assert!(
         err.contains("--retry-below 1.5: must be between 0 and 1"),
@@ -438,27 +423,39 @@ fn retry_below_flag_sets_the_retries() {
     );
 }
 
+/// `tubehex mesh y.json -o DIR/y.vtu --report DIR/y.json FLAGS`: the process's output, and the
+/// report when the run wrote one.
+fn mesh_y_with_report(
+    dir: &std::path::Path,
+    flags: &[&str],
+) -> (std::process::Output, Option<serde_json::Value>) {
+    let report = dir.join("y.json");
+    let _ = std::fs::remove_file(&report);
+    let out = tubehex()
+        .args(["mesh"])
+        .arg(data("y.json"))
+        .arg("-o")
+        .arg(dir.join("y.vtu"))
+        .arg("--report")
+        .arg(&report)
+        .args(flags)
+        .output()
+        .unwrap();
+    let r = std::fs::read(&report)
+        .ok()
+        .map(|bytes| serde_json::from_slice(&bytes).unwrap());
+    (out, r)
+}
+
 /// `--pad-before-subdivision` lays the layer on the coarse mesh: the report's stages put the
 /// padding before the subdivision, and the mesh has more hexes (the layer is split in two).
 #[test]
 fn pad_before_subdivision_flag_pads_the_coarse_mesh() {
     let dir = tempfile::tempdir().unwrap();
-    let out_file = dir.path().join("y.vtu");
-    let report = dir.path().join("y.json");
     let run = |flags: &[&str]| {
-        let out = tubehex()
-            .args(["mesh"])
-            .arg(data("y.json"))
-            .arg("-o")
-            .arg(&out_file)
-            .arg("--report")
-            .arg(&report)
-            .args(flags)
-            .output()
-            .unwrap();
+        let (out, r) = mesh_y_with_report(dir.path(), flags);
         assert!(out.status.success(), "{out:?}");
-        let r: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        let r = r.unwrap();
         let stages: Vec<String> = r["stage_quality"]
             .as_array()
             .unwrap()

@@ -4,7 +4,7 @@
 
 use crate::util::assert_valid_topology;
 use tubehex::fit::{Target, TubeTarget};
-use tubehex::pipeline::{MeshOptions, Silent, mesh_skeleton};
+use tubehex::pipeline::{Attempt, MeshOptions, Silent, mesh_skeleton};
 use tubehex::skeleton::{SplitOptions, read_skeleton};
 
 fn data(name: &str) -> std::path::PathBuf {
@@ -105,6 +105,24 @@ fn default_pipeline_on_self_made_skeletons() {
     }
 }
 
+/// Retries whenever the minimum is below 0.99, which no mesh here reaches: every retry that
+/// changes anything is made.
+fn every_retry() -> MeshOptions {
+    MeshOptions {
+        retry_below: Some(0.99),
+        ..MeshOptions::DEFAULT
+    }
+}
+
+/// The attempt with the highest minimum: the one the retries keep when none has an inverted
+/// hex or self-overlap.
+fn highest_minimum(attempts: &[Attempt]) -> &Attempt {
+    attempts
+        .iter()
+        .max_by(|a, b| a.min_scaled_jacobian.total_cmp(&b.min_scaled_jacobian))
+        .unwrap()
+}
+
 /// A run whose minimum is below `retry_below` is repeated with the other resampling densities
 /// and the best minimum kept; with 0 (what surface jobs get) an inversion-free run is final.
 #[test]
@@ -113,13 +131,9 @@ fn low_minima_are_retried_and_the_best_run_kept() {
     // No mesh of the Y reaches 0.99: every density is tried, then the padding before the
     // subdivision. Its branches are 120° apart, so splitting degree-3 points from 45° changes
     // nothing, and that retry is not made.
-    let picky = MeshOptions {
-        retry_below: Some(0.99),
-        ..MeshOptions::DEFAULT
-    };
-    let out = mesh_skeleton(&s, &picky, &Silent).unwrap();
+    let out = mesh_skeleton(&s, &every_retry(), &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), picky.retries, "{attempts:?}");
+    assert_eq!(attempts.len(), every_retry().retries, "{attempts:?}");
     let default_angle = SplitOptions::DEFAULT.tight_angle_deg_degree_3;
     assert!(
         attempts
@@ -127,10 +141,7 @@ fn low_minima_are_retried_and_the_best_run_kept() {
             .all(|a| a.tight_angle_deg_degree_3 == default_angle),
         "{attempts:?}"
     );
-    let best = attempts
-        .iter()
-        .map(|a| a.min_scaled_jacobian)
-        .fold(f64::NEG_INFINITY, f64::max);
+    let best = highest_minimum(attempts).min_scaled_jacobian;
     let chosen: Vec<_> = attempts.iter().filter(|a| a.chosen).collect();
     assert_eq!(chosen.len(), 1, "{attempts:?}");
     assert_eq!(chosen[0].min_scaled_jacobian, best);
@@ -144,10 +155,7 @@ fn low_minima_are_retried_and_the_best_run_kept() {
     );
     // The last retry is the best of the others, its padding laid before the subdivision.
     let (last, others) = attempts.split_last().unwrap();
-    let best_other = others
-        .iter()
-        .max_by(|a, b| a.min_scaled_jacobian.total_cmp(&b.min_scaled_jacobian))
-        .unwrap();
+    let best_other = highest_minimum(others);
     assert!(last.padded_before_subdivision, "{attempts:?}");
     assert!(others.iter().all(|a| !a.padded_before_subdivision));
     assert_eq!(last.sampling, best_other.sampling);
@@ -155,7 +163,7 @@ fn low_minima_are_retried_and_the_best_run_kept() {
     // A retry not made does not count: one retry on the Y is the first density.
     let one = MeshOptions {
         retries: 1,
-        ..picky.clone()
+        ..every_retry()
     };
     let out = mesh_skeleton(&s, &one, &Silent).unwrap();
     let attempts_of_one = &out.report.attempts;
@@ -180,13 +188,9 @@ fn low_minima_are_retried_and_the_best_run_kept() {
 #[test]
 fn the_first_retry_splits_wider_degree_3_junctions() {
     let (s, _) = read_skeleton(&data("tight.json"), &Default::default()).unwrap();
-    let picky = MeshOptions {
-        retry_below: Some(0.99),
-        ..MeshOptions::DEFAULT
-    };
-    let out = mesh_skeleton(&s, &picky, &Silent).unwrap();
+    let out = mesh_skeleton(&s, &every_retry(), &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), 1 + picky.retries, "{attempts:?}");
+    assert_eq!(attempts.len(), 1 + every_retry().retries, "{attempts:?}");
     let (first, wider) = (&attempts[0], &attempts[1]);
     assert_eq!(first.tight_angle_deg_degree_3, 24.0);
     assert_eq!(wider.tight_angle_deg_degree_3, 45.0);
@@ -195,10 +199,7 @@ fn the_first_retry_splits_wider_degree_3_junctions() {
     // has the best run's.
     let (padded, densities) = attempts[2..].split_last().unwrap();
     assert!(densities.iter().all(|a| a.tight_angle_deg_degree_3 == 24.0));
-    let best = attempts[..attempts.len() - 1]
-        .iter()
-        .max_by(|a, b| a.min_scaled_jacobian.total_cmp(&b.min_scaled_jacobian))
-        .unwrap();
+    let best = highest_minimum(&attempts[..attempts.len() - 1]);
     assert!(padded.padded_before_subdivision, "{attempts:?}");
     assert_eq!(
         (padded.tight_angle_deg_degree_3, padded.sampling),
@@ -224,11 +225,11 @@ fn the_first_retry_splits_wider_degree_3_junctions() {
             tight_angle_deg_degree_3: 0.0,
             ..SplitOptions::DEFAULT
         },
-        ..picky
+        ..every_retry()
     };
     let out = mesh_skeleton(&s, &never, &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), picky.retries, "{attempts:?}");
+    assert_eq!(attempts.len(), every_retry().retries, "{attempts:?}");
     assert!(attempts.iter().all(|a| a.tight_angle_deg_degree_3 == 0.0));
 }
 

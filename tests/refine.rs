@@ -575,9 +575,7 @@ fn padding_before_subdivision_lays_two_layers_and_raises_the_mean() {
         ..MeshOptions::DEFAULT
     };
     for name in ["straight_tube", "y", "star7"] {
-        let path = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data"))
-            .join(format!("{name}.json"));
-        let (s, _) = read_skeleton(&path, &ReadOptions::default()).unwrap();
+        let s = crate::util::self_made(name);
         let coarse = mesh_skeleton(&s, &MeshOptions::COARSE, &Silent)
             .unwrap()
             .mesh;

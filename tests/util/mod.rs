@@ -18,6 +18,16 @@ pub fn shared_data(sub: &str) -> Option<std::path::PathBuf> {
     }
 }
 
+/// The self-made skeleton `tests/data/{name}.json`.
+pub fn self_made(name: &str) -> Skeleton {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(format!("{name}.json"));
+    tubehex::skeleton::read_skeleton(&path, &Default::default())
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+        .0
+}
+
 /// A skeleton of straight arms from the origin in the given directions, `segments` edges each
 /// of length `len / segments`, radius `r`.
 pub fn star(dirs: &[DVec3], len: f64, segments: usize, r: f64) -> Skeleton {
