@@ -253,7 +253,7 @@ pub const MAX_HEXES: u32 = u32::MAX;
 /// faces on the boundary). Plain arithmetic on `f64`, so absurd options give a large number
 /// rather than an overflow.
 pub fn hex_count_estimate(skeleton_vertices: f64, refined_share: f64, opts: &MeshOptions) -> f64 {
-    let padding = match (opts.pad, opts.padding.before_subdivision) {
+    let padding = match (opts.pad, pads_before_subdivision(opts)) {
         (false, _) => 1.0,
         (true, false) => 2.0,
         (true, true) => 3.0,
@@ -407,7 +407,8 @@ fn default_tight_angle_deg_degree_3() -> f64 {
     SplitOptions::DEFAULT.tight_angle_deg_degree_3
 }
 
-/// What a retry changes in the first run's options (see [`MeshOptions::retries`]).
+/// What a retry changes: in the first run's options, or for [`Retry::PaddingFirst`] in the
+/// best run's (see [`MeshOptions::retries`]).
 #[derive(Debug, Clone, Copy)]
 enum Retry {
     /// Degree-3 branching points split from this angle (degrees) on, if wider than asked.
@@ -668,7 +669,10 @@ fn mesh_with_retries(
             if made == retries {
                 break;
             }
-            let mut o = opts.clone();
+            let mut o = match retry {
+                Retry::PaddingFirst => best_opts.clone(),
+                _ => opts.clone(),
+            };
             match *retry {
                 Retry::WiderDegree3Split(angle) => {
                     let j = &mut o.junctions;
@@ -684,7 +688,6 @@ fn mesh_with_retries(
                 }
                 Retry::Sampling(factor) => o.resampling.sampling *= factor,
                 Retry::PaddingFirst => {
-                    o = best_opts.clone();
                     o.padding.before_subdivision = true;
                     if pads_before_subdivision(&best_opts) || !pads_before_subdivision(&o) {
                         continue;
