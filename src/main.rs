@@ -100,7 +100,8 @@ struct MeshArgs {
     #[arg(long)]
     no_pad: bool,
     /// Lay the padding layer on the coarse mesh, before the subdivision splits it in two:
-    /// half the hexes again, and higher means (horse.off 0.905 → 0.921).
+    /// half the hexes again, and higher means (dinopet.skel 0.929 → 0.940). Surface jobs do
+    /// so unless their options set `padding.before_subdivision`.
     #[arg(long)]
     pad_before_subdivision: bool,
     /// No fitting and no optimization (the coarse mesh, subdivided and padded as asked).
@@ -268,7 +269,9 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
         opts.retry_below = Some(below);
     }
     opts.pad &= !args.no_pad;
-    opts.padding.before_subdivision |= args.pad_before_subdivision;
+    if args.pad_before_subdivision {
+        opts.padding.before_subdivision = Some(true);
+    }
     opts.optimize &= !args.no_optimize;
     if args.coarse {
         opts = MeshOptions {

@@ -4,8 +4,8 @@
 //! Callers follow progress and request cancellation through an [`Observer`].
 
 use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
-use crate::extract::{ExtractError, ExtractOptions, ExtractStats, extract_skeleton_with_target};
-use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget, boundary_distance};
+use crate::extract::{ExtractError, ExtractOptions, ExtractStats};
+use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget};
 use crate::frames::compute_frames;
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::optimize::{
@@ -21,7 +21,7 @@ use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
     resampled_vertex_estimate, split_junctions,
 };
-use crate::surface::{SurfaceError, TriangleSurface};
+use crate::surface::SurfaceError;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -29,9 +29,11 @@ use std::time::Instant;
 mod check;
 mod local_refinement;
 mod pose;
+mod surface_job;
 pub use check::{MAX_SUBDIVISION_LEVELS, OptionError};
 use local_refinement::refine_branches;
 pub use local_refinement::{LocalRefinementOptions, LocalRefinementReport, named_branches};
+pub use surface_job::{PADDING_RETRY_REACH, SURFACE_DISTANCE_BOUND, mesh_surface};
 
 /// Options of the whole pipeline.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -249,7 +251,7 @@ pub const MAX_HEXES: u32 = u32::MAX;
 
 /// Upper estimate of a run's hex count from the (resampled) skeleton's vertex count: 4 hexes
 /// per skeleton edge, ×8 per subdivision level, the locally refined share (0 to 1 of the
-/// edges) ×27, padding up to ×2 (×3 laid before the subdivision: a coarse hex has up to two
+/// edges) ×27, padding up to ×2 (×3 laid before the last subdivision level: a hex there has up to two
 /// faces on the boundary). Plain arithmetic on `f64`, so absurd options give a large number
 /// rather than an overflow.
 pub fn hex_count_estimate(skeleton_vertices: f64, refined_share: f64, opts: &MeshOptions) -> f64 {
@@ -398,6 +400,11 @@ pub struct Attempt {
     /// ([`PadOptions::before_subdivision`]).
     #[serde(default)]
     pub padded_before_subdivision: bool,
+    /// Surface jobs whose padding retry was considered (see [`mesh_surface`]): the Hausdorff
+    /// distance between its mesh boundary and the surface, relative to the surface's
+    /// bounding-box diagonal. Measured on the best run of each padding only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hausdorff_relative: Option<f64>,
     /// Whether its mesh is the one returned.
     pub chosen: bool,
 }
@@ -449,7 +456,7 @@ pub struct MeshOutput {
 
 /// Every stage, in the order they run; a run skips some (no extraction for a skeleton, no
 /// optimization when switched off), and reports each one's place in this list.
-const STAGES: [&str; 14] = [
+const STAGES: [&str; 15] = [
     "extract",
     "junctions",
     "resample",
@@ -464,6 +471,7 @@ const STAGES: [&str; 14] = [
     "optimize",
     "quality",
     "retry",
+    "padding_retry",
 ];
 
 /// Times the stages of a run and tells the observer where it is.
@@ -524,88 +532,6 @@ pub fn mesh_skeleton(
     Ok(pose::output_from_canonical(&pose, out))
 }
 
-/// Meshes the shape bounded by a validated surface: its skeleton is extracted (mean curvature
-/// flow) unless one is given, and the wall is fitted to the surface. The report adds the
-/// extraction's statistics and the distances between the mesh boundary and the surface. With
-/// [`MeshOptions::canonical_pose`], the surface's pose is the canonical one.
-pub fn mesh_surface(
-    surface: &TriangleSurface,
-    skeleton: Option<&Skeleton>,
-    opts: &MeshOptions,
-    observer: &dyn Observer,
-) -> Result<MeshOutput, PipelineError> {
-    opts.check()?;
-    let pose = pose::chosen(opts, &surface.positions);
-    let mut out = if let Some(pose) = pose {
-        let posed_surface = pose::surface_to_canonical(&pose, surface);
-        let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(&pose, s));
-        let opts = pose::options_to_canonical(&pose, opts);
-        let out = mesh_surface_as_posed(&posed_surface, posed_skeleton.as_ref(), &opts, observer)?;
-        pose::output_from_canonical(&pose, out)
-    } else {
-        mesh_surface_as_posed(surface, skeleton, opts, observer)?
-    };
-    out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
-    Ok(out)
-}
-
-/// [`mesh_surface`] in the pose it is given (without the distances, which are measured on the
-/// mesh as returned).
-fn mesh_surface_as_posed(
-    surface: &TriangleSurface,
-    skeleton: Option<&Skeleton>,
-    opts: &MeshOptions,
-    observer: &dyn Observer,
-) -> Result<MeshOutput, PipelineError> {
-    let mut clock = Clock::new(observer);
-    // The target (BVH and pseudo-normals) serves the extraction and the fit; its building is
-    // timed with the extraction when there is one.
-    if skeleton.is_none() {
-        clock.start("extract")?;
-    }
-    let target = SurfaceTarget::new(surface)?;
-    let (extracted, stats) = match skeleton {
-        Some(_) => (None, None),
-        None => {
-            let (sk, stats) =
-                extract_skeleton_with_target(surface, &target, &opts.extraction, &|| {
-                    observer.canceled()
-                })
-                .map_err(|e| match e {
-                    ExtractError::Canceled => PipelineError::Canceled { stage: "extract" },
-                    other => PipelineError::Extraction(other),
-                })?;
-            (Some(sk), Some(stats))
-        }
-    };
-    let input = match (skeleton, &extracted) {
-        (Some(sk), _) | (None, Some(sk)) => sk,
-        (None, None) => return Err(PipelineError::EmptySkeleton),
-    };
-    // The mesh fills the surface: its ends follow the surface's rounded tips too, under a
-    // padding layer of their own (a curved cap without one leaves its rim hexes two faces on
-    // the boundary), and the finish holds the vertices on the surface's creases (the
-    // angle-only measure would round a closed cylinder's sharp rims: 0.19 r → 0.29 r).
-    let mut opts = opts.clone();
-    opts.optimization.fit_caps = true;
-    opts.padding.pad_caps = true;
-    opts.optimization.hold_creases = true;
-    // Unless told otherwise, the fit carries the interior with the wall and aims the wall at
-    // the parts of the surface nearest to it, not only at its closest points: a round tube in
-    // a section that is not round, or under a bulge, then covers it (16 surface runs, the
-    // shared models and two rigid motions of each: the mean distance fell on 15 and stayed
-    // on one, by 17 % summed). The optimizer then closes the gaps the fit left (15 runs:
-    // summed Hausdorff distance 45.1 → 37.1 % of the diagonals).
-    opts.optimization.carry_interior.get_or_insert(true);
-    opts.optimization.close_gaps.get_or_insert(true);
-    opts.retry_below.get_or_insert(0.0);
-    opts.fit_between_levels.get_or_insert(true);
-    let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
-    out.report.extraction = stats;
-    out.extracted = extracted;
-    Ok(out)
-}
-
 /// [`mesh_with_target`], run again with other resampling densities while the mesh keeps
 /// inverted hexes or a minimum below [`MeshOptions::retry_below`] (see
 /// [`MeshOptions::retries`]). Retries report their time as one `retry`
@@ -626,6 +552,7 @@ fn mesh_with_retries(
         inverted_count: out.report.quality.inverted_count,
         self_overlap_faces: out.report.self_overlap_faces,
         padded_before_subdivision: pads_before_subdivision(o),
+        hausdorff_relative: None,
         chosen: false,
     };
     let mut attempts = vec![attempt_of(&best, opts)];
@@ -688,7 +615,7 @@ fn mesh_with_retries(
                 }
                 Retry::Sampling(factor) => o.resampling.sampling *= factor,
                 Retry::PaddingFirst => {
-                    o.padding.before_subdivision = true;
+                    o.padding.before_subdivision = Some(true);
                     if pads_before_subdivision(&best_opts) || !pads_before_subdivision(&o) {
                         continue;
                     }
@@ -720,7 +647,7 @@ fn mesh_with_retries(
 /// least one level and no local refinement ([`PadOptions::before_subdivision`]).
 fn pads_before_subdivision(opts: &MeshOptions) -> bool {
     opts.pad
-        && opts.padding.before_subdivision
+        && opts.padding.before_subdivision == Some(true)
         && opts.subdivision_levels > 0
         && !opts.local_refinement.any()
 }
@@ -731,6 +658,28 @@ impl Observer for CancelOnly<'_> {
     fn canceled(&self) -> bool {
         self.0.canceled()
     }
+}
+
+/// `levels` subdivisions of `mesh`; with `fit_between`, the wall is fitted to it and the
+/// mesh optimized after each but the last ([`MeshOptions::fit_between_levels`]).
+fn subdivide_levels(
+    mut mesh: HexMesh,
+    levels: u32,
+    fit_between: Option<&dyn Target>,
+    intermediate: &OptimizeOptions,
+    observer: &dyn Observer,
+) -> Result<HexMesh, PipelineError> {
+    let Some(target) = fit_between else {
+        return Ok(subdivide(&mesh, levels));
+    };
+    for level in 1..=levels {
+        mesh = subdivide(&mesh, 1);
+        if level < levels {
+            fit_boundary(&mut mesh, target, intermediate);
+            improve(&mut mesh, target, intermediate, observer, "subdivide")?;
+        }
+    }
+    Ok(mesh)
 }
 
 /// The stages after the skeleton is known; `surface` replaces the skeleton's tube as target.
@@ -854,11 +803,20 @@ fn mesh_with_target(
         }
         current = measure("untangle", &mesh, &mut stage_quality);
     }
-    // The layer laid on the coarse mesh ([`PadOptions::before_subdivision`]) is fitted and
-    // optimized with it, as the untangling does for the chunks: subdivision wants valid,
-    // near-isotropic hexes, and the padding leaves its outer wall off the target.
+    // The layer laid before the last subdivision level ([`PadOptions::before_subdivision`])
+    // is fitted and optimized with the mesh, as the untangling does for the chunks:
+    // subdivision wants valid, near-isotropic hexes, and the padding leaves its outer wall off
+    // the target. The last level then splits it into two layers.
     let pad_first = pads_before_subdivision(opts);
+    let fit_between = target.filter(|_| opts.fit_between_levels == Some(true));
+    let mut levels = opts.subdivision_levels;
     if pad_first {
+        if levels > 1 {
+            clock.start("subdivide")?;
+            mesh = subdivide_levels(mesh, levels - 1, fit_between, &intermediate, observer)?;
+            measure("subdivide", &mesh, &mut stage_quality);
+            levels = 1;
+        }
         clock.start("pad")?;
         let (padded, stats) = pad(&mesh, &opts.padding);
         mesh = padded;
@@ -869,20 +827,9 @@ fn mesh_with_target(
         }
         current = measure("pad", &mesh, &mut stage_quality);
     }
-    if opts.subdivision_levels > 0 {
+    if levels > 0 {
         clock.start("subdivide")?;
-        match target {
-            Some(target) if opts.fit_between_levels == Some(true) => {
-                for level in 1..=opts.subdivision_levels {
-                    mesh = subdivide(&mesh, 1);
-                    if level < opts.subdivision_levels {
-                        fit_boundary(&mut mesh, target, &intermediate);
-                        improve(&mut mesh, target, &intermediate, observer, "subdivide")?;
-                    }
-                }
-            }
-            _ => mesh = subdivide(&mesh, opts.subdivision_levels),
-        }
+        mesh = subdivide_levels(mesh, levels, fit_between, &intermediate, observer)?;
         // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
         // then some of its children are inverted: repair them before padding builds on them.
         let mut q = scaled_jacobians(&mesh);

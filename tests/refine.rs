@@ -569,7 +569,7 @@ fn refine_padding_moves_respect_the_bounds() {
 fn padding_before_subdivision_lays_two_layers_and_raises_the_mean() {
     let first = MeshOptions {
         padding: PadOptions {
-            before_subdivision: true,
+            before_subdivision: Some(true),
             ..PadOptions::DEFAULT
         },
         ..MeshOptions::DEFAULT
@@ -610,4 +610,47 @@ fn padding_before_subdivision_lays_two_layers_and_raises_the_mean() {
         assert_eq!(q.inverted_count, 0, "{name}");
         assert!(q.min >= 0.5 && q.mean > q_after.mean, "{name}");
     }
+}
+
+/// With two subdivision levels, the layer is laid before the last one: still two layers (a
+/// coarse wall quad gives 4 wall quads, each 8 hexes), not the four that padding the coarse
+/// mesh would make.
+#[test]
+fn padding_before_subdivision_is_laid_before_the_last_level() {
+    let s = crate::util::self_made("straight_tube");
+    let coarse = mesh_skeleton(&s, &MeshOptions::COARSE, &Silent)
+        .unwrap()
+        .mesh;
+    let (hexes, walls) = (
+        coarse.hexes.len(),
+        faces_on(&coarse, is_wall).iter().sum::<usize>(),
+    );
+    let opts = MeshOptions {
+        subdivision_levels: 2,
+        padding: PadOptions {
+            before_subdivision: Some(true),
+            ..PadOptions::DEFAULT
+        },
+        ..MeshOptions::DEFAULT
+    };
+    let out = mesh_skeleton(&s, &opts, &Silent).unwrap();
+    assert_eq!(out.report.hex_count, 8 * (8 * hexes + 4 * walls));
+    let stages: Vec<&str> = (out.report.stage_quality.iter())
+        .map(|s| s.stage.as_str())
+        .collect();
+    assert_eq!(
+        stages,
+        [
+            "chunks",
+            "untangle",
+            "subdivide",
+            "pad",
+            "subdivide",
+            "fit",
+            "optimize"
+        ]
+    );
+    assert!(faces_on(&out.mesh, is_wall).iter().all(|&n| n <= 1));
+    let q = &out.report.quality;
+    assert!(q.inverted_count == 0 && q.min >= 0.5, "{q:?}");
 }

@@ -4,7 +4,11 @@
 //! that states the gap (see the README status).
 
 use crate::util::{assert_valid_topology, shared_data};
-use tubehex::pipeline::{MeshOptions, MeshOutput, Silent, mesh_surface};
+use glam::DVec3;
+use tubehex::fit::{SurfaceTarget, Target};
+use tubehex::pipeline::{
+    MeshOptions, MeshOutput, PADDING_RETRY_REACH, SURFACE_DISTANCE_BOUND, Silent, mesh_surface,
+};
 use tubehex::skeleton::{ReadOptions, Warning, read_skeleton};
 use tubehex::surface::{TriangleSurface, read_surface};
 
@@ -115,8 +119,10 @@ fn the_carried_covering_fit_lies_nearer_to_the_surface() {
 }
 
 /// The optimizer's gap closing brings back the wall the fit left below the surface: on horse,
-/// the crease between the front legs and the chest, on santa its bulges (measured: Hausdorff
-/// 4.36 → 2.84 % and 3.35 → 2.52 % of the diagonal).
+/// the crease between the front legs and the chest, on santa its bulges (measured with the
+/// padding after the subdivision: Hausdorff 4.36 → 2.84 % and 3.35 → 2.52 % of the diagonal).
+/// With the padding laid first (the surface default), the distances were 2.74 → 2.76 % and
+/// 2.11 → 2.63 %, but santa's minimum 0.501 → 0.525 (beating Table 1's 0.514), so it stays on.
 #[test]
 fn closing_the_gaps_brings_the_wall_nearer_to_the_surface() {
     let Some(dir) = shared_data("surfaces") else {
@@ -125,7 +131,10 @@ fn closing_the_gaps_brings_the_wall_nearer_to_the_surface() {
     for name in ["horse.off", "santa.off"] {
         let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
         let run = |close: Option<bool>| {
-            mesh_changed(&surface, name, |o| o.optimization.close_gaps = close)
+            mesh_changed(&surface, name, |o| {
+                o.optimization.close_gaps = close;
+                o.padding.before_subdivision = Some(false);
+            })
         };
         let (closed, open) = (run(None), run(Some(false)));
         let distance = |out: &MeshOutput| out.report.surface_distance.unwrap();
@@ -148,7 +157,8 @@ fn closing_the_gaps_brings_the_wall_nearer_to_the_surface() {
 
 /// With two subdivision levels, fitting the wall between them keeps the second level's new
 /// wall vertices off the first level's chords across santa's bulges (measured: Hausdorff
-/// 4.54 → 1.89 % of the diagonal).
+/// 4.54 → 1.89 % of the diagonal), with the padding after the subdivision: laid first, it is
+/// laid, fitted and optimized between the levels anyway.
 #[test]
 fn fitting_between_levels_follows_the_bulges() {
     let Some(dir) = shared_data("surfaces") else {
@@ -160,6 +170,7 @@ fn fitting_between_levels_follows_the_bulges() {
         mesh_changed(&surface, name, |o| {
             o.subdivision_levels = 2;
             o.fit_between_levels = between;
+            o.padding.before_subdivision = Some(false);
         })
     };
     let (fitted, chords) = (run(None), run(Some(false)));
@@ -173,24 +184,36 @@ fn fitting_between_levels_follows_the_bulges() {
     assert!(distance(&fitted).hausdorff < 0.6 * distance(&chords).hausdorff);
 }
 
-/// Padding before the subdivision (`padding.before_subdivision`) splits the layer in two, so a
-/// smaller share of each section's hexes touches its valence-3 edges: horse.off beats Table 1
-/// on both numbers and santa.off on its minimum, within the hex budget (measured 0.489 /
-/// 0.9206 at 9 600 hexes and 0.525 / 0.919 at 6 688; 0.469 / 0.905 and 0.356 / 0.903 with the
-/// default padding). It is not the default: cactus.obj's Hausdorff distance grows 1.32 →
-/// 1.76 %, over the bound, as its flat base's rim rounds across the thicker layer.
+/// Surface jobs lay the padding before the subdivision unless their options say otherwise: the
+/// subdivision splits the layer in two, so a smaller share of each section's hexes touches its
+/// valence-3 edges. horse.off beats Table 1 on both numbers and santa.off on its minimum,
+/// within the hex budget (measured 0.489 / 0.9206 at 9 600 hexes and 0.525 / 0.919 at 6 688;
+/// 0.469 / 0.905 and 0.356 / 0.903 with the padding after the subdivision). Both miss the
+/// distance bound by more than the padding retry's reach (2.76 and 2.63 %), so they are meshed
+/// once.
 #[test]
-fn padding_before_subdivision_beats_table_1_on_horse() {
+fn surface_jobs_pad_first_and_beat_table_1_on_horse() {
     let Some(dir) = shared_data("surfaces") else {
         return;
     };
     for name in ["horse.off", "santa.off"] {
         let (_, _, min, mean, paper_hexes) = TABLE_1.into_iter().find(|t| t.0 == name).unwrap();
         let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
-        let first = mesh_changed(&surface, name, |o| o.padding.before_subdivision = true);
-        let after = mesh_changed(&surface, name, |_| {});
+        let first = mesh_changed(&surface, name, |_| {});
+        let after = mesh_changed(&surface, name, |o| {
+            o.padding.before_subdivision = Some(false)
+        });
         let (q, q_after) = (&first.report.quality, &after.report.quality);
         eprintln!("{name}: padded first {q:?}, after the subdivision {q_after:?}");
+        let attempts = &first.report.attempts;
+        assert_eq!(attempts.len(), 1, "{name}: {attempts:?}");
+        assert!(attempts[0].padded_before_subdivision, "{name}");
+        let far = attempts[0].hausdorff_relative.unwrap();
+        assert!(
+            far > PADDING_RETRY_REACH * SURFACE_DISTANCE_BOUND,
+            "{name}: {far}"
+        );
+        assert!(!after.report.attempts[0].padded_before_subdivision);
         assert!(q.min >= min && q.mean > q_after.mean, "{name}");
         assert!(first.report.hex_count <= 2 * paper_hexes, "{name}");
         if name == "horse.off" {
@@ -203,13 +226,49 @@ fn padding_before_subdivision_beats_table_1_on_horse() {
 fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     // The cactus's elbows and flat base used to defeat the extraction (radii a tenth of the
     // arm's at the elbows, the base uncovered): 0.165 / 0.831 and Hausdorff 6.7 %.
-    let Some(out) = mesh("cactus.obj") else {
+    let Some(dir) = shared_data("surfaces") else {
         return;
     };
+    let (surface, _) = read_surface(&dir.join("cactus.obj"), &Default::default()).unwrap();
+    let out = mesh_changed(&surface, "cactus.obj", |_| {});
     // The paper's Table 1 gives cactus 0.635 / 0.930 at 2 400 hexes (from its skeleton).
     assert!(out.report.quality.min >= 0.635, "{:?}", out.report.quality);
-    // Measured 1.32 %; 1.22 and 1.17 % under two rigid motions.
+    // Measured 1.32 %; 1.44 and 1.47 % under two rigid motions (padded first).
     assert_near_the_surface_within_budget("cactus.obj", &out, 2400);
+    // The padding laid first rounds the flat base's sharp rim across the thicker layer,
+    // just over the bound (measured 1.76 %): the job is made again with the padding after the
+    // subdivision, which meets it, and that mesh is kept.
+    let attempts = &out.report.attempts;
+    assert_eq!(attempts.len(), 2, "{attempts:?}");
+    let (first, second) = (&attempts[0], &attempts[1]);
+    assert!(
+        first.padded_before_subdivision && !first.chosen,
+        "{attempts:?}"
+    );
+    let far = first.hausdorff_relative.unwrap();
+    assert!(far > SURFACE_DISTANCE_BOUND && far <= PADDING_RETRY_REACH * SURFACE_DISTANCE_BOUND);
+    assert!(
+        !second.padded_before_subdivision && second.chosen,
+        "{attempts:?}"
+    );
+    let d = out.report.surface_distance.unwrap();
+    assert_eq!(second.hausdorff_relative, Some(d.hausdorff_relative));
+    assert_eq!(second.hex_count, out.report.hex_count);
+    let stages = || out.report.timings_ms.iter().map(|t| t.stage.as_str());
+    assert_eq!(stages().filter(|&s| s == "padding_retry").count(), 1);
+    // Asked for, the padding is laid first and kept, with no retry.
+    let asked = mesh_changed(&surface, "cactus.obj", |o| {
+        o.padding.before_subdivision = Some(true)
+    });
+    let r = &asked.report;
+    assert_eq!(r.attempts.len(), 1, "{:?}", r.attempts);
+    assert!(r.attempts[0].padded_before_subdivision && r.attempts[0].hausdorff_relative.is_none());
+    assert!(!r.timings_ms.iter().any(|t| t.stage == "padding_retry"));
+    assert_eq!(r.hex_count, first.hex_count);
+    assert_eq!(
+        r.surface_distance.unwrap().hausdorff_relative,
+        first.hausdorff_relative.unwrap()
+    );
 }
 
 #[test]
@@ -222,15 +281,16 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
     };
     assert_near_the_surface_within_budget("vessel.off", &out, 24592);
     // Table 1: 0.615 / 0.930. The minimum beats it since the optimizer closes the fit's gaps
-    // (measured 0.676; 0.599 before), the mean since the finish straightens the hexes up to
-    // 0.98 (measured 0.9322 in the three poses of the README's runs; 0.92994 at 0.95).
+    // (measured 0.676 with the padding after the subdivision; 0.599 before), the mean since
+    // the finish straightens the hexes up to 0.98 (measured 0.9322 in the three poses of the
+    // README's runs; 0.92994 at 0.95). Padded first: 0.672 / 0.9434.
     let q = &out.report.quality;
     assert!(q.min >= 0.615 && q.mean >= 0.930, "{q:?}");
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 2.5–5.2 % of the diagonal on horse, santa and fertility, \
-            and min/mean SJ below the paper (README, Status)"]
+#[ignore = "not met yet: Hausdorff 2.6–5.0 % of the diagonal on horse, santa and fertility, \
+            santa's mean and fertility's min/mean SJ below the paper (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {
         let Some(out) = mesh(name) else { return };
@@ -311,4 +371,52 @@ fn canonical_pose_meshes_a_moved_surface_as_the_moved_mesh() {
         "{da:?} {db:?}"
     );
     assert!((da.mean * scale - db.mean).abs() < 1e-9, "{da:?} {db:?}");
+}
+
+/// A closed tube of radius 1 along x from 0 to 8 with flat ends, and its straight skeleton.
+fn closed_cylinder() -> (TriangleSurface, tubehex::skeleton::Skeleton) {
+    let (positions, triangles) = crate::util::capsule_surface(8.0, 1.0, 24, 0.25, true);
+    let surface = TriangleSurface {
+        positions: positions.into_iter().map(DVec3::from).collect(),
+        triangles,
+    };
+    let skeleton = tubehex::skeleton::Skeleton {
+        positions: (0..=8)
+            .map(|i| DVec3::new(f64::from(i), 0.0, 0.0))
+            .collect(),
+        radii: vec![1.0; 9],
+        edges: (0..8).map(|i| [i, i + 1]).collect(),
+    };
+    (surface, skeleton)
+}
+
+/// A closed cylinder's rims are its creases (48 edges). The wall vertices the fit puts on them
+/// are held there, so the optimizer no longer rounds the rims: the API's closed-cylinder job,
+/// padded first, had a Hausdorff distance of 3.75 % of the diagonal before, 1.18 % with the
+/// hold (and 1.44 % with the padding after the subdivision, 2.5 % before the hold).
+#[test]
+fn closed_cylinder_rims_are_held_on_their_creases() {
+    let (surface, skeleton) = closed_cylinder();
+    let target = SurfaceTarget::new(&surface).unwrap();
+    let creases = target.creases().expect("the rims are creases");
+    assert_eq!(creases.segment_count(), 48, "{creases:?}");
+    assert!(creases.holds(DVec3::new(0.0, 1.0, 0.0)));
+    assert!(creases.holds(DVec3::new(8.0, 0.0, -1.0)));
+    assert!(!creases.holds(DVec3::new(0.0, 0.5, 0.0)));
+    assert!(!creases.holds(DVec3::new(4.0, 1.0, 0.0)));
+    let out = mesh_surface(&surface, Some(&skeleton), &MeshOptions::DEFAULT, &Silent).unwrap();
+    let r = &out.report;
+    let wall: std::collections::BTreeSet<u32> =
+        out.mesh.boundary_quads.iter().flatten().copied().collect();
+    let on_rims = (wall.iter())
+        .filter(|&&v| creases.holds(out.mesh.positions[v as usize]))
+        .count();
+    let d = r.surface_distance.unwrap();
+    eprintln!("{on_rims} wall vertices on the rims, {d:?}");
+    assert_eq!(r.quality.inverted_count, 0);
+    assert!(r.quality.min >= 0.5, "{:?}", r.quality);
+    assert_valid_topology(&out.mesh, 0, 1);
+    assert!(d.hausdorff_relative <= SURFACE_DISTANCE_BOUND, "{d:?}");
+    // Measured 16, 8 on each rim.
+    assert!(on_rims >= 16, "{on_rims}");
 }

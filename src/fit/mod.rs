@@ -5,10 +5,12 @@
 //! smooth union of the round cones of its edges. With one, the target is the triangle surface
 //! ([`SurfaceTarget`]); [`boundary_distance`] measures how far a mesh boundary is from it.
 
+mod crease;
 mod distance;
 mod surface;
 mod tube;
 
+pub use crease::{CREASE_ANGLE_DEG, Creases};
 pub use distance::{SurfaceDistance, boundary_distance, boundary_trimesh};
 pub use surface::{SurfaceProjection, SurfaceTarget};
 pub use tube::TubeTarget;
@@ -43,6 +45,11 @@ pub trait Target: Sync {
     /// `optimize::fit_boundary`). Empty (the default) when the target has none to offer.
     fn coverage_samples(&self) -> &[(DVec3, f64)] {
         &[]
+    }
+    /// The target's sharp creases, where it has any ([`Creases`]): the optimizer holds the
+    /// sliding vertices that lie on one. `None` (the default) for a smooth target.
+    fn creases(&self) -> Option<&Creases> {
+        None
     }
     /// Signed distance to the surface (negative inside), where defined.
     fn signed_distance(&self, p: DVec3) -> f64 {

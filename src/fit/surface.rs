@@ -9,7 +9,7 @@
 //! weighted pseudonormal", 2005). The surface must be closed and outward oriented, as
 //! [`crate::surface::validate()`] makes it.
 
-use super::Target;
+use super::{Creases, Target};
 use crate::surface::{Place, SurfaceError, TriangleSurface};
 use glam::DVec3;
 use parry3d_f64::query::{PointQuery, PointQueryWithLocation, Ray, RayCast};
@@ -40,6 +40,7 @@ pub struct SurfaceTarget {
     vertex_normals: Vec<DVec3>,
     /// Triangle centroids and areas ([`Target::coverage_samples`]).
     samples: Vec<(DVec3, f64)>,
+    creases: Creases,
 }
 
 impl std::fmt::Debug for SurfaceTarget {
@@ -111,6 +112,7 @@ impl SurfaceTarget {
             })
             .filter(|(c, area)| c.is_finite() && area.is_finite() && *area > 0.0)
             .collect();
+        let creases = Creases::of_surface(&surface.positions, &surface.triangles, &face_normals);
         let mesh = TriMesh::new(surface.positions.clone(), surface.triangles.clone())
             .map_err(|_| SurfaceError::NoFaces { dropped: 0 })?;
         Ok(SurfaceTarget {
@@ -120,6 +122,7 @@ impl SurfaceTarget {
             edge_normals,
             vertex_normals,
             samples,
+            creases,
         })
     }
 
@@ -236,6 +239,10 @@ impl Target for SurfaceTarget {
 
     fn coverage_samples(&self) -> &[(DVec3, f64)] {
         &self.samples
+    }
+
+    fn creases(&self) -> Option<&Creases> {
+        (!self.creases.is_empty()).then_some(&self.creases)
     }
 }
 

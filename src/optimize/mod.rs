@@ -445,9 +445,14 @@ fn freedoms(mesh: &HexMesh, target: Option<&dyn Target>, opts: &OptimizeOptions)
     }
     let slides = target.is_some() && opts.slide_boundary;
     let planes = cap_planes(mesh);
+    let creases = target.and_then(|t| t.creases());
+    let on_crease = |v: usize| creases.is_some_and(|c| c.holds(mesh.positions[v]));
     (0..n)
         .map(|v| match (on_wall[v], cap_of[v]) {
             (false, NO_CAP) => Freedom::Free,
+            // A vertex on a sharp crease of the target, where the fit projected it, stays
+            // there: sliding would round the crease ([`crate::fit::Creases`]).
+            _ if slides && on_crease(v) => Freedom::Fixed,
             // Surface jobs: the whole boundary follows the surface.
             _ if opts.fit_caps && slides => Freedom::Slide,
             (true, NO_CAP) if slides => Freedom::Slide,

@@ -52,13 +52,17 @@ pub struct PadOptions {
     /// Pad the caps too. When false, caps stay flat (for inlet and outlet conditions) and grow
     /// by the ring of the layer's side faces. Default value: false.
     pub pad_caps: bool,
-    /// Lay the layer on the coarse mesh, before the subdivision, which then splits it into
-    /// two layers (the pipeline fits and optimizes the padded coarse mesh first). Topologically
+    /// Lay the layer before the last subdivision level (on the coarse mesh at one level),
+    /// which then splits it into two layers (the pipeline fits and optimizes the padded mesh
+    /// first). Topologically
     /// a second layer at the cost of half the hexes again; the section's four valence-3 edges
     /// then touch 12 of its 48 hexes instead of 12 of 32, which caps a tube's mean higher
     /// (README, Status). Without subdivision, or with local refinement, the layer is laid
-    /// after them as usual. Default value: false.
-    pub before_subdivision: bool,
+    /// after them as usual. Default value: `None`, which the pipeline makes true for surface
+    /// jobs (where a run that misses the distance bound by little is made again with the
+    /// layer after the subdivision: see `pipeline::mesh_surface`) and false for skeleton jobs
+    /// (where it lowered two inputs below the floor of 0.5).
+    pub before_subdivision: Option<bool>,
 }
 
 impl PadOptions {
@@ -66,7 +70,7 @@ impl PadOptions {
     pub const DEFAULT: PadOptions = PadOptions {
         thickness: 0.25,
         pad_caps: false,
-        before_subdivision: false,
+        before_subdivision: None,
     };
 }
 

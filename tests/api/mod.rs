@@ -416,8 +416,11 @@ async fn check_result(s: &TestServer, id: &str, doc: &Value) -> Value {
     };
     assert_eq!(stages.first(), Some(&first), "{stages:?}");
     // Runs repeated at other densities (a low minimum, an inverted hex) add one `retry`
-    // stage before the write.
-    let last_stages: Vec<&str> = stages.iter().copied().filter(|&s| s != "retry").collect();
+    // stage before the write, and surface jobs made again with the other padding a
+    // `padding_retry` stage.
+    let last_stages: Vec<&str> = (stages.iter().copied())
+        .filter(|&s| s != "retry" && s != "padding_retry")
+        .collect();
     assert_eq!(
         last_stages[last_stages.len() - 2..],
         ["quality", "write"],

@@ -199,3 +199,66 @@ pub fn assert_moved_mesh(
     }
     assert_eq!(a.scaled_jacobian, b.scaled_jacobian, "{name}");
 }
+
+/// A closed tube around the x axis: the cylinder of radius `r` from 0 to `length`, closed by
+/// hemispheres (a capsule) or by flat disks (`flat`, the shape a skeleton tube's mesh has);
+/// `n_around` vertices per ring, rings every `step` along the cylinder.
+pub fn capsule_surface(
+    length: f64,
+    r: f64,
+    n_around: u32,
+    step: f64,
+    flat: bool,
+) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
+    use std::f64::consts::{FRAC_PI_2, TAU};
+    // Rings as (x, radius), from the start pole to the end pole (poles excluded).
+    let cap = n_around / 4;
+    let end = |k: u32| {
+        let f = k as f64 / (cap + 1) as f64;
+        if flat {
+            (0.0, r * f)
+        } else {
+            let th = FRAC_PI_2 * f;
+            (r * th.cos(), r * th.sin())
+        }
+    };
+    let mut rings = Vec::new();
+    for k in 1..=cap {
+        let (dx, rho) = end(k);
+        rings.push((-dx, rho));
+    }
+    let n = (length / step).ceil() as u32;
+    for i in 0..=n {
+        rings.push((length * i as f64 / n as f64, r));
+    }
+    for k in (1..=cap).rev() {
+        let (dx, rho) = end(k);
+        rings.push((length + dx, rho));
+    }
+    let pole = if flat { 0.0 } else { r };
+    let mut positions = vec![[-pole, 0.0, 0.0]];
+    for &(x, rho) in &rings {
+        for j in 0..n_around {
+            let a = TAU * j as f64 / n_around as f64;
+            positions.push([x, rho * a.cos(), rho * a.sin()]);
+        }
+    }
+    positions.push([length + pole, 0.0, 0.0]);
+    let last = positions.len() as u32 - 1;
+    let id = |ring: u32, j: u32| 1 + ring * n_around + j % n_around;
+    let mut triangles = Vec::new();
+    for j in 0..n_around {
+        triangles.push([0, id(0, j + 1), id(0, j)]);
+    }
+    for ring in 0..rings.len() as u32 - 1 {
+        for j in 0..n_around {
+            triangles.push([id(ring, j), id(ring, j + 1), id(ring + 1, j + 1)]);
+            triangles.push([id(ring, j), id(ring + 1, j + 1), id(ring + 1, j)]);
+        }
+    }
+    let top = rings.len() as u32 - 1;
+    for j in 0..n_around {
+        triangles.push([last, id(top, j), id(top, j + 1)]);
+    }
+    (positions, triangles)
+}

@@ -413,7 +413,12 @@ fn validate_skeleton(
         vertices as f64
     };
     let refined_share = refined_share(&skeleton, &sub.options)?;
-    let hexes = hex_count_estimate(skeleton_vertices, refined_share, &sub.options);
+    // A skeleton given with a surface is meshed with the surface job's options.
+    let options = match &sub.surface {
+        Some(_) => sub.options.for_surface_job(),
+        None => sub.options.clone(),
+    };
+    let hexes = hex_count_estimate(skeleton_vertices, refined_share, &options);
     if hexes > limits.max_hexes as f64 {
         return Err(ApiError::TooLarge(format!(
             "the mesh would have about {hexes:.0} hexes, more than the limit of {}; use fewer \

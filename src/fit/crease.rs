@@ -1,0 +1,210 @@
+//! The sharp creases of a triangle surface (the rim of a flat end, the edge of a cut), where
+//! the optimizer holds the wall vertices that lie on them.
+//!
+//! A wall vertex outside a convex rim is projected onto the rim itself (its closest point),
+//! but the optimizer's corner measures prefer a rounded wall and slide it off again, onto one
+//! of the two faces: the rim is then cut off by a chamfer that grows with every sweep (a
+//! closed cylinder's, 0.32 of its radius, 3.75 % of its diagonal, with the padding laid before
+//! the subdivision). Held where the fit put them, the vertices keep the rim (1.18 %).
+
+use glam::DVec3;
+use parry3d_f64::query::PointQuery;
+use parry3d_f64::shape::Polyline;
+use std::collections::HashMap;
+
+/// Two faces whose normals turn by more than this (degrees) meet at a crease.
+pub const CREASE_ANGLE_DEG: f64 = 60.0;
+
+/// Creases shorter in all than this share of the surface's bounding-box diagonal are details
+/// the mesh does not follow: a connected set of crease edges counts only when longer. The
+/// shared surfaces' creases, each set's length over the diagonal: cactus.obj's base rim 0.35
+/// and its elbows 0.07–0.16; horse.off's 28 sets at most 0.048, santa.off's 14 at most
+/// 0.026, fertility.off's 59 at most 0.062 (one set); vessel.off has none. Holding
+/// santa.off's lowered its minimum 0.525 → 0.483.
+const MIN_CREASE_LENGTH: f64 = 0.05;
+
+/// The creases of a surface: its edges where the faces turn by more than
+/// [`CREASE_ANGLE_DEG`], in connected sets longer than [`MIN_CREASE_LENGTH`].
+pub struct Creases {
+    /// The crease segments, for closest-point queries; `None` without any.
+    polyline: Option<Polyline>,
+    segment_count: usize,
+    /// How near a point must be to count as on a crease.
+    tolerance: f64,
+}
+
+impl std::fmt::Debug for Creases {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Creases")
+            .field("segments", &self.segment_count)
+            .finish()
+    }
+}
+
+impl Creases {
+    /// The creases of the surface with these `positions`, `triangles` (valid indices) and
+    /// unit `face_normals` (zero for a degenerate face, which makes no crease).
+    pub fn of_surface(
+        positions: &[DVec3],
+        triangles: &[[u32; 3]],
+        face_normals: &[DVec3],
+    ) -> Creases {
+        let cos_max = CREASE_ANGLE_DEG.to_radians().cos();
+        let mut by_edge: HashMap<(u32, u32), usize> = HashMap::with_capacity(triangles.len() * 2);
+        let mut segments: Vec<[u32; 2]> = Vec::new();
+        for (t, tri) in triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                let key = (a.min(b), a.max(b));
+                if let Some(u) = by_edge.remove(&key) {
+                    let (n, m) = (face_normals[t], face_normals[u]);
+                    if n != DVec3::ZERO && m != DVec3::ZERO && n.dot(m) < cos_max {
+                        segments.push([key.0, key.1]);
+                    }
+                } else {
+                    by_edge.insert(key, t);
+                }
+            }
+        }
+        let (lo, hi) = positions.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let diagonal = (hi - lo).length();
+        let (tolerance, min_length) = if diagonal.is_finite() {
+            (1e-9 * diagonal, MIN_CREASE_LENGTH * diagonal)
+        } else {
+            (0.0, f64::INFINITY)
+        };
+        let segments = long_components(positions, segments, min_length);
+        let segment_count = segments.len();
+        let polyline =
+            (!segments.is_empty()).then(|| Polyline::new(positions.to_vec(), Some(segments)));
+        Creases {
+            polyline,
+            segment_count,
+            tolerance,
+        }
+    }
+
+    /// Whether the surface has no crease.
+    pub fn is_empty(&self) -> bool {
+        self.polyline.is_none()
+    }
+
+    /// The number of crease edges.
+    pub fn segment_count(&self) -> usize {
+        self.segment_count
+    }
+
+    /// Whether `p` lies on a crease, within a billionth of the surface's diagonal: where the
+    /// fit's projection puts a vertex outside a convex crease.
+    pub fn holds(&self, p: DVec3) -> bool {
+        let Some(line) = &self.polyline else {
+            return false;
+        };
+        p.is_finite() && line.distance_to_local_point(p, false) <= self.tolerance
+    }
+}
+
+/// The segments of the connected sets of `segments` (vertex pairs) longer in all than
+/// `min_length`.
+fn long_components(positions: &[DVec3], segments: Vec<[u32; 2]>, min_length: f64) -> Vec<[u32; 2]> {
+    let mut parent: HashMap<u32, u32> = HashMap::new();
+    fn root(parent: &HashMap<u32, u32>, mut v: u32) -> u32 {
+        while let Some(&p) = parent.get(&v) {
+            if p == v {
+                break;
+            }
+            v = p;
+        }
+        v
+    }
+    for &[a, b] in &segments {
+        parent.entry(a).or_insert(a);
+        parent.entry(b).or_insert(b);
+        let (ra, rb) = (root(&parent, a), root(&parent, b));
+        if ra != rb {
+            parent.insert(ra.max(rb), ra.min(rb));
+        }
+    }
+    let mut length: HashMap<u32, f64> = HashMap::new();
+    for &[a, b] in &segments {
+        *length.entry(root(&parent, a)).or_default() +=
+            positions[a as usize].distance(positions[b as usize]);
+    }
+    segments
+        .into_iter()
+        .filter(|&[a, _]| length[&root(&parent, a)] >= min_length)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::surface::TriangleSurface;
+
+    fn creases_of(s: &TriangleSurface) -> Creases {
+        let p = |v: u32| s.positions[v as usize];
+        let normals: Vec<DVec3> = (s.triangles.iter())
+            .map(|&[a, b, c]| (p(b) - p(a)).cross(p(c) - p(a)).normalize_or_zero())
+            .collect();
+        Creases::of_surface(&s.positions, &s.triangles, &normals)
+    }
+
+    #[test]
+    fn a_cube_creases_on_its_edges_a_sphere_nowhere() {
+        // The unit cube, two triangles a face (their shared diagonal is flat: no crease).
+        let positions: Vec<DVec3> = (0..8)
+            .map(|i| DVec3::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
+            .collect();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
+            .collect();
+        let cube = TriangleSurface {
+            positions,
+            triangles,
+        };
+        let c = creases_of(&cube);
+        assert_eq!(c.segment_count(), 12, "{c:?}");
+        assert!(c.holds(DVec3::new(0.5, 0.0, 0.0)));
+        assert!(c.holds(DVec3::new(1.0, 1.0, 0.25)));
+        assert!(!c.holds(DVec3::new(0.5, 0.5, 0.0)));
+        assert!(!c.holds(DVec3::new(0.5, 1e-6, 0.0)));
+        assert!(!c.holds(DVec3::NAN));
+        // A fine sphere turns by a few degrees between faces.
+        let sphere = creases_of(&TriangleSurface::icosphere(DVec3::ZERO, 1.0, 3));
+        assert!(sphere.is_empty() && !sphere.holds(DVec3::X));
+    }
+
+    #[test]
+    fn short_crease_sets_are_left_out() {
+        // Two sets: a path of two unit segments (length 2) and one of length 0.1.
+        let positions = vec![
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(2.0, 0.0, 0.0),
+            DVec3::new(5.0, 0.0, 0.0),
+            DVec3::new(5.1, 0.0, 0.0),
+        ];
+        let segments = vec![[0, 1], [3, 4], [1, 2]];
+        assert_eq!(
+            long_components(&positions, segments.clone(), 1.0),
+            [[0, 1], [1, 2]]
+        );
+        assert_eq!(
+            long_components(&positions, segments.clone(), 0.05),
+            segments
+        );
+        assert!(long_components(&positions, segments, 3.0).is_empty());
+    }
+}

@@ -1,0 +1,238 @@
+//! Surface jobs: the skeleton extracted from a triangle surface (or given with it), the wall
+//! fitted to the surface, and the padding retried where laying it first cost the distance.
+
+use super::{
+    CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError, mesh_with_retries,
+    pads_before_subdivision, pose,
+};
+use crate::extract::{ExtractError, extract_skeleton_with_target};
+use crate::fit::{SurfaceTarget, boundary_distance};
+use crate::skeleton::Skeleton;
+use crate::surface::TriangleSurface;
+
+/// The Hausdorff distance between a surface job's mesh boundary and its surface, relative to
+/// the surface's bounding-box diagonal, that the padding retry aims at (issue 5's bound).
+pub const SURFACE_DISTANCE_BOUND: f64 = 0.015;
+
+/// A surface job padded before the subdivision by default is made again with the padding
+/// after it when its distance is over [`SURFACE_DISTANCE_BOUND`] but within this many times
+/// it. Beyond, the other padding has never met the bound: on the five shared surfaces and two
+/// rigid motions of each, the padding laid first was at most 1.33 × farther (cactus.obj: 1.76
+/// against 1.32 %), and where it missed the bound by more than this (horse.off 2.76 %,
+/// santa.off 2.63 %, fertility.off 5.02 %) the other missed it too.
+pub const PADDING_RETRY_REACH: f64 = 1.5;
+
+impl MeshOptions {
+    /// The options a surface job runs with: `self` with the surface's own defaults filled in
+    /// (what the service's size checks must see too).
+    pub fn for_surface_job(&self) -> MeshOptions {
+        let mut opts = self.clone();
+        // The mesh fills the surface: its ends follow the surface's rounded tips too, under a
+        // padding layer of their own (a curved cap without one leaves its rim hexes two faces
+        // on the boundary), and the finish holds the vertices on the surface's creases (the
+        // angle-only measure would round a closed cylinder's sharp rims: 0.19 r → 0.29 r).
+        opts.optimization.fit_caps = true;
+        opts.padding.pad_caps = true;
+        opts.optimization.hold_creases = true;
+        // Unless told otherwise, the fit carries the interior with the wall and aims the wall
+        // at the parts of the surface nearest to it, not only at its closest points: a round
+        // tube in a section that is not round, or under a bulge, then covers it (16 surface
+        // runs, the shared models and two rigid motions of each: the mean distance fell on 15
+        // and stayed on one, by 17 % summed). The optimizer then closes the gaps the fit left
+        // (15 runs: summed Hausdorff distance 45.1 → 37.1 % of the diagonals).
+        opts.optimization.carry_interior.get_or_insert(true);
+        opts.optimization.close_gaps.get_or_insert(true);
+        opts.retry_below.get_or_insert(0.0);
+        opts.fit_between_levels.get_or_insert(true);
+        // The padding laid before the subdivision (15 runs: summed minima 6.740 → 7.822,
+        // means 13.446 → 13.640; horse.off and vessel.off beat Table 1 on both numbers). Where
+        // it rounds a sharp rim over the bound, [`mesh_surface`] retries the other padding.
+        opts.padding.before_subdivision.get_or_insert(true);
+        opts
+    }
+}
+
+/// Meshes the shape bounded by a validated surface: its skeleton is extracted (mean curvature
+/// flow) unless one is given, and the wall is fitted to the surface, with the options
+/// [`MeshOptions::for_surface_job`] makes. The report adds the extraction's statistics and the
+/// distances between the mesh boundary and the surface. With [`MeshOptions::canonical_pose`],
+/// the surface's pose is the canonical one.
+///
+/// When the padding was laid before the subdivision by default (`padding.before_subdivision`
+/// not set) and the mesh's Hausdorff distance to the surface is over [`SURFACE_DISTANCE_BOUND`]
+/// of its diagonal, but within [`PADDING_RETRY_REACH`] times that, the job is made again with
+/// the padding after the subdivision, and that mesh is kept if it meets the bound. The report's
+/// attempts then list both runs with their distances, and the second run's time is its
+/// `padding_retry` stage.
+pub fn mesh_surface(
+    surface: &TriangleSurface,
+    skeleton: Option<&Skeleton>,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+) -> Result<MeshOutput, PipelineError> {
+    opts.check()?;
+    let pose = pose::chosen(opts, &surface.positions);
+    let out = if let Some(pose) = pose {
+        let posed_surface = pose::surface_to_canonical(&pose, surface);
+        let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(&pose, s));
+        let opts = pose::options_to_canonical(&pose, opts);
+        let out = mesh_surface_as_posed(&posed_surface, posed_skeleton.as_ref(), &opts, observer)?;
+        let mut out = pose::output_from_canonical(&pose, out);
+        // Measured in the canonical pose; the report's are the returned mesh's.
+        out.report.surface_distance = None;
+        out
+    } else {
+        mesh_surface_as_posed(surface, skeleton, opts, observer)?
+    };
+    let mut out = out;
+    if out.report.surface_distance.is_none() {
+        out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
+    }
+    Ok(out)
+}
+
+/// [`mesh_surface`] in the pose it is given. The distances are reported only when the padding
+/// retry measured them (in this pose, relative to this pose's bounding box: the choice is the
+/// same for a moved copy meshed in its canonical pose).
+fn mesh_surface_as_posed(
+    surface: &TriangleSurface,
+    skeleton: Option<&Skeleton>,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+) -> Result<MeshOutput, PipelineError> {
+    let mut clock = Clock::new(observer);
+    // The target (BVH and pseudo-normals) serves the extraction and the fit; its building is
+    // timed with the extraction when there is one.
+    if skeleton.is_none() {
+        clock.start("extract")?;
+    }
+    let target = SurfaceTarget::new(surface)?;
+    let (extracted, stats) = match skeleton {
+        Some(_) => (None, None),
+        None => {
+            let (sk, stats) =
+                extract_skeleton_with_target(surface, &target, &opts.extraction, &|| {
+                    observer.canceled()
+                })
+                .map_err(|e| match e {
+                    ExtractError::Canceled => PipelineError::Canceled { stage: "extract" },
+                    other => PipelineError::Extraction(other),
+                })?;
+            (Some(sk), Some(stats))
+        }
+    };
+    let input = match (skeleton, &extracted) {
+        (Some(sk), _) | (None, Some(sk)) => sk,
+        (None, None) => return Err(PipelineError::EmptySkeleton),
+    };
+    let padding_chosen = opts.padding.before_subdivision.is_some();
+    let opts = opts.for_surface_job();
+    let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
+    if !padding_chosen && pads_before_subdivision(&opts) {
+        let job = Job {
+            input,
+            surface,
+            target: &target,
+            observer,
+        };
+        out = job.retry_padding(out, &opts)?;
+    }
+    out.report.extraction = stats;
+    out.extracted = extracted;
+    Ok(out)
+}
+
+/// What a second run of a surface job needs.
+struct Job<'a> {
+    input: &'a Skeleton,
+    surface: &'a TriangleSurface,
+    target: &'a SurfaceTarget,
+    observer: &'a dyn Observer,
+}
+
+impl Job<'_> {
+    /// `first`, a run padded before the subdivision by default, or the run padded after it
+    /// when `first` misses the distance bound by little and that one meets it (see
+    /// [`mesh_surface`]). The returned report has its distances.
+    fn retry_padding(
+        &self,
+        mut first: MeshOutput,
+        opts: &MeshOptions,
+    ) -> Result<MeshOutput, PipelineError> {
+        let bound = SURFACE_DISTANCE_BOUND;
+        let distance = boundary_distance(&first.mesh, self.surface);
+        let far = distance.hausdorff_relative;
+        mark_chosen_distance(&mut first, far);
+        first.report.surface_distance = Some(distance);
+        if !(far > bound && far <= PADDING_RETRY_REACH * bound) {
+            return Ok(first);
+        }
+        let mut clock = Clock::new(self.observer);
+        clock.start("padding_retry")?;
+        let mut o = opts.clone();
+        o.padding.before_subdivision = Some(false);
+        let quiet = CancelOnly(self.observer);
+        let mut second = mesh_with_retries(self.input, Some(self.target), &o, Clock::new(&quiet))?;
+        clock.stop();
+        let distance = boundary_distance(&second.mesh, self.surface);
+        mark_chosen_distance(&mut second, distance.hausdorff_relative);
+        second.report.surface_distance = Some(distance);
+        let keep_second = distance.hausdorff_relative <= bound;
+        let mut attempts = std::mem::take(&mut first.report.attempts);
+        let mut later = std::mem::take(&mut second.report.attempts);
+        let dropped = if keep_second {
+            &mut attempts
+        } else {
+            &mut later
+        };
+        for a in dropped.iter_mut() {
+            a.chosen = false;
+        }
+        attempts.extend(later);
+        let mut timings = std::mem::take(&mut first.report.timings_ms);
+        timings.extend(clock.timings);
+        let mut kept = if keep_second { second } else { first };
+        kept.report.attempts = attempts;
+        kept.report.timings_ms = timings;
+        Ok(kept)
+    }
+}
+
+/// Records `hausdorff_relative` on the chosen attempt of `out`.
+fn mark_chosen_distance(out: &mut MeshOutput, hausdorff_relative: f64) {
+    if let Some(a) = out.report.attempts.iter_mut().find(|a| a.chosen) {
+        a.hausdorff_relative = Some(hausdorff_relative);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::hex_count_estimate;
+    use super::*;
+
+    #[test]
+    fn surface_jobs_fill_in_their_defaults_and_keep_what_is_set() {
+        let o = MeshOptions::DEFAULT.for_surface_job();
+        assert_eq!(o.padding.before_subdivision, Some(true));
+        assert!(o.padding.pad_caps && o.optimization.fit_caps && o.optimization.hold_creases);
+        assert_eq!(o.optimization.carry_interior, Some(true));
+        assert_eq!(o.optimization.close_gaps, Some(true));
+        assert_eq!(
+            (o.retry_below, o.fit_between_levels),
+            (Some(0.0), Some(true))
+        );
+        let mut set = MeshOptions::DEFAULT;
+        set.padding.before_subdivision = Some(false);
+        set.retry_below = Some(0.5);
+        set.optimization.close_gaps = Some(false);
+        let o = set.for_surface_job();
+        assert_eq!(o.padding.before_subdivision, Some(false));
+        assert_eq!(o.retry_below, Some(0.5));
+        assert_eq!(o.optimization.close_gaps, Some(false));
+        // The size estimate counts the layer laid first (× 3 instead of × 2).
+        let surface = hex_count_estimate(100.0, 0.0, &MeshOptions::DEFAULT.for_surface_job());
+        let skeleton = hex_count_estimate(100.0, 0.0, &MeshOptions::DEFAULT);
+        assert_eq!(surface, 1.5 * skeleton);
+        assert_eq!(hex_count_estimate(100.0, 0.0, &o), skeleton);
+    }
+}
