@@ -155,25 +155,7 @@ mod tests {
     #[test]
     fn a_cube_creases_on_its_edges_a_sphere_nowhere() {
         // The unit cube, two triangles a face (their shared diagonal is flat: no crease).
-        let positions: Vec<DVec3> = (0..8)
-            .map(|i| DVec3::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
-            .collect();
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let triangles = quads
-            .iter()
-            .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
-            .collect();
-        let cube = TriangleSurface {
-            positions,
-            triangles,
-        };
+        let cube = TriangleSurface::cube(0.0, 1.0);
         let c = creases_of(&cube);
         assert_eq!(c.segment_count(), 12, "{c:?}");
         assert!(c.holds(DVec3::new(0.5, 0.0, 0.0)));

@@ -189,32 +189,6 @@ mod tests {
         mesh
     }
 
-    /// The cube [lo, hi]³ as 12 outward triangles.
-    fn tri_cube(lo: f64, hi: f64) -> TriangleSurface {
-        let positions = (0..8)
-            .map(|i: u32| {
-                let c = |bit: u32| if i >> bit & 1 == 1 { hi } else { lo };
-                DVec3::new(c(0), c(1), c(2))
-            })
-            .collect();
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let triangles = quads
-            .iter()
-            .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
-            .collect();
-        TriangleSurface {
-            positions,
-            triangles,
-        }
-    }
-
     #[test]
     fn a_mesh_is_at_zero_distance_from_its_own_boundary() {
         let mesh = hex_cube(3);
@@ -226,7 +200,7 @@ mod tests {
     #[test]
     fn an_offset_cube_gives_the_known_distances() {
         let delta = 0.05;
-        let d = boundary_distance(&hex_cube(2), &tri_cube(-delta, 1.0 + delta));
+        let d = boundary_distance(&hex_cube(2), &TriangleSurface::cube(-delta, 1.0 + delta));
         // Every mesh sample is on a face of the unit cube: exactly δ from the larger cube.
         assert!((d.mesh_to_surface - delta).abs() < 1e-12, "{d:?}");
         // Surface corners are δ√3 from the unit cube's corners; centroids (2 + δ)/3 lie over
@@ -250,7 +224,7 @@ mod tests {
 
     #[test]
     fn empty_inputs_are_infinitely_far() {
-        let d = boundary_distance(&HexMesh::default(), &tri_cube(0.0, 1.0));
+        let d = boundary_distance(&HexMesh::default(), &TriangleSurface::cube(0.0, 1.0));
         assert!(d.hausdorff.is_infinite());
     }
 }

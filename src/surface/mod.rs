@@ -51,6 +51,33 @@ impl TriangleSurface {
             / 6.0
     }
 
+    /// The cube [lo, hi]³ as 12 outward triangles (two a face), vertex x + 2y + 4z: a shape
+    /// with a known answer, for tests.
+    pub fn cube(lo: f64, hi: f64) -> TriangleSurface {
+        let positions = (0..8)
+            .map(|i: u32| {
+                let c = |bit: u32| if i >> bit & 1 == 1 { hi } else { lo };
+                DVec3::new(c(0), c(1), c(2))
+            })
+            .collect();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
+            .collect();
+        TriangleSurface {
+            positions,
+            triangles,
+        }
+    }
+
     /// A geodesic sphere: the icosahedron with each triangle split `subdivisions` times into
     /// four, vertices pushed onto the sphere; 20 × 4^subdivisions outward triangles. A shape
     /// with a known answer, for tests and benchmarks.
