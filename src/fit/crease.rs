@@ -7,6 +7,7 @@
 //! closed cylinder's, 0.32 of its radius, 3.75 % of its diagonal, with the padding laid before
 //! the subdivision). Held where the fit put them, the vertices keep the rim (1.18 %).
 
+use crate::surface::TriangleSurface;
 use glam::DVec3;
 use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::Polyline;
@@ -41,45 +42,38 @@ impl std::fmt::Debug for Creases {
     }
 }
 
+/// Whether two faces with these unit normals meet at a crease (zero for a degenerate face,
+/// which makes none).
+pub(super) fn is_crease(n: DVec3, m: DVec3) -> bool {
+    n != DVec3::ZERO && m != DVec3::ZERO && n.dot(m) < CREASE_ANGLE_DEG.to_radians().cos()
+}
+
 impl Creases {
-    /// The creases of the surface with these `positions`, `triangles` (valid indices) and
-    /// unit `face_normals` (zero for a degenerate face, which makes no crease).
-    pub fn of_surface(
-        positions: &[DVec3],
-        triangles: &[[u32; 3]],
-        face_normals: &[DVec3],
-    ) -> Creases {
-        let cos_max = CREASE_ANGLE_DEG.to_radians().cos();
-        let mut by_edge: HashMap<(u32, u32), usize> = HashMap::with_capacity(triangles.len() * 2);
-        let mut segments: Vec<[u32; 2]> = Vec::new();
-        for (t, tri) in triangles.iter().enumerate() {
-            for k in 0..3 {
-                let (a, b) = (tri[k], tri[(k + 1) % 3]);
-                let key = (a.min(b), a.max(b));
-                if let Some(u) = by_edge.remove(&key) {
-                    let (n, m) = (face_normals[t], face_normals[u]);
-                    if n != DVec3::ZERO && m != DVec3::ZERO && n.dot(m) < cos_max {
-                        segments.push([key.0, key.1]);
-                    }
-                } else {
-                    by_edge.insert(key, t);
-                }
-            }
-        }
-        let (lo, hi) = positions.iter().fold(
-            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
-            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-        );
-        let diagonal = (hi - lo).length();
+    /// The creases of `surface` from its crease edges (vertex pairs, [`is_crease`]): those
+    /// in connected sets longer than [`MIN_CREASE_LENGTH`].
+    pub(super) fn new(surface: &TriangleSurface, edges: Vec<[u32; 2]>) -> Creases {
+        let diagonal = surface.bbox_diagonal();
         let (tolerance, min_length) = if diagonal.is_finite() {
             (1e-9 * diagonal, MIN_CREASE_LENGTH * diagonal)
         } else {
             (0.0, f64::INFINITY)
         };
-        let segments = long_components(positions, segments, min_length);
-        let segment_count = segments.len();
-        let polyline =
-            (!segments.is_empty()).then(|| Polyline::new(positions.to_vec(), Some(segments)));
+        let edges = long_components(&surface.positions, edges, min_length);
+        let segment_count = edges.len();
+        // The polyline holds only the crease vertices, renumbered.
+        let mut index: HashMap<u32, u32> = HashMap::new();
+        let mut vertices = Vec::new();
+        let segments: Vec<[u32; 2]> = (edges.iter())
+            .map(|e| {
+                e.map(|v| {
+                    *index.entry(v).or_insert_with(|| {
+                        vertices.push(surface.positions[v as usize]);
+                        vertices.len() as u32 - 1
+                    })
+                })
+            })
+            .collect();
+        let polyline = (!segments.is_empty()).then(|| Polyline::new(vertices, Some(segments)));
         Creases {
             polyline,
             segment_count,
@@ -142,21 +136,13 @@ fn long_components(positions: &[DVec3], segments: Vec<[u32; 2]>, min_length: f64
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::surface::TriangleSurface;
-
-    fn creases_of(s: &TriangleSurface) -> Creases {
-        let p = |v: u32| s.positions[v as usize];
-        let normals: Vec<DVec3> = (s.triangles.iter())
-            .map(|&[a, b, c]| (p(b) - p(a)).cross(p(c) - p(a)).normalize_or_zero())
-            .collect();
-        Creases::of_surface(&s.positions, &s.triangles, &normals)
-    }
+    use crate::fit::{SurfaceTarget, Target};
 
     #[test]
     fn a_cube_creases_on_its_edges_a_sphere_nowhere() {
         // The unit cube, two triangles a face (their shared diagonal is flat: no crease).
-        let cube = TriangleSurface::cube(0.0, 1.0);
-        let c = creases_of(&cube);
+        let cube = SurfaceTarget::new(&TriangleSurface::cube(0.0, 1.0)).unwrap();
+        let c = cube.creases().expect("the cube's edges");
         assert_eq!(c.segment_count(), 12, "{c:?}");
         assert!(c.holds(DVec3::new(0.5, 0.0, 0.0)));
         assert!(c.holds(DVec3::new(1.0, 1.0, 0.25)));
@@ -164,8 +150,8 @@ mod tests {
         assert!(!c.holds(DVec3::new(0.5, 1e-6, 0.0)));
         assert!(!c.holds(DVec3::NAN));
         // A fine sphere turns by a few degrees between faces.
-        let sphere = creases_of(&TriangleSurface::icosphere(DVec3::ZERO, 1.0, 3));
-        assert!(sphere.is_empty() && !sphere.holds(DVec3::X));
+        let sphere = TriangleSurface::icosphere(DVec3::ZERO, 1.0, 3);
+        assert!(SurfaceTarget::new(&sphere).unwrap().creases().is_none());
     }
 
     #[test]

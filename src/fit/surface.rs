@@ -9,6 +9,7 @@
 //! weighted pseudonormal", 2005). The surface must be closed and outward oriented, as
 //! [`crate::surface::validate()`] makes it.
 
+use super::crease::is_crease;
 use super::{Creases, Target};
 use crate::surface::{Place, SurfaceError, TriangleSurface};
 use glam::DVec3;
@@ -91,11 +92,16 @@ impl SurfaceTarget {
         let mut by_edge: HashMap<(u32, u32), (u32, usize)> =
             HashMap::with_capacity(surface.triangles.len() * 3 / 2);
         let mut edge_normals: Vec<[DVec3; 3]> = face_normals.iter().map(|&n| [n; 3]).collect();
+        let mut crease_edges = Vec::new();
         for (t, tri) in surface.triangles.iter().enumerate() {
             for k in 0..3 {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
                 if let Some((u, j)) = by_edge.remove(&(a.min(b), a.max(b))) {
-                    let n = (face_normals[t] + face_normals[u as usize]).normalize_or_zero();
+                    let (nt, nu) = (face_normals[t], face_normals[u as usize]);
+                    if is_crease(nt, nu) {
+                        crease_edges.push([a.min(b), a.max(b)]);
+                    }
+                    let n = (nt + nu).normalize_or_zero();
                     edge_normals[t][k] = n;
                     edge_normals[u as usize][j] = n;
                 } else {
@@ -112,7 +118,7 @@ impl SurfaceTarget {
             })
             .filter(|(c, area)| c.is_finite() && area.is_finite() && *area > 0.0)
             .collect();
-        let creases = Creases::of_surface(&surface.positions, &surface.triangles, &face_normals);
+        let creases = Creases::new(surface, crease_edges);
         let mesh = TriMesh::new(surface.positions.clone(), surface.triangles.clone())
             .map_err(|_| SurfaceError::NoFaces { dropped: 0 })?;
         Ok(SurfaceTarget {
