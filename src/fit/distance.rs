@@ -81,9 +81,15 @@ fn reduce(points: &[DVec3], distance: impl Fn(DVec3) -> f64 + Sync) -> (f64, f64
 
 /// The distances between the boundary of `mesh` and `surface` (see the module documentation).
 pub fn boundary_distance(mesh: &HexMesh, surface: &TriangleSurface) -> SurfaceDistance {
-    let bbox_diagonal = surface.bbox_diagonal();
-    let boundary = boundary_trimesh(mesh);
-    let infinite = SurfaceDistance {
+    match SurfaceTarget::new(surface) {
+        Ok(target) => boundary_distance_to(mesh, surface, &target),
+        Err(_) => infinite_distance(surface.bbox_diagonal()),
+    }
+}
+
+/// Distances when there is nothing to measure between.
+fn infinite_distance(bbox_diagonal: f64) -> SurfaceDistance {
+    SurfaceDistance {
         hausdorff: f64::INFINITY,
         mean: f64::INFINITY,
         hausdorff_relative: f64::INFINITY,
@@ -91,12 +97,21 @@ pub fn boundary_distance(mesh: &HexMesh, surface: &TriangleSurface) -> SurfaceDi
         bbox_diagonal,
         mesh_to_surface: f64::INFINITY,
         surface_to_mesh: f64::INFINITY,
-    };
-    let (Ok(target), Ok(boundary_bvh)) = (
-        SurfaceTarget::new(surface),
-        TriMesh::new(boundary.positions.clone(), boundary.triangles.clone()),
-    ) else {
-        return infinite;
+    }
+}
+
+/// [`boundary_distance`] with the surface's target already built (a caller that fits to it
+/// has one).
+pub fn boundary_distance_to(
+    mesh: &HexMesh,
+    surface: &TriangleSurface,
+    target: &SurfaceTarget,
+) -> SurfaceDistance {
+    let bbox_diagonal = surface.bbox_diagonal();
+    let boundary = boundary_trimesh(mesh);
+    let Ok(boundary_bvh) = TriMesh::new(boundary.positions.clone(), boundary.triangles.clone())
+    else {
+        return infinite_distance(bbox_diagonal);
     };
 
     // Mesh samples: boundary vertices, quad centres and four bilinear points per quad.
@@ -200,7 +215,11 @@ mod tests {
     #[test]
     fn an_offset_cube_gives_the_known_distances() {
         let delta = 0.05;
-        let d = boundary_distance(&hex_cube(2), &TriangleSurface::cube(-delta, 1.0 + delta));
+        let big = TriangleSurface::cube(-delta, 1.0 + delta);
+        let d = boundary_distance(&hex_cube(2), &big);
+        // A caller's own target gives the same distances.
+        let target = SurfaceTarget::new(&big).unwrap();
+        assert_eq!(boundary_distance_to(&hex_cube(2), &big, &target), d);
         // Every mesh sample is on a face of the unit cube: exactly δ from the larger cube.
         assert!((d.mesh_to_surface - delta).abs() < 1e-12, "{d:?}");
         // Surface corners are δ√3 from the unit cube's corners; centroids (2 + δ)/3 lie over

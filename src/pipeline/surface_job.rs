@@ -6,7 +6,7 @@ use super::{
     pads_before_subdivision, pose,
 };
 use crate::extract::{ExtractError, extract_skeleton_with_target};
-use crate::fit::{SurfaceTarget, boundary_distance};
+use crate::fit::{SurfaceTarget, boundary_distance, boundary_distance_to};
 use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
 
@@ -72,7 +72,7 @@ pub fn mesh_surface(
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
     let pose = pose::chosen(opts, &surface.positions);
-    let out = if let Some(pose) = pose {
+    let mut out = if let Some(pose) = pose {
         let posed_surface = pose::surface_to_canonical(&pose, surface);
         let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(&pose, s));
         let opts = pose::options_to_canonical(&pose, opts);
@@ -84,7 +84,6 @@ pub fn mesh_surface(
     } else {
         mesh_surface_as_posed(surface, skeleton, opts, observer)?
     };
-    let mut out = out;
     if out.report.surface_distance.is_none() {
         out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
     }
@@ -160,7 +159,7 @@ impl Job<'_> {
         opts: &MeshOptions,
     ) -> Result<MeshOutput, PipelineError> {
         let bound = SURFACE_DISTANCE_BOUND;
-        let distance = boundary_distance(&first.mesh, self.surface);
+        let distance = boundary_distance_to(&first.mesh, self.surface, self.target);
         let far = distance.hausdorff_relative;
         mark_chosen_distance(&mut first, far);
         first.report.surface_distance = Some(distance);
@@ -174,7 +173,7 @@ impl Job<'_> {
         let quiet = CancelOnly(self.observer);
         let mut second = mesh_with_retries(self.input, Some(self.target), &o, Clock::new(&quiet))?;
         clock.stop();
-        let distance = boundary_distance(&second.mesh, self.surface);
+        let distance = boundary_distance_to(&second.mesh, self.surface, self.target);
         mark_chosen_distance(&mut second, distance.hausdorff_relative);
         second.report.surface_distance = Some(distance);
         let keep_second = distance.hausdorff_relative <= bound;
