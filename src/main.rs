@@ -82,6 +82,10 @@ struct MeshArgs {
     /// Global 1 → 8 subdivision levels after the coarse mesh [default: 1].
     #[arg(long)]
     subdivide: Option<u32>,
+    /// Split each hex edge into this many parts per subdivision level: 2 (1 → 8 hexes) or 3
+    /// (1 → 27, between one level and two) [default: 2]
+    #[arg(long, value_name = "PARTS")]
+    subdivision_factor: Option<u32>,
     /// Refine these branches of the input skeleton 3 × 3 × 3 (comma-separated or repeated;
     /// for a surface, of the extracted skeleton `--save-skeleton` writes). Branches are the
     /// paths between vertices of degree ≠ 2, numbered as they are walked: from each such
@@ -185,6 +189,7 @@ fn option_error_text(e: &tubehex::pipeline::OptionError, args: &MeshArgs) -> Str
         "connection.flat_threshold" if args.flat_threshold.is_some() => Some("--flat-threshold"),
         "connection.cube_angle_deg" if args.cube_angle.is_some() => Some("--cube-angle"),
         "subdivision_levels" if args.subdivide.is_some() => Some("--subdivide"),
+        "subdivision_factor" if args.subdivision_factor.is_some() => Some("--subdivision-factor"),
         "local_refinement.max_hex_size" if args.max_hex_size.is_some() => Some("--max-hex-size"),
         "retry_below" if args.retry_below.is_some() => Some("--retry-below"),
         _ => None,
@@ -258,6 +263,9 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     }
     if let Some(levels) = args.subdivide {
         opts.subdivision_levels = levels;
+    }
+    if let Some(parts) = args.subdivision_factor {
+        opts.subdivision_factor = parts;
     }
     opts.local_refinement
         .branches

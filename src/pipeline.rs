@@ -16,7 +16,7 @@ use crate::quality::{
     QualitySummary, max_edge_ratio, min_mean_inverted, min_scaled_jacobian, scaled_jacobians,
     summarize,
 };
-use crate::refine::{LocalRefineError, PadOptions, PadStats, pad, subdivide};
+use crate::refine::{LocalRefineError, PadOptions, PadStats, pad, subdivide, trisect};
 use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
     resampled_vertex_estimate, split_junctions,
@@ -47,8 +47,15 @@ pub struct MeshOptions {
     pub junctions: SplitOptions,
     /// Connection-surface parameters.
     pub connection: ConnectionOptions,
-    /// Global 1 → 8 subdivisions after the coarse mesh. Default value: 1.
+    /// Global subdivisions after the coarse mesh. Default value: 1.
     pub subdivision_levels: u32,
+    /// How many parts each subdivision level splits a hex edge into: 2 (1 → 8 hexes) or 3
+    /// (1 → 27, a step of resolution between one level and two). Not with local refinement,
+    /// whose transitions are laid out for halved edges. Default value: 2. Measured with the
+    /// padding laid before the subdivision: on `santa_edited.skel`, 3 gave 0.718 / 0.966 at
+    /// 17 496 hexes (Table 1: .514 / .965 at 21 312; 2 gave 0.722 / 0.941 at 5 184); on the
+    /// straight tube of the tests 0.974 against 0.952.
+    pub subdivision_factor: u32,
     /// Branches split 3 × 3 × 3 after the subdivision, joined to the rest by transitions.
     /// Default value: none.
     pub local_refinement: LocalRefinementOptions,
@@ -143,6 +150,7 @@ impl MeshOptions {
         junctions: SplitOptions::DEFAULT,
         connection: ConnectionOptions::DEFAULT,
         subdivision_levels: 1,
+        subdivision_factor: 2,
         local_refinement: LocalRefinementOptions::NONE,
         pad: true,
         padding: PadOptions::DEFAULT,
@@ -166,6 +174,7 @@ impl MeshOptions {
         junctions: SplitOptions::DEFAULT,
         connection: ConnectionOptions::DEFAULT,
         subdivision_levels: 0,
+        subdivision_factor: 2,
         local_refinement: LocalRefinementOptions::NONE,
         pad: false,
         padding: PadOptions::DEFAULT,
@@ -262,7 +271,9 @@ pub fn hex_count_estimate(skeleton_vertices: f64, refined_share: f64, opts: &Mes
     };
     skeleton_vertices
         * 4.0
-        * 8f64.powf(f64::from(opts.subdivision_levels))
+        * f64::from(opts.subdivision_factor)
+            .powi(3)
+            .powf(f64::from(opts.subdivision_levels))
         * (1.0 + 26.0 * refined_share)
         * padding
 }
@@ -660,20 +671,29 @@ impl Observer for CancelOnly<'_> {
     }
 }
 
-/// `levels` subdivisions of `mesh`; with `fit_between`, the wall is fitted to it and the
+/// `levels` subdivisions of `mesh`, each splitting the edges into `factor` parts
+/// ([`MeshOptions::subdivision_factor`]); with `fit_between`, the wall is fitted to it and the
 /// mesh optimized after each but the last ([`MeshOptions::fit_between_levels`]).
 fn subdivide_levels(
     mut mesh: HexMesh,
     levels: u32,
+    factor: u32,
     fit_between: Option<&dyn Target>,
     intermediate: &OptimizeOptions,
     observer: &dyn Observer,
 ) -> Result<HexMesh, PipelineError> {
-    let Some(target) = fit_between else {
+    if factor == 2 && fit_between.is_none() {
         return Ok(subdivide(&mesh, levels));
-    };
+    }
     for level in 1..=levels {
-        mesh = subdivide(&mesh, 1);
+        mesh = if factor == 3 {
+            trisect(&mesh)?
+        } else {
+            subdivide(&mesh, 1)
+        };
+        let Some(target) = fit_between else {
+            continue;
+        };
         if level < levels {
             fit_boundary(&mut mesh, target, intermediate);
             improve(&mut mesh, target, intermediate, observer, "subdivide")?;
@@ -813,7 +833,14 @@ fn mesh_with_target(
     if pad_first {
         if levels > 1 {
             clock.start("subdivide")?;
-            mesh = subdivide_levels(mesh, levels - 1, fit_between, &intermediate, observer)?;
+            mesh = subdivide_levels(
+                mesh,
+                levels - 1,
+                opts.subdivision_factor,
+                fit_between,
+                &intermediate,
+                observer,
+            )?;
             measure("subdivide", &mesh, &mut stage_quality);
             levels = 1;
         }
@@ -829,7 +856,14 @@ fn mesh_with_target(
     }
     if levels > 0 {
         clock.start("subdivide")?;
-        mesh = subdivide_levels(mesh, levels, fit_between, &intermediate, observer)?;
+        mesh = subdivide_levels(
+            mesh,
+            levels,
+            opts.subdivision_factor,
+            fit_between,
+            &intermediate,
+            observer,
+        )?;
         // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
         // then some of its children are inverted: repair them before padding builds on them.
         let mut q = scaled_jacobians(&mesh);

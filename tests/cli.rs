@@ -204,6 +204,13 @@ fn options_file_sets_the_pipeline_and_flags_override_it() {
     assert!(run(&["--subdivide", "1"]).status.success());
     let (h, e) = hexes();
     assert_eq!(h, 32 * e, "--subdivide overrides the file");
+    assert!(
+        run(&["--subdivide", "1", "--subdivision-factor", "3"])
+            .status
+            .success()
+    );
+    let (h, e) = hexes();
+    assert_eq!(h, 108 * e, "27 hexes of each of the 4 a chunk has");
 
     std::fs::write(&options, r#"{"subdivision_levels": 0, "padd": true}"#).unwrap();
     let bad = run(&[]);
@@ -224,6 +231,12 @@ fn options_file_sets_the_pipeline_and_flags_override_it() {
     let bad = run(&["--subdivide", "7"]);
     let err = one_line_failure(&bad);
     assert!(err.contains("--subdivide 7: must be at most 3"), "{err}");
+    let bad = run(&["--subdivide", "1", "--subdivision-factor", "4"]);
+    let err = one_line_failure(&bad);
+    assert!(
+        err.contains("--subdivision-factor 4: must be 2 or 3"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -333,6 +346,7 @@ fn help_states_the_library_defaults() {
         ("--cube-angle", format!("{}", d.connection.cube_angle_deg)),
         ("--split-degree", format!("{}", d.junctions.min_degree)),
         ("--subdivide", format!("{}", d.subdivision_levels)),
+        ("--subdivision-factor", format!("{}", d.subdivision_factor)),
     ] {
         let at = help
             .find(&format!("{flag} <"))

@@ -498,7 +498,9 @@ fn dinopet_beats_table_1_under_rigid_motions() {
 /// .930, 2 400 hexes), santa_edited.skel at two subdivision levels (.514 / .965, 21 312
 /// hexes: the paper's Santa is that fine; ours at one level has 3 456 hexes and a mean of
 /// 0.929). Measured unmoved: 0.815 / 0.937 at 2 336 hexes, 0.665 / 0.967 at 20 736; the
-/// finish's straightening up to 0.98 lifted santa's mean from 0.957.
+/// finish's straightening up to 0.98 lifted santa's mean from 0.957. Santa also beats it
+/// with fewer hexes than the paper's, at one level that splits edges in three, padded before
+/// it: 0.718 / 0.966 at 17 496 hexes.
 #[test]
 fn cactus_and_santa_beat_table_1_under_rigid_motions() {
     let Some(dir) = crate::util::shared_data("skeletons") else {
@@ -508,9 +510,15 @@ fn cactus_and_santa_beat_table_1_under_rigid_motions() {
         subdivision_levels: 2,
         ..MeshOptions::DEFAULT
     };
-    for (file, opts, min, mean, paper_hexes) in [
-        ("cactus.skel", &MeshOptions::DEFAULT, 0.635, 0.930, 2400),
-        ("santa_edited.skel", &two_levels, 0.514, 0.965, 21312),
+    let mut trisected = MeshOptions {
+        subdivision_factor: 3,
+        ..MeshOptions::DEFAULT
+    };
+    trisected.padding.before_subdivision = Some(true);
+    for (file, opts, min, mean, max_hexes) in [
+        ("cactus.skel", &MeshOptions::DEFAULT, 0.635, 0.930, 2 * 2400),
+        ("santa_edited.skel", &two_levels, 0.514, 0.965, 2 * 21312),
+        ("santa_edited.skel", &trisected, 0.514, 0.965, 21312),
     ] {
         let (s, _) = read_skeleton(&dir.join(file), &Default::default()).unwrap();
         let unmoved = (glam::DQuat::IDENTITY, 1.0, glam::DVec3::ZERO);
@@ -526,7 +534,7 @@ fn cactus_and_santa_beat_table_1_under_rigid_motions() {
                 "{file} motion {k}: {q:?}"
             );
             assert!(
-                q.hex_count <= 2 * paper_hexes,
+                q.hex_count <= max_hexes,
                 "{file} motion {k}: {}",
                 q.hex_count
             );

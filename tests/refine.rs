@@ -654,3 +654,49 @@ fn padding_before_subdivision_is_laid_before_the_last_level() {
     let q = &out.report.quality;
     assert!(q.inverted_count == 0 && q.min >= 0.5, "{q:?}");
 }
+
+/// A subdivision that splits edges in three (`subdivision_factor` 3): 27 hexes for each
+/// coarse one, and the layer laid before it split into three layers of 9 per coarse wall
+/// quad. On the straight tube its means rise above those of the 1 → 8 split, with the padding
+/// laid after it (0.942 → 0.964 measured) and before it (0.952 → 0.974), as more of the
+/// hexes lie in the regular inside of the sections.
+#[test]
+fn trisection_makes_27_hexes_of_each_and_raises_the_mean() {
+    let s = crate::util::self_made("straight_tube");
+    let coarse = mesh_skeleton(&s, &MeshOptions::COARSE, &Silent)
+        .unwrap()
+        .mesh;
+    let (hexes, walls) = (
+        coarse.hexes.len(),
+        faces_on(&coarse, is_wall).iter().sum::<usize>(),
+    );
+    for pad_first in [false, true] {
+        let with = |factor: u32| {
+            let opts = MeshOptions {
+                subdivision_factor: factor,
+                padding: PadOptions {
+                    before_subdivision: Some(pad_first),
+                    ..PadOptions::DEFAULT
+                },
+                ..MeshOptions::DEFAULT
+            };
+            mesh_skeleton(&s, &opts, &Silent).unwrap()
+        };
+        let (halved, trisected) = (with(2), with(3));
+        let expected = if pad_first {
+            27 * (hexes + walls)
+        } else {
+            27 * hexes + 9 * walls
+        };
+        assert_eq!(
+            trisected.report.hex_count, expected,
+            "padded first: {pad_first}"
+        );
+        assert!(check_topology(&trisected.mesh).is_valid());
+        assert!(faces_on(&trisected.mesh, is_wall).iter().all(|&n| n <= 1));
+        let (q2, q3) = (&halved.report.quality, &trisected.report.quality);
+        eprintln!("padded first {pad_first}: split in two {q2:?}, in three {q3:?}");
+        assert!(q3.inverted_count == 0 && q3.min >= 0.8, "{q3:?}");
+        assert!(q3.mean > q2.mean + 0.015, "{q2:?} {q3:?}");
+    }
+}

@@ -74,6 +74,23 @@ impl MeshOptions {
                 rule: "at most 3 (each level multiplies the hexes by 8)",
             });
         }
+        if !matches!(self.subdivision_factor, 2 | 3) {
+            return Err(OptionError {
+                field: "subdivision_factor",
+                value: self.subdivision_factor.to_string(),
+                rule: "2 or 3 (each level splits a hex edge into that many parts)",
+            });
+        }
+        if self.subdivision_factor == 3
+            && self.subdivision_levels > 0
+            && self.local_refinement.any()
+        {
+            return Err(OptionError {
+                field: "subdivision_factor",
+                value: self.subdivision_factor.to_string(),
+                rule: "2 when local_refinement is on (its transitions are laid out for halved edges)",
+            });
+        }
         let (r, j, c, o, x) = (
             &self.resampling,
             &self.junctions,
@@ -205,9 +222,15 @@ mod tests {
     #[test]
     fn each_rule_names_its_field() {
         type Set = fn(&mut MeshOptions);
-        let refused: [(&str, Set); 31] = [
+        let refused: [(&str, Set); 34] = [
             ("subdivision_levels", |o| {
                 o.subdivision_levels = MAX_SUBDIVISION_LEVELS + 1
+            }),
+            ("subdivision_factor", |o| o.subdivision_factor = 1),
+            ("subdivision_factor", |o| o.subdivision_factor = 4),
+            ("subdivision_factor", |o| {
+                o.subdivision_factor = 3;
+                o.local_refinement.branches = vec![0];
             }),
             ("resampling.sampling", |o| o.resampling.sampling = 0.0),
             ("resampling.sampling", |o| o.resampling.sampling = f64::NAN),
@@ -293,8 +316,15 @@ mod tests {
             assert_eq!(err.field, field);
             assert!(err.to_string().starts_with(&format!("options.{field} = ")));
         }
-        let admitted: [Set; 9] = [
+        let admitted: [Set; 11] = [
             |o| o.subdivision_levels = MAX_SUBDIVISION_LEVELS,
+            |o| o.subdivision_factor = 3,
+            |o| {
+                // Without subdivision the factor means nothing.
+                o.subdivision_factor = 3;
+                o.subdivision_levels = 0;
+                o.local_refinement.max_hex_size = 1.0;
+            },
             |o| o.connection.cube_angle_deg = 90.0,
             |o| o.connection.cube_angle_deg = 0.0,
             |o| o.retry_below = Some(1.0),

@@ -484,6 +484,13 @@ fn plan(mesh: &HexMesh, selected: &[bool]) -> Result<(Vec<Role>, Vec<bool>), Loc
     Ok((roles, second_x))
 }
 
+/// Every hex split 3 × 3 × 3, the global 1 → 27 subdivision (a selection of the whole mesh
+/// needs no transitions, so only a vertex id beyond the positions is refused): a step of
+/// resolution between one 1 → 8 subdivision and two.
+pub fn trisect(mesh: &HexMesh) -> Result<HexMesh, LocalRefineError> {
+    refine_locally(mesh, &vec![true; mesh.hexes.len()]).map(|(refined, _)| refined)
+}
+
 /// Splits the selected hexes 3 × 3 × 3 and replaces their face neighbours by transitions (see
 /// the module documentation). Boundary quads of changed hexes are split with them and keep
 /// their tags; the result's new vertices follow the old ones, in the order the hexes are
@@ -718,6 +725,38 @@ mod tests {
             .map(|(q, _)| quad_area(&mesh, q))
             .sum();
         assert!((area(BoundaryTag::Wall) - wall_before).abs() < 1e-9);
+    }
+
+    #[test]
+    fn trisection_splits_every_hex_and_quad_and_keeps_the_shape() {
+        let mesh = block(3, 0.4);
+        let out = trisect(&mesh).expect("a whole mesh is always refinable");
+        assert_eq!(out.hexes.len(), 27 * 27);
+        assert_eq!(out.boundary_quads.len(), 9 * mesh.boundary_quads.len());
+        // A 9 × 9 × 9 grid of hexes has 10³ vertices: none duplicated, none missing.
+        assert_eq!(out.positions.len(), 1000);
+        let topo = check_topology(&out);
+        assert!(topo.is_valid(), "{topo:?}");
+        assert!(scaled_jacobians(&out).iter().all(|&s| s > 0.0));
+        // The tags follow their quads: 9 × 9 on each cap, and the same volume inside.
+        for cap in [0, 1] {
+            let on = |m: &HexMesh| {
+                m.boundary_tags
+                    .iter()
+                    .filter(|t| **t == BoundaryTag::Cap(cap))
+                    .count()
+            };
+            assert_eq!(on(&out), 9 * on(&mesh));
+        }
+        let volume = |m: &HexMesh| crate::refine::testing::enclosed_volume(m);
+        assert!((volume(&out) - volume(&mesh)).abs() < 1e-3 * volume(&mesh));
+        // An out-of-range vertex is refused, not split.
+        let mut bad = mesh.clone();
+        bad.hexes[0][0] = 999;
+        assert!(matches!(
+            trisect(&bad),
+            Err(LocalRefineError::VertexOutOfRange { hex: 0, .. })
+        ));
     }
 
     #[test]

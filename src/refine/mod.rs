@@ -9,7 +9,7 @@
 //! - [`pad`]: one layer of hexes over the boundary (wall, optionally caps), so that no hex has
 //!   more than one face on the padded boundary; returns [`PadStats`].
 //! - [`refine_locally`]: chosen hexes into 27, their face neighbours into conforming
-//!   transitions of 16 ([`LocalRefineStats`]).
+//!   transitions of 16 ([`LocalRefineStats`]); [`trisect`]: every hex into 27.
 //!
 //! All are pure functions and deterministic; subdivision and padding run in parallel.
 
@@ -18,7 +18,7 @@ mod numbering;
 mod pad;
 mod subdivide;
 
-pub use local::{LocalRefineError, LocalRefineStats, refine_locally};
+pub use local::{LocalRefineError, LocalRefineStats, refine_locally, trisect};
 pub use pad::{MIN_FRACTION, PadOptions, PadStats, pad};
 pub(crate) use subdivide::CORNER as HEX_CORNER_PARAMETRIC;
 pub use subdivide::subdivide;
