@@ -223,7 +223,9 @@ fn shared_graph_files_load() {
         // point's ball, dropped; tree6.cgr has four terminal branches beside a neighbour
         // (3°–20° apart), big_tree0.cgr and tree1.cgr two, tree0.cgr and tree2.cgr one, and
         // tree_filtered.cgr two (two-radius twigs whose ends' balls overlap; with the first gone, the stub that used to end inside that
-        // junction's ball continues the trunk instead), dropped. No other shared graph needs a repair.
+        // junction's ball continues the trunk instead), dropped. tree6.cgr has two pairs of edges
+        // 7° apart whose tubes overlap over their whole 12.5 radii, tree0.cgr and tree3.cgr one,
+        // merged. No other shared graph needs a repair.
         let overlaps = w
             .iter()
             .filter(|w| matches!(w, Warning::OverlappingEdge { .. }))
@@ -240,8 +242,12 @@ fn shared_graph_files_load() {
             .iter()
             .filter(|w| matches!(w, Warning::EnclosedBranch { .. }))
             .count();
+        let merged = w
+            .iter()
+            .filter(|w| matches!(w, Warning::MergedEdges { .. }))
+            .count();
         assert_eq!(
-            (overlaps, dropped, buried, enclosed),
+            (overlaps, dropped, buried, enclosed, merged),
             (
                 usize::from(file == "tree1.cgr"),
                 overlaps,
@@ -251,19 +257,33 @@ fn shared_graph_files_load() {
                     "big_tree0.cgr" | "tree1.cgr" | "tree_filtered.cgr" => 2,
                     "tree0.cgr" | "tree2.cgr" => 1,
                     _ => 0,
+                },
+                match file {
+                    "tree6.cgr" => 2,
+                    "tree0.cgr" | "tree3.cgr" => 1,
+                    _ => 0,
                 }
             ),
             "{file}: {w:?}"
         );
-        // A dropped terminal branch takes as many vertices as edges with it, one at least.
+        // A dropped terminal branch takes as many vertices as edges with it, one at least; a
+        // merge one vertex and one edge.
         let removed_vertices = count("v ") - dropped - s.positions.len();
         let removed_edges = count("e ") - overlaps - s.edges.len();
         assert_eq!(removed_vertices, removed_edges, "{file}");
-        assert!(removed_vertices >= buried + enclosed, "{file}");
-        assert_eq!(buried + enclosed == 0, removed_vertices == 0, "{file}");
+        assert!(removed_vertices >= buried + enclosed + merged, "{file}");
+        assert_eq!(
+            buried + enclosed + merged == 0,
+            removed_vertices == 0,
+            "{file}"
+        );
         let no_default = read_skeleton(path, &NO_DEFAULT);
         if file.ends_with(".cgr") {
-            assert_eq!(w.len(), 2 * overlaps + buried + enclosed, "{file}: {w:?}");
+            assert_eq!(
+                w.len(),
+                2 * overlaps + buried + enclosed + merged,
+                "{file}: {w:?}"
+            );
             let (s2, _) = no_default.unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(s2, s);
             assert!(s.radii.iter().all(|&r| r != 0.1 || text.contains(" 0.1")));

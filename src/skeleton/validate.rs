@@ -17,8 +17,9 @@
 //!
 //! Repairs, reported as [`Warning`]s: a duplicate edge (either orientation) is merged into the
 //! first; a vertex without edges is dropped and the remaining vertices are renumbered in order;
-//! an edge along a shorter one is rerouted; a terminal branch buried in its branching point's
-//! ball or in the tubes of the other branches there is dropped.
+//! an edge along a shorter one is rerouted; two long edges of a vertex whose tubes overlap
+//! along their whole length are merged into one; a terminal branch buried in its branching
+//! point's ball or in the tubes of the other branches there is dropped.
 //! Disconnected skeletons are allowed.
 
 use super::Skeleton;
@@ -144,6 +145,17 @@ pub enum Warning {
         /// Where the vertex it now starts from is.
         through: Source,
     },
+    /// Two edges leave a vertex so close together that their tubes overlap along their whole
+    /// length (their far ends nearer than the sum of their radii, both at least
+    /// [`MERGE_MIN_LENGTH_RADII`] radii long): two tubes that never part cannot be meshed as
+    /// two without folding. Their far ends were merged into one vertex, half-way between them,
+    /// with the larger radius, and the two edges into one.
+    MergedEdges {
+        /// Where the vertex merged away is.
+        at: Source,
+        /// Where the vertex it was merged into is.
+        into: Source,
+    },
     /// A terminal branch ends inside the ball of the branching point it leaves (its tube adds
     /// nothing outside that ball, and its cap could not be meshed); it was dropped.
     BuriedBranch {
@@ -204,6 +216,13 @@ impl fmt::Display for Warning {
                 at.describe("edges"),
                 through.describe("vertices")
             ),
+            Warning::MergedEdges { at, into } => write!(
+                f,
+                "{}: its tube and that of the vertex at {} overlap along the whole length of \
+                 their edges from a common vertex, merged into one (half-way between them)",
+                at.describe("vertices"),
+                into.describe("vertices")
+            ),
             Warning::BuriedBranch { at, junction } => write!(
                 f,
                 "{}: extremity inside the ball of the branching point at {}, its branch dropped",
@@ -234,7 +253,10 @@ impl fmt::Display for Warning {
 /// checks and repairs). Vertices keep their file order, minus the dropped isolated ones; edges
 /// keep their file order, minus merged duplicates.
 pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonError> {
-    let RawSkeleton { vertices, edges } = raw;
+    let RawSkeleton {
+        mut vertices,
+        edges,
+    } = raw;
     if vertices.is_empty() {
         return Err(SkeletonError::NoVertices);
     }
@@ -323,7 +345,7 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
         .flat_map(|v| v.position)
         .fold(0.0f64, |m, c| m.max(c.abs()));
     let inv = if scale > 0.0 { 1.0 / scale } else { 1.0 };
-    let scaled: Vec<DVec3> = vertices
+    let mut scaled: Vec<DVec3> = vertices
         .iter()
         .map(|v| DVec3::from_array(v.position) * inv)
         .collect();
@@ -344,7 +366,16 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
     }
 
     reroute_overlapping(&scaled, tolerance, &vertices, &mut kept, &mut warnings);
-    let buried = drop_buried_branches(&scaled, inv, &vertices, &mut kept, &mut warnings);
+    let mut buried = drop_buried_branches(&scaled, inv, &vertices, &mut kept, &mut warnings);
+    let merged = merge_parallel_edges(
+        &mut scaled,
+        inv,
+        tolerance,
+        &mut vertices,
+        &mut kept,
+        &mut warnings,
+    );
+    buried.extend(merged);
 
     // Drop isolated vertices and renumber.
     let mut used = vec![false; n];
@@ -451,6 +482,102 @@ fn reroute_overlapping(
         } else {
             kept[edge].0 = [via, far];
         }
+    }
+}
+
+/// Two edges of a vertex are merged only when both are at least this many radii long: over
+/// such a length no junction split parts two tubes that overlap (tree0.cgr and tree6.cgr have
+/// pairs 6°–7° apart over 12.5 radii, whose meshes fell to 0.200 and 0.072), while shorter
+/// close pairs are the junction split's to part (tight.json's, 25° apart over one radius:
+/// merged, its mesh fell 0.714 → 0.355).
+pub const MERGE_MIN_LENGTH_RADII: f64 = 8.0;
+
+/// Merges the far ends of every two edges (v, a), (v, b) whose tubes overlap along their
+/// whole length ([`Warning::MergedEdges`]): a and b nearer than the sum of their radii, both
+/// edges at least [`MERGE_MIN_LENGTH_RADII`] times the larger radius long. The vertex with
+/// fewer edges (the later one on a tie) moves into the other, which goes half-way between
+/// them and takes the larger radius; the first such pair in vertex order goes first, again
+/// while some are left. A merge whose point would coincide with a neighbour is not made.
+/// Each merge removes a vertex, so this ends. Returns the sources of the vertices merged away.
+fn merge_parallel_edges(
+    scaled: &mut [DVec3],
+    inv: f64,
+    tolerance: f64,
+    vertices: &mut [RawVertex],
+    kept: &mut Vec<([usize; 2], Source)>,
+    warnings: &mut Vec<Warning>,
+) -> Vec<Source> {
+    let mut refused = std::collections::HashSet::new();
+    let mut merged = Vec::new();
+    loop {
+        let incident = incidence(scaled.len(), kept);
+        let other = |e: &([usize; 2], Source), v: usize| if e.0[0] == v { e.0[1] } else { e.0[0] };
+        let radius = |x: usize| vertices[x].radius * inv;
+        let mut found = None;
+        'search: for (v, edges) in incident.iter().enumerate() {
+            for (x, &i) in edges.iter().enumerate() {
+                for &j in &edges[x + 1..] {
+                    let (a, b) = (other(&kept[i], v), other(&kept[j], v));
+                    let (ra, rb) = (radius(a), radius(b));
+                    let shorter = scaled[v]
+                        .distance(scaled[a])
+                        .min(scaled[v].distance(scaled[b]));
+                    if scaled[a].distance(scaled[b]) < ra + rb
+                        && shorter >= MERGE_MIN_LENGTH_RADII * ra.max(rb)
+                        && !refused.contains(&(a.min(b), a.max(b)))
+                    {
+                        found = Some((a, b));
+                        break 'search;
+                    }
+                }
+            }
+        }
+        let Some((a, b)) = found else {
+            return merged;
+        };
+        let (keep, gone) = if incident[b].len() > incident[a].len()
+            || (incident[b].len() == incident[a].len() && b < a)
+        {
+            (b, a)
+        } else {
+            (a, b)
+        };
+        let middle = 0.5 * (scaled[keep] + scaled[gone]);
+        let neighbours = (incident[keep].iter().chain(&incident[gone])).map(|&e| {
+            other(
+                &kept[e],
+                if kept[e].0.contains(&keep) {
+                    keep
+                } else {
+                    gone
+                },
+            )
+        });
+        if neighbours
+            .filter(|&n| n != keep && n != gone)
+            .any(|n| scaled[n].distance(middle) <= tolerance)
+        {
+            refused.insert((a.min(b), a.max(b)));
+            continue;
+        }
+        warnings.push(Warning::MergedEdges {
+            at: source_of(vertices, gone),
+            into: source_of(vertices, keep),
+        });
+        merged.push(source_of(vertices, gone));
+        scaled[keep] = middle;
+        let (pk, pg) = (vertices[keep].position, vertices[gone].position);
+        vertices[keep].position = std::array::from_fn(|k| 0.5 * pk[k] + 0.5 * pg[k]);
+        vertices[keep].radius = vertices[keep].radius.max(vertices[gone].radius);
+        for (ends, _) in kept.iter_mut() {
+            for end in ends.iter_mut() {
+                if *end == gone {
+                    *end = keep;
+                }
+            }
+        }
+        let mut seen = std::collections::HashSet::new();
+        kept.retain(|&([p, q], _)| p != q && seen.insert((p.min(q), p.max(q))));
     }
 }
 
@@ -826,6 +953,72 @@ mod tests {
                 .collect();
             proptest::prop_assert_eq!(warnings, expected);
         }
+    }
+
+    /// Vertex 0 (radius 1) with a trunk down, and two branches of `length` leaving it
+    /// `angle_deg` apart, each going on beyond (so that neither is a terminal branch the
+    /// burial rules would drop).
+    fn close_pair(length: f64, angle_deg: f64) -> RawSkeleton {
+        let (s, c) = (angle_deg.to_radians() / 2.0).sin_cos();
+        let (a, b) = (
+            [length * c, length * s, 0.0],
+            [length * c, -length * s, 0.0],
+        );
+        RawSkeleton {
+            vertices: vec![
+                v(0, [0.0; 3]),
+                v(1, [-20.0, 0.0, 0.0]),
+                v(2, a),
+                v(3, b),
+                v(4, [a[0], a[1] + 20.0, 0.0]),
+                v(5, [b[0], b[1] - 20.0, 0.0]),
+            ],
+            edges: vec![e(0, 0, 1), e(1, 0, 2), e(2, 0, 3), e(3, 2, 4), e(4, 3, 5)],
+        }
+    }
+
+    #[test]
+    fn long_edges_whose_tubes_never_part_are_merged() {
+        // 12.5 radii long and 7° apart, as in tree6.cgr: the far ends are 1.53 apart, within
+        // the sum of the radii (2).
+        let (sk, warnings) = validate(close_pair(12.5, 7.0)).unwrap();
+        assert_eq!(
+            warnings,
+            vec![Warning::MergedEdges {
+                at: Source::Index(3),
+                into: Source::Index(2)
+            }]
+        );
+        assert!(warnings[0].to_string().starts_with("vertices[3]: "));
+        // One vertex and one edge fewer; the merged vertex lies half-way, on the x axis, and
+        // carries both continuations.
+        assert_eq!(sk.positions.len(), 5);
+        assert_eq!(sk.edges.len(), 4);
+        let merged = sk.positions[2];
+        assert!((merged - DVec3::new(12.5 * 3.5f64.to_radians().cos(), 0.0, 0.0)).length() < 1e-9);
+        let degree = sk.edges.iter().filter(|e| e.contains(&2)).count();
+        assert_eq!(degree, 3);
+    }
+
+    #[test]
+    fn close_pairs_that_part_or_are_short_are_kept() {
+        // Far ends beyond the sum of the radii (25° apart over 12.5 radii: 5.4), or edges
+        // shorter than MERGE_MIN_LENGTH_RADII (7° apart over 4 radii), or a dense straight
+        // chain, whose neighbours of a vertex lie on opposite sides: nothing merged.
+        for raw in [close_pair(12.5, 25.0), close_pair(4.0, 7.0)] {
+            let (sk, warnings) = validate(raw).unwrap();
+            assert!(warnings.is_empty(), "{warnings:?}");
+            assert_eq!(sk.positions.len(), 6);
+        }
+        let chain = RawSkeleton {
+            vertices: (0..10).map(|i| v(i, [0.3 * i as f64, 0.0, 0.0])).collect(),
+            edges: (0..9).map(|i| e(i as usize, i, i + 1)).collect(),
+        };
+        let (sk, warnings) = validate(chain).unwrap();
+        assert!(
+            warnings.is_empty() && sk.positions.len() == 10,
+            "{warnings:?}"
+        );
     }
 
     #[test]
