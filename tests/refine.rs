@@ -612,19 +612,24 @@ fn padding_before_subdivision_lays_two_layers_and_raises_the_mean() {
     }
 }
 
+/// The hexes and wall quads of `s`'s coarse mesh, which the refined meshes' counts follow.
+fn coarse_hexes_and_wall_quads(s: &tubehex::skeleton::Skeleton) -> (usize, usize) {
+    let coarse = mesh_skeleton(s, &MeshOptions::COARSE, &Silent)
+        .unwrap()
+        .mesh;
+    (
+        coarse.hexes.len(),
+        faces_on(&coarse, is_wall).iter().sum::<usize>(),
+    )
+}
+
 /// With two subdivision levels, the layer is laid before the last one: still two layers (a
 /// coarse wall quad gives 4 wall quads, each 8 hexes), not the four that padding the coarse
 /// mesh would make.
 #[test]
 fn padding_before_subdivision_is_laid_before_the_last_level() {
     let s = crate::util::self_made("straight_tube");
-    let coarse = mesh_skeleton(&s, &MeshOptions::COARSE, &Silent)
-        .unwrap()
-        .mesh;
-    let (hexes, walls) = (
-        coarse.hexes.len(),
-        faces_on(&coarse, is_wall).iter().sum::<usize>(),
-    );
+    let (hexes, walls) = coarse_hexes_and_wall_quads(&s);
     let opts = MeshOptions {
         subdivision_levels: 2,
         padding: PadOptions {
@@ -663,13 +668,7 @@ fn padding_before_subdivision_is_laid_before_the_last_level() {
 #[test]
 fn trisection_makes_27_hexes_of_each_and_raises_the_mean() {
     let s = crate::util::self_made("straight_tube");
-    let coarse = mesh_skeleton(&s, &MeshOptions::COARSE, &Silent)
-        .unwrap()
-        .mesh;
-    let (hexes, walls) = (
-        coarse.hexes.len(),
-        faces_on(&coarse, is_wall).iter().sum::<usize>(),
-    );
+    let (hexes, walls) = coarse_hexes_and_wall_quads(&s);
     for pad_first in [false, true] {
         let with = |factor: u32| {
             let opts = MeshOptions {

@@ -543,20 +543,12 @@ fn merge_parallel_edges(
             (a, b)
         };
         let middle = 0.5 * (scaled[keep] + scaled[gone]);
-        let neighbours = (incident[keep].iter().chain(&incident[gone])).map(|&e| {
-            other(
-                &kept[e],
-                if kept[e].0.contains(&keep) {
-                    keep
-                } else {
-                    gone
-                },
-            )
-        });
-        if neighbours
+        // The merged point must not fall on another neighbour of either vertex.
+        let on_a_neighbour = (incident[keep].iter().chain(&incident[gone]))
+            .flat_map(|&e| kept[e].0)
             .filter(|&n| n != keep && n != gone)
-            .any(|n| scaled[n].distance(middle) <= tolerance)
-        {
+            .any(|n| scaled[n].distance(middle) <= tolerance);
+        if on_a_neighbour {
             refused.insert((a.min(b), a.max(b)));
             continue;
         }
@@ -1017,6 +1009,19 @@ mod tests {
         let (sk, warnings) = validate(chain).unwrap();
         assert!(
             warnings.is_empty() && sk.positions.len() == 10,
+            "{warnings:?}"
+        );
+        // A pair that would merge onto a neighbour of one of its vertices stays apart.
+        let mut blocked = close_pair(12.5, 7.0);
+        let middle = [12.5 * 3.5f64.to_radians().cos(), 0.0, 0.0];
+        // (It goes on, so that the stub is not buried in vertex 2's ball.)
+        blocked.vertices.push(v(6, middle));
+        blocked.vertices.push(v(7, [middle[0], 0.0, 20.0]));
+        blocked.edges.push(e(5, 2, 6));
+        blocked.edges.push(e(6, 6, 7));
+        let (sk, warnings) = validate(blocked).unwrap();
+        assert!(
+            warnings.is_empty() && sk.positions.len() == 8,
             "{warnings:?}"
         );
     }
