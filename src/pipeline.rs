@@ -866,11 +866,26 @@ fn mesh_with_target(
         )?;
         // A hex valid at its corners and centre (Verdict's test) can still fold inside, and
         // then some of its children are inverted: repair them before padding builds on them.
+        // When the padding is laid already, only the fit and the last optimization follow,
+        // which shape the mesh anyway: the repair only untangles (fertility.off's stage took
+        // 680 ms of its 1.6 s with the quality phases, 20 ms without).
         let mut q = scaled_jacobians(&mesh);
         if let Some(target) = target
             && q.iter().any(|&s| s <= 0.0)
         {
-            improve(&mut mesh, target, &intermediate, observer, "subdivide")?;
+            let untangle_only = OptimizeOptions {
+                quality_sweeps: 0,
+                polish_sweeps: 0,
+                finish_sweeps: 0,
+                close_gaps: Some(false),
+                ..intermediate
+            };
+            let repair = if pad_first {
+                &untangle_only
+            } else {
+                &intermediate
+            };
+            improve(&mut mesh, target, repair, observer, "subdivide")?;
             q = scaled_jacobians(&mesh);
         }
         stage_quality.push(stage_quality_from("subdivide", &mesh, &q));

@@ -51,6 +51,10 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
             r.hex_count, r.quality.min, r.quality.mean, r.surface_distance
         );
         assert_eq!(r.quality.inverted_count, 0, "{name}");
+        // Children that subdivision inverts (fertility's) are untangled in that stage, before
+        // the fit, which moves the wall only.
+        let subdivided = r.stage_quality.iter().find(|s| s.stage == "subdivide");
+        assert_eq!(subdivided.map(|s| s.inverted_count), Some(0), "{name}");
         // One closed boundary whose genus is the surface's: the extracted skeleton has its
         // cycles (fertility: 4).
         assert_valid_topology(&out.mesh, genus, 1);
