@@ -65,18 +65,13 @@ fn boundary_quads(mesh: &HexMesh) -> std::borrow::Cow<'_, [[u32; 4]]> {
     }
 }
 
-/// (max, sum, count) of the distances of the points to a shape, in parallel.
+/// (max, sum, count) of the distances of the points to a shape: measured in parallel, summed
+/// in the points' order, so that the same input always reports the same mean (a parallel
+/// reduction's order follows the threads' work stealing, and the last bit of the sum with it).
 fn reduce(points: &[DVec3], distance: impl Fn(DVec3) -> f64 + Sync) -> (f64, f64, usize) {
-    points
-        .par_iter()
-        .map(|&p| {
-            let d = distance(p);
-            (d, d, 1)
-        })
-        .reduce(
-            || (0.0, 0.0, 0),
-            |a, b| (a.0.max(b.0), a.1 + b.1, a.2 + b.2),
-        )
+    let distances: Vec<f64> = points.par_iter().map(|&p| distance(p)).collect();
+    let max = distances.iter().copied().fold(0.0, f64::max);
+    (max, distances.iter().sum(), distances.len())
 }
 
 /// The distances between the boundary of `mesh` and `surface` (see the module documentation).
