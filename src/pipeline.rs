@@ -259,7 +259,7 @@ pub enum PipelineError {
 pub const MAX_HEXES: u32 = u32::MAX;
 
 /// Upper estimate of a run's hex count from the (resampled) skeleton's vertex count: 4 hexes
-/// per skeleton edge, ×8 per subdivision level, the locally refined share (0 to 1 of the
+/// per skeleton edge, ×8 per subdivision level (×27 with `subdivision_factor` 3), the locally refined share (0 to 1 of the
 /// edges) ×27, padding up to ×2 (×3 laid before the last subdivision level: a hex there has up to two
 /// faces on the boundary). Plain arithmetic on `f64`, so absurd options give a large number
 /// rather than an overflow.

@@ -233,5 +233,12 @@ mod tests {
         let skeleton = hex_count_estimate(100.0, 0.0, &MeshOptions::DEFAULT);
         assert_eq!(surface, 1.5 * skeleton);
         assert_eq!(hex_count_estimate(100.0, 0.0, &o), skeleton);
+        // Edges split in three count 27 hexes per level instead of 8.
+        let trisected = MeshOptions {
+            subdivision_factor: 3,
+            ..MeshOptions::DEFAULT
+        };
+        let estimate = hex_count_estimate(100.0, 0.0, &trisected);
+        assert!((estimate - 27.0 / 8.0 * skeleton).abs() < 1e-9 * skeleton);
     }
 }
