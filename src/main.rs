@@ -79,7 +79,8 @@ struct MeshArgs {
     /// kind with the best local quality.
     #[arg(long)]
     paper_priority: bool,
-    /// Global 1 → 8 subdivision levels after the coarse mesh [default: 1].
+    /// Global subdivision levels after the coarse mesh, each 1 → 8 (1 → 27 with
+    /// `--subdivision-factor 3`) [default: 1].
     #[arg(long)]
     subdivide: Option<u32>,
     /// Split each hex edge into this many parts per subdivision level: 2 (1 → 8 hexes) or 3

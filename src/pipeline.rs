@@ -259,9 +259,9 @@ pub enum PipelineError {
 pub const MAX_HEXES: u32 = u32::MAX;
 
 /// Upper estimate of a run's hex count from the (resampled) skeleton's vertex count: 4 hexes
-/// per skeleton edge, ×8 per subdivision level (×27 with `subdivision_factor` 3), the locally refined share (0 to 1 of the
-/// edges) ×27, padding up to ×2 (×3 laid before the last subdivision level: a hex there has up to two
-/// faces on the boundary). Plain arithmetic on `f64`, so absurd options give a large number
+/// per skeleton edge, ×8 per subdivision level (×27 with `subdivision_factor` 3), the
+/// locally refined share (0 to 1 of the edges) ×27, padding up to ×2 (×3 laid before the last
+/// subdivision level: a hex there has up to two faces on the boundary). Plain arithmetic on `f64`, so absurd options give a large number
 /// rather than an overflow.
 pub fn hex_count_estimate(skeleton_vertices: f64, refined_share: f64, opts: &MeshOptions) -> f64 {
     let padding = match (opts.pad, pads_before_subdivision(opts)) {
@@ -868,7 +868,7 @@ fn mesh_with_target(
         // then some of its children are inverted: repair them before padding builds on them.
         // When the padding is laid already, only the fit and the last optimization follow,
         // which shape the mesh anyway: the repair only untangles (fertility.off's stage took
-        // 680 ms of its 1.6 s with the quality phases, 20 ms without).
+        // 680 ms of its 1.7 s with the quality phases, 2.7 ms without).
         let mut q = scaled_jacobians(&mesh);
         if let Some(target) = target
             && q.iter().any(|&s| s <= 0.0)

@@ -4,8 +4,8 @@
 
 use super::MeshOptions;
 
-/// The most global subdivisions the pipeline makes: each multiplies the hexes by 8, and a
-/// fourth would take even a small skeleton past millions.
+/// The most global subdivisions the pipeline makes: each multiplies the hexes by 8 (or 27),
+/// and a fourth would take even a small skeleton past millions.
 pub const MAX_SUBDIVISION_LEVELS: u32 = 3;
 // The rule's text below says 3.
 const _: () = assert!(MAX_SUBDIVISION_LEVELS == 3);
@@ -71,7 +71,7 @@ impl MeshOptions {
             return Err(OptionError {
                 field: "subdivision_levels",
                 value: self.subdivision_levels.to_string(),
-                rule: "at most 3 (each level multiplies the hexes by 8)",
+                rule: "at most 3 (each level multiplies the hexes by 8, or 27 split in three)",
             });
         }
         if !matches!(self.subdivision_factor, 2 | 3) {

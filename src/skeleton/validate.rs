@@ -409,7 +409,7 @@ pub fn validate(raw: RawSkeleton) -> Result<(Skeleton, Vec<Warning>), SkeletonEr
 
 /// The repairs [`validate`] makes, applied to a skeleton built in code (an extracted one):
 /// edges along shorter ones rerouted, branches buried in a junction's ball or beside a
-/// neighbour's tube dropped, vertices renumbered. `None` when it is not valid input (the
+/// neighbour's tube dropped, long edges whose tubes never part merged, vertices renumbered. `None` when it is not valid input (the
 /// caller keeps it as it is); the warnings' sources are vertex and edge indices.
 pub fn repair(skeleton: &Skeleton) -> Option<(Skeleton, Vec<Warning>)> {
     let raw = RawSkeleton::indexed(
@@ -436,12 +436,11 @@ fn reroute_overlapping(
     loop {
         // Indexed by vertex, so that the first overlap found does not depend on hashing.
         let incident = incidence(scaled.len(), kept);
-        let other = |e: &([usize; 2], Source), v: usize| if e.0[0] == v { e.0[1] } else { e.0[0] };
         let mut change = None;
         'search: for (v, edges) in incident.iter().enumerate() {
             for (x, &i) in edges.iter().enumerate() {
                 for &j in &edges[x + 1..] {
-                    let (a, b) = (other(&kept[i], v), other(&kept[j], v));
+                    let (a, b) = (other_end(kept[i].0, v), other_end(kept[j].0, v));
                     let (da, db) = (scaled[a] - scaled[v], scaled[b] - scaled[v]);
                     let (la, lb) = (da.length(), db.length());
                     if da.dot(db) >= cos_limit * la * lb {
@@ -463,15 +462,7 @@ fn reroute_overlapping(
         if scaled[via].distance(scaled[far]) <= tolerance {
             // The two ends coincide: `far` is the same point as `via`, so it becomes `via`.
             kept.remove(edge);
-            for (ends, _) in kept.iter_mut() {
-                for end in ends.iter_mut() {
-                    if *end == far {
-                        *end = via;
-                    }
-                }
-            }
-            let mut seen = std::collections::HashSet::new();
-            kept.retain(|&([p, q], _)| p != q && seen.insert((p.min(q), p.max(q))));
+            replace_vertex(kept, far, via);
             continue;
         }
         let exists = kept
@@ -511,13 +502,12 @@ fn merge_parallel_edges(
     let mut merged = Vec::new();
     loop {
         let incident = incidence(scaled.len(), kept);
-        let other = |e: &([usize; 2], Source), v: usize| if e.0[0] == v { e.0[1] } else { e.0[0] };
         let radius = |x: usize| vertices[x].radius * inv;
         let mut found = None;
         'search: for (v, edges) in incident.iter().enumerate() {
             for (x, &i) in edges.iter().enumerate() {
                 for &j in &edges[x + 1..] {
-                    let (a, b) = (other(&kept[i], v), other(&kept[j], v));
+                    let (a, b) = (other_end(kept[i].0, v), other_end(kept[j].0, v));
                     let (ra, rb) = (radius(a), radius(b));
                     let shorter = scaled[v]
                         .distance(scaled[a])
@@ -561,15 +551,7 @@ fn merge_parallel_edges(
         let (pk, pg) = (vertices[keep].position, vertices[gone].position);
         vertices[keep].position = std::array::from_fn(|k| 0.5 * pk[k] + 0.5 * pg[k]);
         vertices[keep].radius = vertices[keep].radius.max(vertices[gone].radius);
-        for (ends, _) in kept.iter_mut() {
-            for end in ends.iter_mut() {
-                if *end == gone {
-                    *end = keep;
-                }
-            }
-        }
-        let mut seen = std::collections::HashSet::new();
-        kept.retain(|&([p, q], _)| p != q && seen.insert((p.min(q), p.max(q))));
+        replace_vertex(kept, gone, keep);
     }
 }
 
@@ -592,10 +574,7 @@ fn drop_buried_branches(
     warnings: &mut Vec<Warning>,
 ) -> Vec<Source> {
     let mut incident = incidence(scaled.len(), kept);
-    let other = |e: usize, v: usize| {
-        let [a, b] = kept[e].0;
-        if a == v { b } else { a }
-    };
+    let other = |e: usize, v: usize| other_end(kept[e].0, v);
     // From `v` along `e`, the path's edges up to the first vertex of degree ≠ 2 (or back at
     // `v`), and that vertex.
     let walk = |incident: &[Vec<usize>], v: usize, e: usize| -> (Vec<usize>, usize) {
@@ -787,6 +766,25 @@ fn burial(
 }
 
 /// For each vertex, the indices of the `kept` edges at it, in edge order.
+/// The end of an edge that is not `v`.
+fn other_end([a, b]: [usize; 2], v: usize) -> usize {
+    if a == v { b } else { a }
+}
+
+/// Vertex `gone` becomes `into` in every kept edge; edges that then join a vertex to itself
+/// or repeat an earlier one are dropped.
+fn replace_vertex(kept: &mut Vec<([usize; 2], Source)>, gone: usize, into: usize) {
+    for (ends, _) in kept.iter_mut() {
+        for end in ends.iter_mut() {
+            if *end == gone {
+                *end = into;
+            }
+        }
+    }
+    let mut seen = std::collections::HashSet::new();
+    kept.retain(|&([p, q], _)| p != q && seen.insert((p.min(q), p.max(q))));
+}
+
 fn incidence(n: usize, kept: &[([usize; 2], Source)]) -> Vec<Vec<usize>> {
     let mut incident: Vec<Vec<usize>> = vec![Vec::new(); n];
     for (i, &([a, b], _)) in kept.iter().enumerate() {
@@ -858,10 +856,7 @@ mod tests {
         let mut drops = Vec::new();
         loop {
             let incident = incidence(scaled.len(), kept);
-            let other = |e: usize, v: usize| {
-                let [a, b] = kept[e].0;
-                if a == v { b } else { a }
-            };
+            let other = |e: usize, v: usize| other_end(kept[e].0, v);
             let mut found = None;
             'leaves: for leaf in (0..scaled.len()).filter(|&v| incident[v].len() == 1) {
                 let (mut v, mut e) = (leaf, incident[leaf][0]);
