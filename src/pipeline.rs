@@ -6,7 +6,7 @@
 use crate::connection::{self, Connection, ConnectionKind, ConnectionOptions};
 use crate::extract::{ExtractError, ExtractOptions, ExtractStats};
 use crate::fit::{SurfaceDistance, SurfaceTarget, Target, TubeTarget};
-use crate::frames::compute_frames;
+use crate::frames::{compute_frames, section_axes};
 use crate::hexmesh::{HexMesh, build_hex_mesh};
 use crate::optimize::{
     CornerMeasure, FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians,
@@ -33,7 +33,9 @@ mod surface_job;
 pub use check::{MAX_SUBDIVISION_LEVELS, OptionError};
 use local_refinement::refine_branches;
 pub use local_refinement::{LocalRefinementOptions, LocalRefinementReport, named_branches};
-pub use surface_job::{PADDING_RETRY_REACH, SURFACE_DISTANCE_BOUND, mesh_surface};
+pub use surface_job::{
+    MAX_POSE_RETRIES, PADDING_RETRY_REACH, POSE_RETRY_BELOW, SURFACE_DISTANCE_BOUND, mesh_surface,
+};
 
 /// Options of the whole pipeline.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -112,11 +114,34 @@ pub struct MeshOptions {
     /// Default value: false, as the canonical pose is one more draw from the spread the
     /// motions make (README, Status): it lowered the summed minima over the 55 skeleton
     /// inputs 36.20 → 36.04 (the floor reached on 45 against 44) and over the five shared
-    /// surfaces 2.41 → 1.92 (vessel.off 0.676 → 0.358). Off, an input whose bounding box
-    /// diagonal is outside [2^-64, 2^64] is still meshed at an exact power-of-two scaling
+    /// surfaces 2.41 → 1.92 (vessel.off 0.676 → 0.358); on fertility.off every one of its 24
+    /// turns ([`MeshOptions::pose_retries`]) has boundary quads inside other hexes, where the
+    /// surface as given has none. Off, an input whose bounding box diagonal is outside
+    /// [2^-64, 2^64] is still meshed at an exact power-of-two scaling
     /// ([`Pose::rescaling`](crate::pose::Pose::rescaling)), as the quality measures would
     /// overflow or underflow.
     pub canonical_pose: bool,
+    /// A surface job whose mesh keeps an inverted hex, a boundary quad inside another hex or a
+    /// minimum scaled Jacobian below 0.5 is made again, at most this many times (at most 23),
+    /// each time in another canonical pose of the surface ([`Pose::turned`]: its canonical
+    /// pose turned by one of the 24 rotations that map the axes onto each other; the first
+    /// retry is the canonical pose itself unless [`MeshOptions::canonical_pose`] made the first
+    /// run in it). Another pose is another draw of the extraction's and the optimizer's paths.
+    /// The best run is kept: fewest inverted hexes, then without self-overlap, then within the
+    /// distance bound ([`SURFACE_DISTANCE_BOUND`](surface_job::SURFACE_DISTANCE_BOUND)), then
+    /// the highest minimum. Default value: 1. Twenty-sixth session, the five shared surfaces
+    /// each unmoved and under four rigid motions with scaling: horse.off's worst minimum of
+    /// its five poses 0.094 → 0.606 (its canonical pose has 0.627).
+    ///
+    /// [`Pose::turned`]: crate::pose::Pose::turned
+    pub pose_retries: usize,
+    /// Turn the frames of each branch towards the principal axes of the target surface's
+    /// cross-sections (surface jobs; a skeleton's tube is round), measured by rays in the
+    /// plane normal to the skeleton at each joint: an elongated section stretches the quads of
+    /// a chunk along its long axis, where they only lengthen, rather than across, where they
+    /// shear. On an elliptic cylinder of aspect 3 the mean scaled Jacobian was 0.835 with the
+    /// section at 45° to the frames, 0.912 with them turned. Default value: true.
+    pub align_to_sections: bool,
     /// With more than one subdivision level, fit the wall to the target and optimize after
     /// each level but the last, so that the wall the next level splits already lies on the
     /// target: otherwise the new wall vertices sit on the coarse wall's chords, across the
@@ -136,6 +161,8 @@ pub struct MeshOptions {
 const DEFAULT_TUBE_BLEND: f64 = 0.15;
 /// [`MeshOptions::retries`]' default.
 const DEFAULT_RETRIES: usize = 5;
+/// [`MeshOptions::pose_retries`]' default.
+const DEFAULT_POSE_RETRIES: usize = 1;
 /// [`MeshOptions::retry_below`]'s value for skeleton jobs: the floor issue 3 asks for.
 const DEFAULT_RETRY_BELOW: f64 = 0.5;
 /// Runs whose first mesh has more hexes than this are not repeated for a low minimum (see
@@ -161,6 +188,8 @@ impl MeshOptions {
         retries: DEFAULT_RETRIES,
         retry_below: None,
         canonical_pose: false,
+        pose_retries: DEFAULT_POSE_RETRIES,
+        align_to_sections: true,
         fit_between_levels: None,
     };
 }
@@ -185,6 +214,8 @@ impl MeshOptions {
         retries: DEFAULT_RETRIES,
         retry_below: None,
         canonical_pose: false,
+        pose_retries: DEFAULT_POSE_RETRIES,
+        align_to_sections: true,
         fit_between_levels: None,
     };
 }
@@ -416,6 +447,11 @@ pub struct Attempt {
     /// bounding-box diagonal. Measured on the best run of each padding only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hausdorff_relative: Option<f64>,
+    /// Surface jobs: the turn of the canonical pose it was made in (see
+    /// [`MeshOptions::pose_retries`]; 0 is the canonical pose itself), none when made in the
+    /// pose given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub canonical_turn: Option<usize>,
     /// Whether its mesh is the one returned.
     pub chosen: bool,
 }
@@ -467,7 +503,7 @@ pub struct MeshOutput {
 
 /// Every stage, in the order they run; a run skips some (no extraction for a skeleton, no
 /// optimization when switched off), and reports each one's place in this list.
-const STAGES: [&str; 15] = [
+const STAGES: [&str; 16] = [
     "extract",
     "junctions",
     "resample",
@@ -483,6 +519,7 @@ const STAGES: [&str; 15] = [
     "quality",
     "retry",
     "padding_retry",
+    "pose_retry",
 ];
 
 /// Times the stages of a run and tells the observer where it is.
@@ -533,7 +570,7 @@ pub fn mesh_skeleton(
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
     let clock = Clock::new(observer);
-    let pose = pose::chosen(opts, &input.positions);
+    let pose = pose::chosen(opts.canonical_pose, &input.positions);
     let Some(pose) = pose else {
         return mesh_with_retries(input, None, opts, clock);
     };
@@ -564,6 +601,7 @@ fn mesh_with_retries(
         self_overlap_faces: out.report.self_overlap_faces,
         padded_before_subdivision: pads_before_subdivision(o),
         hausdorff_relative: None,
+        canonical_turn: None,
         chosen: false,
     };
     let mut attempts = vec![attempt_of(&best, opts)];
@@ -765,7 +803,16 @@ fn mesh_with_target(
         || (branches(&skeleton), skeleton.cycle_count()),
     );
     clock.start("frames")?;
-    let frames = compute_frames(&skeleton, &branch_list, &connections, &incident);
+    let sections = surface
+        .filter(|_| opts.align_to_sections)
+        .map(|s| section_axes(&skeleton, &incident, &|o, d| s.ray_hit(o, d)));
+    let frames = compute_frames(
+        &skeleton,
+        &branch_list,
+        &connections,
+        &incident,
+        sections.as_deref(),
+    );
     clock.start("chunks")?;
     let (mut mesh, _) = build_hex_mesh(&skeleton, &connections, &frames, &incident);
     // The scaled Jacobians of the mesh as it is now: every stage that moves or replaces
@@ -1107,7 +1154,7 @@ fn local_min_sj(skeleton: &Skeleton, v: usize, neighbours: &[u32], c: &Connectio
     let incident = star.incident_edges();
     let mut connections = vec![c.clone()];
     connections.extend(std::iter::repeat_n(Connection::Cap, neighbours.len()));
-    let frames = compute_frames(&star, &branches(&star), &connections, &incident);
+    let frames = compute_frames(&star, &branches(&star), &connections, &incident, None);
     let (mesh, _) = build_hex_mesh(&star, &connections, &frames, &incident);
     // A few dozen hexes, inside a parallel pass over the vertices already: sequentially.
     min_scaled_jacobian(&mesh)

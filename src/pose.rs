@@ -104,6 +104,18 @@ impl Pose {
         )
     }
 
+    /// The same pose turned by the `k`-th of the 24 rotations that map the coordinate axes
+    /// onto each other (`k` modulo 24; 0 is no turn, 1 and 2 turn the axes cyclically, x → y →
+    /// z → x, once and twice): another canonical pose of the input.
+    pub fn turned(mut self, k: usize) -> Pose {
+        let [x, y, z] = [self.axes.row(0), self.axes.row(1), self.axes.row(2)];
+        self.axes = DMat3::from_cols_array_2d(
+            &cube_rotation(k % 24).map(|(row, sign)| ([x, y, z][row] * sign).to_array()),
+        )
+        .transpose();
+        self
+    }
+
     /// For an input whose bounding box has a diagonal outside [2^-64, 2^64], a scaling by a
     /// power of two that brings the diagonal into [1, 2); None for every other input (and
     /// for an empty or non-finite one). The quality measures multiply three squared lengths,
@@ -162,6 +174,32 @@ impl Pose {
     pub fn length_from_canonical(&self, l: f64) -> f64 {
         l / self.scale
     }
+}
+
+/// The `k`-th (0..24) rotation that maps the coordinate axes onto each other, as the source
+/// row and sign of each new row: the even permutations (identity, then the cyclic turns) with
+/// an even number of sign flips first, then the odd ones with an odd number.
+fn cube_rotation(k: usize) -> [(usize, f64); 3] {
+    const EVEN: [[usize; 3]; 3] = [[0, 1, 2], [2, 0, 1], [1, 2, 0]];
+    const ODD: [[usize; 3]; 3] = [[1, 0, 2], [0, 2, 1], [2, 1, 0]];
+    const EVEN_SIGNS: [[f64; 3]; 4] = [
+        [1.0, 1.0, 1.0],
+        [1.0, -1.0, -1.0],
+        [-1.0, 1.0, -1.0],
+        [-1.0, -1.0, 1.0],
+    ];
+    const ODD_SIGNS: [[f64; 3]; 4] = [
+        [-1.0, -1.0, -1.0],
+        [-1.0, 1.0, 1.0],
+        [1.0, -1.0, 1.0],
+        [1.0, 1.0, -1.0],
+    ];
+    let (perm, signs) = if k < 12 {
+        (EVEN[k % 3], EVEN_SIGNS[k / 3])
+    } else {
+        (ODD[(k - 12) % 3], ODD_SIGNS[(k - 12) / 3])
+    };
+    [0, 1, 2].map(|i| (perm[i], signs[i]))
 }
 
 /// `x` rounded to `bits` bits of mantissa (unchanged when zero or not finite).
@@ -305,5 +343,32 @@ mod tests {
         assert!(y.y.abs() < 1e-7 && y.z.abs() < 1e-7 && y.x > 0.0, "{y}");
         assert_eq!(round_to_bits(0.0, 26), 0.0);
         assert_eq!(round_to_bits(1.0 + 1e-12, 26), 1.0);
+    }
+
+    #[test]
+    fn the_24_turns_are_the_rotations_of_the_axes() {
+        let pose = Pose::of_points(&cloud()).unwrap();
+        let mut seen: Vec<DMat3> = Vec::new();
+        for k in 0..24 {
+            let a = pose.turned(k).axes;
+            // A proper rotation whose rows are the original rows, permuted and signed.
+            assert!((a.determinant() - 1.0).abs() < 1e-12, "{k}");
+            for row in [a.row(0), a.row(1), a.row(2)] {
+                let matches = [pose.axes.row(0), pose.axes.row(1), pose.axes.row(2)]
+                    .iter()
+                    .filter(|r| (row - **r).length() < 1e-12 || (row + **r).length() < 1e-12)
+                    .count();
+                assert_eq!(matches, 1, "{k}");
+            }
+            assert!(seen.iter().all(|b| !b.abs_diff_eq(a, 0.5)), "{k}");
+            seen.push(a);
+        }
+        assert_eq!(pose.turned(0), pose);
+        assert_eq!(pose.turned(24), pose);
+        // The first two turns are the cyclic ones: x → y → z → x.
+        let once = pose.turned(1).axes;
+        assert!((once.row(1) - pose.axes.row(0)).length() < 1e-12);
+        assert!((once.row(2) - pose.axes.row(1)).length() < 1e-12);
+        assert!((once.row(0) - pose.axes.row(2)).length() < 1e-12);
     }
 }

@@ -27,6 +27,7 @@ pub(crate) mod shapes;
 use crate::fit::SurfaceTarget;
 use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
+use glam::DVec3;
 use std::time::Instant;
 
 /// Parameters of the extraction. Lengths are relative to the bounding-box diagonal or to the
@@ -83,6 +84,13 @@ pub struct ExtractOptions {
     /// distance within 0.3 of its shortest edge: the flow and the smoothing cut the corners
     /// of bent limbs. Default value: true.
     pub recenter: bool,
+    /// Grow a branch into each limb the contraction flattened away: a thin, flat limb (a
+    /// horse's ear) contracts into a sheet that folds into its parent's curve, and keeps only
+    /// its medial points, far outside every tube of the skeleton. A limb is grown where a
+    /// cluster of them lies more than 1 % of the bounding-box diagonal and 3 of its own radii
+    /// outside, and the shape half-way out is narrower than it is long (the rim of a flat or
+    /// wide section is not). Default value: true.
+    pub grow_protrusions: bool,
 }
 
 impl ExtractOptions {
@@ -104,6 +112,7 @@ impl ExtractOptions {
         smoothing_iterations: 3,
         extend_extremities: true,
         recenter: true,
+        grow_protrusions: true,
     };
 
     /// Sets [`ExtractOptions::target_vertices`].
@@ -199,6 +208,9 @@ pub struct CleanCounts {
     /// a neighbour's tube).
     #[serde(default)]
     pub dropped_branches: usize,
+    /// Branches grown into protrusions the contraction had flattened away (a thin ear).
+    #[serde(default)]
+    pub grown_branches: usize,
 }
 
 /// What the extraction did.
@@ -331,6 +343,8 @@ fn extract(
 
     let mut m = mesh::Mesh::new(pos, faces);
     check()?;
+    // The medial points also find the limbs the contraction flattens away (clean::protrude).
+    let medial: Vec<DVec3> = medial_points.iter().flatten().copied().collect();
     let outcome = contract::contract(&mut m, medial_points, opts.min_edge_rel * diag, opts, stop)?;
     stats.iterations = outcome.iterations;
     stats.converged = outcome.converged;
@@ -350,7 +364,7 @@ fn extract(
     stats.curve_edges = graph.edges.len();
     stats.timings.curve_ms = lap();
 
-    let skeleton = clean::clean(graph, &query, diag, opts, &mut stats.cleaning);
+    let skeleton = clean::clean(graph, &query, &medial, diag, opts, &mut stats.cleaning);
     // The repairs a read skeleton gets: a branch beside a neighbour's tube cannot be meshed
     // as a tube of its own (fertility.off has two; 0.190 / 0.821 → 0.197 / 0.828, its
     // Hausdorff distance 5.14 → 4.81 %).

@@ -192,7 +192,14 @@ fn extremities_march_round_a_bend_to_the_tip() {
     };
     let mut counts = CleanCounts::default();
     let diag = s.bbox_diagonal();
-    let sk = clean::clean(graph, &query, diag, &ExtractOptions::DEFAULT, &mut counts);
+    let sk = clean::clean(
+        graph,
+        &query,
+        &[],
+        diag,
+        &ExtractOptions::DEFAULT,
+        &mut counts,
+    );
     assert_invariants(&sk);
     assert_along_l(&sk, &line, r);
     // A rounded tip: the extremity stops at its hemisphere's centre, the line's end.
@@ -229,6 +236,7 @@ fn stubs_ending_on_the_surface_near_their_junction_are_pruned() {
     let sk = clean::clean(
         graph,
         &query,
+        &[],
         s.bbox_diagonal(),
         &ExtractOptions::DEFAULT,
         &mut counts,

@@ -91,6 +91,13 @@ impl MeshOptions {
                 rule: "2 when local_refinement is on (its transitions are laid out for halved edges)",
             });
         }
+        if self.pose_retries > super::surface_job::MAX_POSE_RETRIES {
+            return Err(OptionError {
+                field: "pose_retries",
+                value: self.pose_retries.to_string(),
+                rule: "at most 23 (the other rotations of the canonical pose that map its axes onto each other)",
+            });
+        }
         let (r, j, c, o, x) = (
             &self.resampling,
             &self.junctions,
@@ -222,7 +229,10 @@ mod tests {
     #[test]
     fn each_rule_names_its_field() {
         type Set = fn(&mut MeshOptions);
-        let refused: [(&str, Set); 34] = [
+        let refused: [(&str, Set); 35] = [
+            ("pose_retries", |o| {
+                o.pose_retries = crate::pipeline::MAX_POSE_RETRIES + 1
+            }),
             ("subdivision_levels", |o| {
                 o.subdivision_levels = MAX_SUBDIVISION_LEVELS + 1
             }),
@@ -316,7 +326,9 @@ mod tests {
             assert_eq!(err.field, field);
             assert!(err.to_string().starts_with(&format!("options.{field} = ")));
         }
-        let admitted: [Set; 11] = [
+        let admitted: [Set; 13] = [
+            |o| o.pose_retries = crate::pipeline::MAX_POSE_RETRIES,
+            |o| o.pose_retries = 0,
             |o| o.subdivision_levels = MAX_SUBDIVISION_LEVELS,
             |o| o.subdivision_factor = 3,
             |o| {

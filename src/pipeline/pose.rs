@@ -7,12 +7,12 @@ use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
 use glam::DVec3;
 
-/// The pose an input whose points are `points` is meshed in: its canonical pose when `opts`
-/// asks for it and the input has one (see [`MeshOptions::canonical_pose`]); else, for an
+/// The pose an input whose points are `points` is meshed in: its canonical pose when
+/// `canonical` (see [`MeshOptions::canonical_pose`]) and the input has one; else, for an
 /// input too large or too small for the quality measures, an exact power-of-two scaling
 /// ([`Pose::rescaling`]); else None, and the input is meshed as given.
-pub(super) fn chosen(opts: &MeshOptions, points: &[DVec3]) -> Option<Pose> {
-    if opts.canonical_pose {
+pub(super) fn chosen(canonical: bool, points: &[DVec3]) -> Option<Pose> {
+    if canonical {
         Pose::of_points(points)
     } else {
         Pose::rescaling(points)

@@ -7,6 +7,7 @@ use super::{
 };
 use crate::extract::{ExtractError, extract_skeleton_with_target};
 use crate::fit::{SurfaceTarget, boundary_distance, boundary_distance_to};
+use crate::pose::Pose;
 use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
 
@@ -56,7 +57,9 @@ impl MeshOptions {
 /// flow) unless one is given, and the wall is fitted to the surface, with the options
 /// [`MeshOptions::for_surface_job`] makes. The report adds the extraction's statistics and the
 /// distances between the mesh boundary and the surface. With [`MeshOptions::canonical_pose`],
-/// the surface's pose is the canonical one.
+/// the surface's pose is the canonical one. While the mesh asks for it, the job is made again
+/// in canonical poses of the surface ([`MeshOptions::pose_retries`]; their time is the
+/// `pose_retry` stage, their runs are in the report's attempts with their `canonical_turn`).
 ///
 /// When the padding was laid before the subdivision by default (`padding.before_subdivision`
 /// not set) and the mesh's Hausdorff distance to the surface is over [`SURFACE_DISTANCE_BOUND`]
@@ -71,22 +74,117 @@ pub fn mesh_surface(
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
-    let pose = pose::chosen(opts, &surface.positions);
-    let mut out = if let Some(pose) = pose {
-        let posed_surface = pose::surface_to_canonical(&pose, surface);
-        let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(&pose, s));
-        let opts = pose::options_to_canonical(&pose, opts);
-        let out = mesh_surface_as_posed(&posed_surface, posed_skeleton.as_ref(), &opts, observer)?;
-        let mut out = pose::output_from_canonical(&pose, out);
-        // Measured in the canonical pose; the report's are the returned mesh's.
-        out.report.surface_distance = None;
-        out
-    } else {
-        mesh_surface_as_posed(surface, skeleton, opts, observer)?
+    let first_pose = pose::chosen(opts.canonical_pose, &surface.positions);
+    let mut best = match &first_pose {
+        Some(pose) => mesh_surface_in(surface, skeleton, opts, observer, pose)?,
+        None => mesh_surface_as_posed(surface, skeleton, opts, observer)?,
     };
-    if out.report.surface_distance.is_none() {
-        out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
+    if best.report.surface_distance.is_none() {
+        best.report.surface_distance = Some(boundary_distance(&best.mesh, surface));
     }
+    let canonical = match first_pose {
+        Some(pose) if opts.canonical_pose => Some(pose),
+        _ => Pose::of_points(&surface.positions),
+    };
+    let Some(canonical) = canonical.filter(|_| opts.pose_retries > 0) else {
+        return Ok(best);
+    };
+    // The turns of the canonical pose the retries are made in: from the canonical pose itself
+    // unless the first run was made in it.
+    let first_turn = usize::from(opts.canonical_pose);
+    let mut attempts = std::mem::take(&mut best.report.attempts);
+    if opts.canonical_pose {
+        for a in &mut attempts {
+            a.canonical_turn = Some(0);
+        }
+    }
+    let mut timings = std::mem::take(&mut best.report.timings_ms);
+    let mut clock = Clock::new(observer);
+    let quiet = CancelOnly(observer);
+    let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
+    for (i, turn) in (first_turn..).take(retries).enumerate() {
+        if !wants_pose_retry(&best) {
+            break;
+        }
+        if i == 0 {
+            clock.start("pose_retry")?;
+        }
+        let mut other = mesh_surface_in(surface, skeleton, opts, &quiet, &canonical.turned(turn))?;
+        let mut later = std::mem::take(&mut other.report.attempts);
+        for a in &mut later {
+            a.canonical_turn = Some(turn);
+        }
+        let keep_other = better(&other, &best);
+        let dropped = if keep_other {
+            &mut attempts
+        } else {
+            &mut later
+        };
+        for a in dropped.iter_mut() {
+            a.chosen = false;
+        }
+        attempts.extend(later);
+        if keep_other {
+            best = other;
+        }
+    }
+    clock.stop();
+    timings.extend(clock.timings);
+    best.report.attempts = attempts;
+    best.report.timings_ms = timings;
+    Ok(best)
+}
+
+/// The most [`MeshOptions::pose_retries`]: the rotations of the canonical pose that map its
+/// axes onto each other, but the first.
+pub const MAX_POSE_RETRIES: usize = 23;
+
+/// A surface job's run below this minimum scaled Jacobian is made again in another canonical
+/// pose (see [`MeshOptions::pose_retries`]): the floor issue 3 asks of skeleton jobs.
+pub const POSE_RETRY_BELOW: f64 = 0.5;
+
+/// Whether a surface job's run asks for another pose (see [`MeshOptions::pose_retries`]).
+fn wants_pose_retry(out: &MeshOutput) -> bool {
+    let r = &out.report;
+    // A NaN minimum (a degenerate hex) asks too.
+    let low = r.quality.min.is_nan() || r.quality.min < POSE_RETRY_BELOW;
+    r.quality.inverted_count > 0 || r.self_overlap_faces > 0 || low
+}
+
+/// Whether run `a` is better than run `b`: fewer inverted hexes, then without self-overlap,
+/// then within the distance bound, then a higher minimum.
+fn better(a: &MeshOutput, b: &MeshOutput) -> bool {
+    let faults = |m: &MeshOutput| {
+        let r = &m.report;
+        let far = r
+            .surface_distance
+            .is_some_and(|d| d.hausdorff_relative > SURFACE_DISTANCE_BOUND);
+        (r.quality.inverted_count, r.self_overlap_faces > 0, far)
+    };
+    match faults(a).cmp(&faults(b)) {
+        std::cmp::Ordering::Less => true,
+        std::cmp::Ordering::Greater => false,
+        std::cmp::Ordering::Equal => a.report.quality.min > b.report.quality.min,
+    }
+}
+
+/// [`mesh_surface_as_posed`] in `pose`, the output moved back, with its distances to
+/// `surface` measured there.
+fn mesh_surface_in(
+    surface: &TriangleSurface,
+    skeleton: Option<&Skeleton>,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+    pose: &Pose,
+) -> Result<MeshOutput, PipelineError> {
+    let posed_surface = pose::surface_to_canonical(pose, surface);
+    let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(pose, s));
+    let opts = pose::options_to_canonical(pose, opts);
+    let out = mesh_surface_as_posed(&posed_surface, posed_skeleton.as_ref(), &opts, observer)?;
+    let mut out = pose::output_from_canonical(pose, out);
+    // The distances of the padding retry were measured in the canonical pose, relative to
+    // its bounding box; the report's are the returned mesh's.
+    out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
     Ok(out)
 }
 

@@ -9,7 +9,7 @@ impl Work {
     /// For each edge none of whose ends is `own` (indexed by node; nodes past its end are
     /// not): the distance from `p` to it and its radius there (interpolated along it: the
     /// extraction's edges can be many radii long, so the nodes' balls alone leave gaps).
-    fn other_tubes<'a>(
+    pub(super) fn other_tubes<'a>(
         &'a self,
         p: DVec3,
         own: &'a [bool],
@@ -100,8 +100,11 @@ fn free_direction(query: &SurfaceQuery, p: DVec3, dir: DVec3, free: f64) -> Opti
 /// round the new node is no tube of its own (a ray across longer than [`MARCH_SECTION`]
 /// depths, after the first step, or the surface there on another branch's wall). An
 /// extremity that does not march keeps its place.
-pub(super) fn extend(g: &mut Work, query: &SurfaceQuery) -> usize {
-    let leaves: Vec<u32> = g.alive_vertices().filter(|&v| g.deg(v) == 1).collect();
+pub(super) fn extend(g: &mut Work, query: &SurfaceQuery, from: u32) -> usize {
+    let leaves: Vec<u32> = g
+        .alive_vertices()
+        .filter(|&v| v >= from && g.deg(v) == 1)
+        .collect();
     let mut added = 0;
     for l in leaves {
         let r = g.radius[l as usize];

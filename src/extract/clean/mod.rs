@@ -6,6 +6,7 @@
 //! Input: the [`Graph`] left by the collapse. Output: a [`Skeleton`] meeting its invariants.
 
 mod extend;
+mod protrude;
 
 use super::curve::Graph;
 use super::query::SurfaceQuery;
@@ -89,6 +90,7 @@ impl Work {
 pub(crate) fn clean(
     graph: Graph,
     query: &SurfaceQuery,
+    medial: &[DVec3],
     diag: f64,
     opts: &ExtractOptions,
     counts: &mut CleanCounts,
@@ -129,7 +131,7 @@ pub(crate) fn clean(
     // the resampling, which spaces joints by the radius, would then cut its branch into
     // hundreds of tiny sections: no radius falls below half of a neighbour's.
     for _ in 0..3 {
-        for v in 0..n {
+        for v in 0..g.pos.len() {
             if !g.alive[v] {
                 continue;
             }
@@ -141,7 +143,14 @@ pub(crate) fn clean(
         }
     }
     if opts.extend_extremities {
-        counts.extended_extremities += extend::extend(&mut g, query);
+        counts.extended_extremities += extend::extend(&mut g, query, 0);
+    }
+    let first_grown = g.pos.len() as u32;
+    if opts.grow_protrusions {
+        counts.grown_branches += protrude::grow(&mut g, query, medial, diag);
+    }
+    if opts.extend_extremities && counts.grown_branches > 0 {
+        counts.extended_extremities += extend::extend(&mut g, query, first_grown);
     }
     merge_tiny_edges(&mut g, 1e-3, counts);
     let mut map = vec![u32::MAX; g.pos.len()];

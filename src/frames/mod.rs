@@ -7,8 +7,15 @@
 //! and that end's quad — reduced modulo a quarter turn to [−π/4, π/4] — is spread along the
 //! branch by arc length. A cycle of joints is closed the same way, against its own start.
 //!
-//! Input: a skeleton, its branches, and a connection per vertex. Output: one [`Frame`] per
-//! vertex (meaningful for joints and extremities; the rest are left at their default).
+//! With a target surface, the frames are then turned towards the principal axes of its
+//! cross-sections ([`sections`]), within what gentle twists and the branch's ends allow.
+//!
+//! Input: a skeleton, its branches, a connection per vertex, and optionally a
+//! [`SectionAxis`] per vertex. Output: one [`Frame`] per vertex (meaningful for joints and
+//! extremities; the rest are left at their default).
+
+mod sections;
+pub use sections::{alignment_twists, section_axes};
 
 use crate::connection::Connection;
 use crate::skeleton::{Branch, Incidence, Skeleton};
@@ -26,13 +33,26 @@ pub struct Frame {
     pub normal: DVec3,
 }
 
-/// Computes the frames of all joints and extremities.
+/// The long principal axis of a section of the target, and how strongly the frame there
+/// should follow it (0: not at all, 1: fully).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SectionAxis {
+    /// Unit direction orthogonal to the skeleton.
+    pub axis: DVec3,
+    /// In [0, 1].
+    pub weight: f64,
+}
+
+/// Computes the frames of all joints and extremities; with `sections` (one per vertex),
+/// turned towards their axes.
 pub fn compute_frames(
     skeleton: &Skeleton,
     branches: &[Branch],
     connections: &[Connection],
     incident: &Incidence,
+    sections: Option<&[SectionAxis]>,
 ) -> Vec<Frame> {
+    let sections = sections.filter(|s| s.len() == skeleton.positions.len());
     // Degree-2 vertices can be connected by a cube (sharp bends): frames restart there.
     let per_branch: Vec<Vec<(u32, Frame)>> = branches
         .par_iter()
@@ -41,7 +61,7 @@ pub fn compute_frames(
         .flat_map_iter(|b| {
             split_at_junctions(b, connections)
                 .into_iter()
-                .map(|piece| branch_frames(skeleton, &piece, connections, incident))
+                .map(|piece| branch_frames(skeleton, &piece, connections, incident, sections))
         })
         .collect();
     let mut frames = vec![Frame::default(); skeleton.positions.len()];
@@ -122,6 +142,7 @@ fn branch_frames(
     branch: &Branch,
     connections: &[Connection],
     incident: &Incidence,
+    sections: Option<&[SectionAxis]>,
 ) -> Vec<(u32, Frame)> {
     let first = branch.vertices[0];
     let last = branch.vertices[branch.vertices.len() - 1];
@@ -194,14 +215,52 @@ fn branch_frames(
         arc[i + 1] = arc[i] + (pos[i + 1] - pos[i]).length();
     }
     let total = arc[n].max(f64::MIN_POSITIVE);
+    let spread: Vec<DVec3> = (0..=n)
+        .map(|i| {
+            let normal = DQuat::from_axis_angle(tangents[i], twist * arc[i] / total) * normals[i];
+            orthogonal(tangents[i], Some(normal))
+        })
+        .collect();
+    let turns = match sections {
+        // A cycle without branching point has no fixed frame to start from; it keeps its own.
+        Some(sections) if !branch.closed => {
+            let axis = |i: usize| sections[verts[i] as usize];
+            let misalignment: Vec<f64> = (0..=n)
+                .map(|i| quarter_residual(tangents[i], spread[i], axis(i).axis))
+                .map(|m| if m.is_finite() { m } else { 0.0 })
+                .collect();
+            let weight: Vec<f64> = (0..=n)
+                .map(|i| {
+                    let branching = is_branching(&connections[verts[i] as usize]);
+                    if branching { 0.0 } else { axis(i).weight }
+                })
+                .collect();
+            let stiffness: Vec<f64> = (0..n)
+                .map(|e| {
+                    let r = 0.5
+                        * (skeleton.radii[verts[e] as usize]
+                            + skeleton.radii[verts[e + 1] as usize]);
+                    let h = (arc[e + 1] - arc[e]).max(1e-12 * r);
+                    r / h
+                })
+                .collect();
+            alignment_twists(
+                &misalignment,
+                &weight,
+                &stiffness,
+                start_branching,
+                end_branching,
+            )
+        }
+        _ => vec![0.0; n + 1],
+    };
     let mut out = Vec::with_capacity(n + 1);
     for i in 0..=n {
         let v = verts[i];
         if is_branching(&connections[v as usize]) || (branch.closed && i == n) {
             continue;
         }
-        let angle = twist * arc[i] / total;
-        let normal = DQuat::from_axis_angle(tangents[i], angle) * normals[i];
+        let normal = DQuat::from_axis_angle(tangents[i], turns[i]) * spread[i];
         let normal = orthogonal(tangents[i], Some(normal));
         out.push((
             v,
