@@ -389,7 +389,7 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 2.6–5.0 % of the diagonal on horse, santa and fertility, \
+#[ignore = "not met yet: Hausdorff 2.8 and 5.7 % of the diagonal on santa and fertility, \
             santa's mean and fertility's min/mean SJ below the paper (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {

@@ -1,9 +1,10 @@
 //! Surface jobs: the skeleton extracted from a triangle surface (or given with it), the wall
-//! fitted to the surface, and the padding retried where laying it first cost the distance.
+//! fitted to the surface, the padding retried where laying it first cost the distance, and a
+//! poor run made again in the surface's canonical pose.
 
 use super::{
-    CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError, mesh_with_retries,
-    pads_before_subdivision, pose,
+    Attempt, CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError,
+    mesh_with_retries, pads_before_subdivision, pose,
 };
 use crate::extract::{ExtractError, extract_skeleton_with_target};
 use crate::fit::{SurfaceTarget, boundary_distance, boundary_distance_to};
@@ -115,15 +116,7 @@ pub fn mesh_surface(
             a.canonical_turn = Some(turn);
         }
         let keep_other = better(&other, &best);
-        let dropped = if keep_other {
-            &mut attempts
-        } else {
-            &mut later
-        };
-        for a in dropped.iter_mut() {
-            a.chosen = false;
-        }
-        attempts.extend(later);
+        join_attempts(&mut attempts, later, keep_other);
         if keep_other {
             best = other;
         }
@@ -276,16 +269,8 @@ impl Job<'_> {
         second.report.surface_distance = Some(distance);
         let keep_second = distance.hausdorff_relative <= bound;
         let mut attempts = std::mem::take(&mut first.report.attempts);
-        let mut later = std::mem::take(&mut second.report.attempts);
-        let dropped = if keep_second {
-            &mut attempts
-        } else {
-            &mut later
-        };
-        for a in dropped.iter_mut() {
-            a.chosen = false;
-        }
-        attempts.extend(later);
+        let later = std::mem::take(&mut second.report.attempts);
+        join_attempts(&mut attempts, later, keep_second);
         let mut timings = std::mem::take(&mut first.report.timings_ms);
         timings.extend(clock.timings);
         let mut kept = if keep_second { second } else { first };
@@ -293,6 +278,20 @@ impl Job<'_> {
         kept.report.timings_ms = timings;
         Ok(kept)
     }
+}
+
+/// Appends a later run's `later` attempts to the earlier runs' `attempts`, the chosen one
+/// staying chosen only on the side kept (`keep_later` or not).
+fn join_attempts(attempts: &mut Vec<Attempt>, mut later: Vec<Attempt>, keep_later: bool) {
+    let dropped = if keep_later {
+        &mut *attempts
+    } else {
+        &mut later
+    };
+    for a in dropped.iter_mut() {
+        a.chosen = false;
+    }
+    attempts.extend(later);
 }
 
 /// Records `hausdorff_relative` on the chosen attempt of `out`.
