@@ -1159,3 +1159,77 @@ fn local_min_sj(skeleton: &Skeleton, v: usize, neighbours: &[u32], c: &Connectio
     // A few dozen hexes, inside a parallel pass over the vertices already: sequentially.
     min_scaled_jacobian(&mesh)
 }
+
+#[cfg(test)]
+mod frames_tests {
+    use super::*;
+    use crate::frames::SectionAxis;
+    use glam::DQuat;
+
+    /// Sections that want no turn leave every frame as it was without sections, bit for bit
+    /// (a skeleton job's meshes must not move by a rounding); sections that want one turn
+    /// them.
+    /// A Y of wavy branches (their frames transported round bends, and twisted), the
+    /// waves set by `seed`.
+    fn wavy_y(seed: u32) -> Skeleton {
+        let mut skeleton = Skeleton::default();
+        skeleton.positions.push(DVec3::ZERO);
+        skeleton.radii.push(0.3);
+        let s = f64::from(seed);
+        for dir in [
+            DVec3::X,
+            DVec3::new(-0.5, 0.8, 0.1),
+            DVec3::new(-0.5, -0.8, -0.2),
+        ] {
+            let (u, w) = dir.normalize().any_orthonormal_pair();
+            let mut last = 0;
+            for k in 1..=6 {
+                let t = k as f64;
+                let wave = u * (0.4 * ((0.9 + 0.07 * s) * t).sin())
+                    + w * (0.3 * ((1.3 + 0.05 * s) * t).cos() - 0.3);
+                skeleton.positions.push(dir * t + wave);
+                skeleton.radii.push(0.3 + 0.01 * t);
+                let v = skeleton.positions.len() as u32 - 1;
+                skeleton.edges.push([last, v]);
+                last = v;
+            }
+        }
+        skeleton
+    }
+
+    /// Sections that want no turn leave every frame as it was without sections, bit for bit
+    /// (a skeleton job's meshes must not move by a rounding); sections that want one turn
+    /// them.
+    #[test]
+    fn sections_without_wishes_leave_the_frames_unchanged() {
+        for seed in 0..64 {
+            let skeleton = wavy_y(seed);
+            let incident = skeleton.incident_edges();
+            let (connections, _) = connect(&skeleton, &incident, &ConnectionOptions::DEFAULT);
+            let branch_list = branches(&skeleton);
+            let frames = |s: Option<&[SectionAxis]>| {
+                compute_frames(&skeleton, &branch_list, &connections, &incident, s)
+            };
+            let plain = frames(None);
+            let n = skeleton.positions.len();
+            let same = frames(Some(&vec![SectionAxis::default(); n]));
+            for (a, b) in plain.iter().zip(&same) {
+                assert_eq!(a.normal.to_array(), b.normal.to_array(), "{seed}");
+                assert_eq!(a.tangent.to_array(), b.tangent.to_array(), "{seed}");
+            }
+            // Every joint wanting its frame 30° round: the free ends turn towards it (as far as
+            // the twist from the fixed branching point allows).
+            let wish: Vec<SectionAxis> = (0..n)
+                .map(|v| SectionAxis {
+                    axis: DQuat::from_axis_angle(plain[v].tangent, 30f64.to_radians())
+                        * plain[v].normal,
+                    weight: 1.0,
+                })
+                .collect();
+            let turned = frames(Some(&wish));
+            let angle = plain[n - 1].normal.angle_between(turned[n - 1].normal);
+            let degrees = angle.to_degrees();
+            assert!(degrees > 10.0 && degrees < 30.5, "{seed}: {degrees}");
+        }
+    }
+}

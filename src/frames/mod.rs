@@ -260,8 +260,14 @@ fn branch_frames(
         if is_branching(&connections[v as usize]) || (branch.closed && i == n) {
             continue;
         }
-        let normal = DQuat::from_axis_angle(tangents[i], turns[i]) * spread[i];
-        let normal = orthogonal(tangents[i], Some(normal));
+        // Unturned, the spread frame as it is (bit for bit: a skeleton job's frames, which
+        // have no sections, are not re-rounded).
+        let normal = if turns[i] == 0.0 {
+            spread[i]
+        } else {
+            let turned = DQuat::from_axis_angle(tangents[i], turns[i]) * spread[i];
+            orthogonal(tangents[i], Some(turned))
+        };
         out.push((
             v,
             Frame {
