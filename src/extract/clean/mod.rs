@@ -1,7 +1,8 @@
 //! Cleaning of the raw curve, in this order: merging of tiny edges, pruning of short spurious
 //! branches, merging of junctions closer than their radius, light smoothing, recentring on
 //! the medial axis, radii from the original surface, pruning of the stubs left in crotches,
-//! and extension of the extremities to the surface ([`extend`]).
+//! extension of the extremities to the surface ([`extend`]), and branches grown into the
+//! limbs the contraction flattened away ([`protrude`]), extended in turn.
 //!
 //! Input: the [`Graph`] left by the collapse. Output: a [`Skeleton`] meeting its invariants.
 

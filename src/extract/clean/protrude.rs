@@ -3,12 +3,15 @@
 //! the skeleton has no branch there and the mesh never reaches it.
 //!
 //! Such a limb keeps its shrinking-ball medial points: they lie outside every tube of the
-//! skeleton by many times their own (small) radius. A branch is grown from the nearest node
-//! whose straight path to the farthest of them stays inside the surface.
+//! skeleton by many times their own (small) radius. Where the shape there is narrower than it
+//! is long (the rim of a flat or wide section is not), a branch is grown towards the farthest
+//! of them from the nearest node whose path to it (straight, or bent through one medial
+//! point) stays inside the surface; it stops half-way out, and the extension marches on.
 
 use super::{Work, depth};
 use crate::extract::query::SurfaceQuery;
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// A medial point counts as uncovered when it lies outside every tube by more than this ×
 /// the diagonal of the surface's bounding box…
@@ -46,9 +49,10 @@ pub(super) fn grow(g: &mut Work, query: &SurfaceQuery, medial: &[DVec3], diag: f
         let gap = gap_to_tubes(g, m);
         (gap > GAP_MIN * diag && gap > GAP_PER_RADIUS * inside).then_some(gap)
     };
-    // Each: the point, how far outside the tubes, its depth inside the surface.
+    // Each: the point, how far outside the tubes, its depth inside the surface (every point
+    // against every edge: in parallel).
     let mut left: Vec<(DVec3, f64, f64)> = medial
-        .iter()
+        .par_iter()
         .filter_map(|&m| {
             let inside = depth(query, m).0;
             (inside > 0.0)
