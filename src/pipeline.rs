@@ -1166,9 +1166,6 @@ mod frames_tests {
     use crate::frames::SectionAxis;
     use glam::DQuat;
 
-    /// Sections that want no turn leave every frame as it was without sections, bit for bit
-    /// (a skeleton job's meshes must not move by a rounding); sections that want one turn
-    /// them.
     /// A Y of wavy branches (their frames transported round bends, and twisted), the
     /// waves set by `seed`.
     fn wavy_y(seed: u32) -> Skeleton {

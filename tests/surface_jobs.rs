@@ -454,8 +454,21 @@ fn canonical_pose_meshes_a_moved_surface_as_the_moved_mesh() {
         ..MeshOptions::DEFAULT
     };
     let base = mesh_surface(&surface, None, &opts, &Silent).unwrap();
-    let other = mesh_surface(&copy, None, &opts, &Silent).unwrap();
+    // Its minimum asks for no pose retry: with none allowed, the same mesh.
+    let once = MeshOptions {
+        pose_retries: 0,
+        ..opts.clone()
+    };
+    let other = mesh_surface(&copy, None, &once, &Silent).unwrap();
     crate::util::assert_moved_mesh("cactus.obj", &base, &other, motion);
+    // Each run says it was made in the canonical pose, unturned.
+    for out in [&base, &other] {
+        let attempts = &out.report.attempts;
+        assert!(
+            attempts.iter().all(|a| a.canonical_turn == Some(0)),
+            "{attempts:?}"
+        );
+    }
     let (a, b) = (base.extracted.unwrap(), other.extracted.unwrap());
     assert_eq!(a.edges, b.edges);
     for (p, q) in a.positions.iter().zip(&b.positions) {

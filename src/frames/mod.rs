@@ -224,33 +224,14 @@ fn branch_frames(
     let turns = match sections {
         // A cycle without branching point has no fixed frame to start from; it keeps its own.
         Some(sections) if !branch.closed => {
-            let axis = |i: usize| sections[verts[i] as usize];
-            let misalignment: Vec<f64> = (0..=n)
-                .map(|i| quarter_residual(tangents[i], spread[i], axis(i).axis))
-                .map(|m| if m.is_finite() { m } else { 0.0 })
-                .collect();
-            let weight: Vec<f64> = (0..=n)
-                .map(|i| {
-                    let branching = is_branching(&connections[verts[i] as usize]);
-                    if branching { 0.0 } else { axis(i).weight }
-                })
-                .collect();
-            let stiffness: Vec<f64> = (0..n)
-                .map(|e| {
-                    let r = 0.5
-                        * (skeleton.radii[verts[e] as usize]
-                            + skeleton.radii[verts[e + 1] as usize]);
-                    let h = (arc[e + 1] - arc[e]).max(1e-12 * r);
-                    r / h
-                })
-                .collect();
-            alignment_twists(
-                &misalignment,
-                &weight,
-                &stiffness,
-                start_branching,
-                end_branching,
-            )
+            let along = Along {
+                verts,
+                tangents: &tangents,
+                normals: &spread,
+                arc: &arc,
+            };
+            let ends = (start_branching, end_branching);
+            section_turns(skeleton, connections, sections, &along, ends)
         }
         _ => vec![0.0; n + 1],
     };
@@ -277,6 +258,53 @@ fn branch_frames(
         ));
     }
     out
+}
+
+/// A branch's vertices with their tangents, frames' normals and arc lengths.
+struct Along<'a> {
+    verts: &'a [u32],
+    tangents: &'a [DVec3],
+    normals: &'a [DVec3],
+    arc: &'a [f64],
+}
+
+/// The extra turns about the tangents that bring a branch's frames (`along`) towards the axes
+/// of its `sections` ([`alignment_twists`]); `ends` says which ends are branching points,
+/// whose frames stay (modulo quarter turns at the far end). Branching points want no turn.
+fn section_turns(
+    skeleton: &Skeleton,
+    connections: &[Connection],
+    sections: &[SectionAxis],
+    along: &Along,
+    ends: (bool, bool),
+) -> Vec<f64> {
+    let Along {
+        verts,
+        tangents,
+        normals,
+        arc,
+    } = *along;
+    let n = verts.len() - 1;
+    let axis = |i: usize| sections[verts[i] as usize];
+    let misalignment: Vec<f64> = (0..=n)
+        .map(|i| quarter_residual(tangents[i], normals[i], axis(i).axis))
+        .map(|m| if m.is_finite() { m } else { 0.0 })
+        .collect();
+    let weight: Vec<f64> = (0..=n)
+        .map(|i| {
+            let branching = is_branching(&connections[verts[i] as usize]);
+            if branching { 0.0 } else { axis(i).weight }
+        })
+        .collect();
+    let stiffness: Vec<f64> = (0..n)
+        .map(|e| {
+            let r =
+                0.5 * (skeleton.radii[verts[e] as usize] + skeleton.radii[verts[e + 1] as usize]);
+            let h = (arc[e + 1] - arc[e]).max(1e-12 * r);
+            r / h
+        })
+        .collect();
+    alignment_twists(&misalignment, &weight, &stiffness, ends.0, ends.1)
 }
 
 /// One double-reflection step of the rotation-minimizing frame from (x0, t0, r0) to (x1, t1).

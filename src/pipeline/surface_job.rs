@@ -83,32 +83,37 @@ pub fn mesh_surface(
     if best.report.surface_distance.is_none() {
         best.report.surface_distance = Some(boundary_distance(&best.mesh, surface));
     }
-    let canonical = match first_pose {
-        Some(pose) if opts.canonical_pose => Some(pose),
-        _ => Pose::of_points(&surface.positions),
-    };
-    let Some(canonical) = canonical.filter(|_| opts.pose_retries > 0) else {
-        return Ok(best);
-    };
     // The turns of the canonical pose the retries are made in: from the canonical pose itself
     // unless the first run was made in it.
-    let first_turn = usize::from(opts.canonical_pose);
-    let mut attempts = std::mem::take(&mut best.report.attempts);
-    if opts.canonical_pose {
-        for a in &mut attempts {
-            a.canonical_turn = Some(0);
+    let first_turn = match first_pose {
+        Some(_) if opts.canonical_pose => {
+            for a in &mut best.report.attempts {
+                a.canonical_turn = Some(0);
+            }
+            1
         }
+        _ => 0,
+    };
+    if opts.pose_retries == 0 || !wants_pose_retry(&best) {
+        return Ok(best);
     }
+    let canonical = match first_pose {
+        Some(pose) if first_turn == 1 => Some(pose),
+        _ => Pose::of_points(&surface.positions),
+    };
+    let Some(canonical) = canonical else {
+        return Ok(best);
+    };
+    let mut attempts = std::mem::take(&mut best.report.attempts);
     let mut timings = std::mem::take(&mut best.report.timings_ms);
     let mut clock = Clock::new(observer);
     let quiet = CancelOnly(observer);
     let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
-    for (i, turn) in (first_turn..).take(retries).enumerate() {
-        if !wants_pose_retry(&best) {
+    clock.start("pose_retry")?;
+    for turn in (first_turn..).take(retries) {
+        // The first run asked for it already.
+        if turn > first_turn && !wants_pose_retry(&best) {
             break;
-        }
-        if i == 0 {
-            clock.start("pose_retry")?;
         }
         let mut other = mesh_surface_in(surface, skeleton, opts, &quiet, &canonical.turned(turn))?;
         let mut later = std::mem::take(&mut other.report.attempts);

@@ -221,7 +221,7 @@ fn own_tube(
 }
 
 /// Eight unit directions across `dir`, 45° apart.
-fn ring(dir: DVec3) -> impl Iterator<Item = DVec3> {
+pub(super) fn ring(dir: DVec3) -> impl Iterator<Item = DVec3> {
     let (u, w) = dir.any_orthonormal_pair();
     (0..8).map(move |k| {
         let a = k as f64 * std::f64::consts::FRAC_PI_4;

@@ -147,10 +147,13 @@ pub(crate) fn clean(
         counts.extended_extremities += extend::extend(&mut g, query, 0);
     }
     let first_grown = g.pos.len() as u32;
-    if opts.grow_protrusions {
-        counts.grown_branches += protrude::grow(&mut g, query, medial, diag);
-    }
-    if opts.extend_extremities && counts.grown_branches > 0 {
+    let grown = if opts.grow_protrusions {
+        protrude::grow(&mut g, query, medial, diag)
+    } else {
+        0
+    };
+    counts.grown_branches += grown;
+    if opts.extend_extremities && grown > 0 {
         counts.extended_extremities += extend::extend(&mut g, query, first_grown);
     }
     merge_tiny_edges(&mut g, 1e-3, counts);

@@ -8,6 +8,7 @@
 //! of them from the nearest node whose path to it (straight, or bent through one medial
 //! point) stays inside the surface; it stops half-way out, and the extension marches on.
 
+use super::extend::ring;
 use super::{Work, depth};
 use crate::extract::query::SurfaceQuery;
 use glam::DVec3;
@@ -32,9 +33,6 @@ const MAX_TRIES: usize = 32;
 /// length out of the tubes: the rim of a wide or flat section (a slab's edge, a bulging
 /// torso) reaches as far, but its section there spreads along the slab.
 const WIDTH_PER_LENGTH: f64 = 1.0;
-
-/// Rays that measure a protrusion's section.
-const WIDTH_RAYS: usize = 8;
 
 /// Nearest nodes tried as the root of a branch.
 const ROOT_CANDIDATES: usize = 6;
@@ -69,16 +67,15 @@ pub(super) fn grow(g: &mut Work, query: &SurfaceQuery, medial: &[DVec3], diag: f
         let Some(&(tip, gap, _)) = left.iter().max_by(|a, b| a.1.total_cmp(&b.1)) else {
             break;
         };
-        let limb = root_for(g, query, medial, tip).filter(|&(root, bend)| {
-            let from = bend.unwrap_or(g.pos[root as usize]);
-            half_width(query, from, tip, gap) < WIDTH_PER_LENGTH * gap
-        });
-        let Some((root, bend)) = limb else {
+        // The path's last leg starts at the bend, or at the root.
+        let limb = root_for(g, query, medial, tip)
+            .map(|(root, bend)| (root, bend, bend.unwrap_or(g.pos[root as usize])))
+            .filter(|&(_, _, from)| half_width(query, from, tip, gap) < WIDTH_PER_LENGTH * gap);
+        let Some((root, bend, from)) = limb else {
             // Not a limb, or no node sees it from inside: its neighbours are left too.
             left.retain(|u| u.0.distance(tip) > gap);
             continue;
         };
-        let from = bend.unwrap_or(g.pos[root as usize]);
         let out = tip - (tip - from).normalize_or_zero() * (0.5 * gap.min(tip.distance(from)));
         add_branch(g, query, root, bend, out);
         grown += 1;
@@ -167,21 +164,15 @@ fn add_branch(g: &mut Work, query: &SurfaceQuery, root: u32, bend: Option<DVec3>
     }
 }
 
-/// The largest distance to the surface across the path from `root` to `tip`, half-way
-/// along its last `length` (infinite where a ray meets nothing).
+/// The largest distance to the surface across the path from `root` to `tip` (eight rays),
+/// half-way along its last `length` (infinite where a ray meets nothing).
 fn half_width(query: &SurfaceQuery, root: DVec3, tip: DVec3, length: f64) -> f64 {
     let Some(dir) = (tip - root).try_normalize() else {
         return f64::INFINITY;
     };
     let mid = tip - dir * (0.5 * length.min(tip.distance(root)));
-    let (u, v) = dir.any_orthonormal_pair();
-    (0..WIDTH_RAYS)
-        .map(|i| {
-            let a = std::f64::consts::TAU * i as f64 / WIDTH_RAYS as f64;
-            query
-                .ray_hit(mid, u * a.cos() + v * a.sin())
-                .unwrap_or(f64::INFINITY)
-        })
+    ring(dir)
+        .map(|across| query.ray_hit(mid, across).unwrap_or(f64::INFINITY))
         .fold(0.0, f64::max)
 }
 
