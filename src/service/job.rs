@@ -367,7 +367,9 @@ pub struct StageTiming {
     /// `connections`, `frames`, `chunks`, `untangle`, `subdivide`, `refine` when branches
     /// are refined locally, `pad`, `fit`, `optimize`, `quality`, `retry` when the first mesh
     /// kept inverted hexes or, for a skeleton job, a minimum below `options.retry_below`,
-    /// `write`).
+    /// `padding_retry` when a surface job padded first missed the distance bound by little,
+    /// `pose_retry` when a surface job's mesh asked to be made again in the surface's
+    /// canonical pose (`options.pose_retries`), `write`).
     pub stage: String,
     /// Milliseconds.
     pub ms: f64,
