@@ -79,12 +79,19 @@ pub struct MeshOptions {
     /// [`MeshOptions::retry_below`], the run is repeated, at most this many times: first with
     /// degree-3 branching points split from 45° (when
     /// [`SplitOptions::tight_angle_deg_degree_3`] is below that but not 0, and the split
-    /// changes anything; otherwise this retry is not made, nor counted), then with other
-    /// resampling densities (× 0.8, × 1.5, × 0.65, in that order), last with the best run's
-    /// options and its padding laid before the subdivision ([`PadOptions::before_subdivision`];
-    /// not made, nor counted, when it already was or cannot be). The first mesh without those
-    /// faults is kept, else the one with the fewest inverted hexes, then without self-overlap (a
-    /// boundary quad inside another hex), then with the highest minimum. Default value: 5.
+    /// changes anything; otherwise this retry is not made, nor counted), then with degree-4
+    /// ones split from 50° (the same way, for [`SplitOptions::tight_angle_deg`]), then with
+    /// other resampling densities (× 0.8, × 1.5, × 0.65, in that order), last with the best
+    /// run's options and its padding laid before the subdivision
+    /// ([`PadOptions::before_subdivision`]; not made, nor counted, when it already was or
+    /// cannot be). The first mesh without those faults is kept, else the one with the fewest
+    /// inverted hexes, then without self-overlap (a boundary quad inside another hex), then
+    /// with the highest minimum. Default value: 6.
+    /// The degree-4 split (twenty-seventh session) lifted tree0.cgr 0.401 → 0.737 over the
+    /// floor, in its third run instead of its sixth, and tri_tore.cgr 0.555 → 0.612: tree0's
+    /// worst hexes sat in the crotch of a 31.2° pair, whose tubes overlap for 3.7 radii. It
+    /// is not the first run's threshold: from 50° tree6.cgr's first run has 22 boundary faces
+    /// inside other hexes, and from 35° tree3.cgr fell 0.570 → 0.529.
     /// The padding retry (twenty-third session) lifted block.skel 0.461 → 0.518 over the floor
     /// (its 0.8 density); not the first run's padding, as it lowers others: tree3.cgr 0.606 →
     /// 0.490, tri_tore.cgr 0.555 → 0.451 with all of their retries padded first.
@@ -160,7 +167,7 @@ pub struct MeshOptions {
 /// [`MeshOptions::tube_blend`]'s default.
 const DEFAULT_TUBE_BLEND: f64 = 0.15;
 /// [`MeshOptions::retries`]' default.
-const DEFAULT_RETRIES: usize = 5;
+const DEFAULT_RETRIES: usize = 6;
 /// [`MeshOptions::pose_retries`]' default.
 const DEFAULT_POSE_RETRIES: usize = 1;
 /// [`MeshOptions::retry_below`]'s value for skeleton jobs: the floor issue 3 asks for.
@@ -429,6 +436,10 @@ pub struct Attempt {
     /// ([`SplitOptions::tight_angle_deg_degree_3`]).
     #[serde(default = "default_tight_angle_deg_degree_3")]
     pub tight_angle_deg_degree_3: f64,
+    /// The angle below which degree-4 branching points were split
+    /// ([`SplitOptions::tight_angle_deg`]).
+    #[serde(default = "default_tight_angle_deg")]
+    pub tight_angle_deg: f64,
     /// Hexes of its mesh.
     pub hex_count: usize,
     /// Smallest scaled Jacobian of its mesh.
@@ -461,12 +472,19 @@ fn default_tight_angle_deg_degree_3() -> f64 {
     SplitOptions::DEFAULT.tight_angle_deg_degree_3
 }
 
+/// Reports stored before attempts said their degree-4 split angle had the default one.
+fn default_tight_angle_deg() -> f64 {
+    SplitOptions::DEFAULT.tight_angle_deg
+}
+
 /// What a retry changes: in the first run's options, or for [`Retry::PaddingFirst`] in the
 /// best run's (see [`MeshOptions::retries`]).
 #[derive(Debug, Clone, Copy)]
 enum Retry {
     /// Degree-3 branching points split from this angle (degrees) on, if wider than asked.
     WiderDegree3Split(f64),
+    /// Degree-4 branching points split from this angle (degrees) on, if wider than asked.
+    WiderDegree4Split(f64),
     /// The resampling density times this factor.
     Sampling(f64),
     /// The best run so far, its padding laid before the subdivision, if it was not.
@@ -474,8 +492,9 @@ enum Retry {
 }
 
 /// The retries, in order (see [`MeshOptions::retries`]).
-const RETRIES: [Retry; 5] = [
+const RETRIES: [Retry; 6] = [
     Retry::WiderDegree3Split(45.0),
+    Retry::WiderDegree4Split(50.0),
     Retry::Sampling(0.8),
     Retry::Sampling(1.5),
     Retry::Sampling(0.65),
@@ -595,6 +614,7 @@ fn mesh_with_retries(
     let attempt_of = |out: &MeshOutput, o: &MeshOptions| Attempt {
         sampling: o.resampling.sampling,
         tight_angle_deg_degree_3: o.junctions.tight_angle_deg_degree_3,
+        tight_angle_deg: o.junctions.tight_angle_deg,
         hex_count: out.report.hex_count,
         min_scaled_jacobian: out.report.quality.min,
         inverted_count: out.report.quality.inverted_count,
@@ -650,12 +670,16 @@ fn mesh_with_retries(
                 _ => opts.clone(),
             };
             match *retry {
-                Retry::WiderDegree3Split(angle) => {
+                Retry::WiderDegree3Split(angle) | Retry::WiderDegree4Split(angle) => {
                     let j = &mut o.junctions;
-                    if j.tight_angle_deg_degree_3 <= 0.0 || j.tight_angle_deg_degree_3 >= angle {
+                    let threshold = match *retry {
+                        Retry::WiderDegree3Split(_) => &mut j.tight_angle_deg_degree_3,
+                        _ => &mut j.tight_angle_deg,
+                    };
+                    if *threshold <= 0.0 || *threshold >= angle {
                         continue;
                     }
-                    j.tight_angle_deg_degree_3 = angle;
+                    *threshold = angle;
                     // The splits are cheap to find; the run is made only if they differ.
                     let fits = |dirs: &[DVec3]| connection::fits_template(dirs, &o.connection);
                     if split_junctions(input, &o.junctions, &fits).1 == first_splits {

@@ -16,8 +16,9 @@ fn data(name: &str) -> std::path::PathBuf {
 /// Skeletons whose meshes reach the quality issue's floors (min ≥ 0.5, mean ≥ 0.90) — all of
 /// the self-made ones. The closest: the degree-12 star, split into a cluster (measured 0.637 /
 /// 0.916; 0.392 / 0.874 unsplit), and branches 25° apart, the close pair moved to its own
-/// sub-centre (0.593 / 0.913; 0.204 / 0.823 unsplit).
-const AT_FLOOR: [&str; 13] = [
+/// sub-centre (0.593 / 0.913; 0.204 / 0.823 unsplit); the broom (degree 4, a 33° pair)
+/// reaches them by its second retry, split (0.802 / 0.939; 0.285 / 0.935 unsplit).
+const AT_FLOOR: [&str; 14] = [
     "straight_tube",
     "taper",
     "arc",
@@ -31,6 +32,7 @@ const AT_FLOOR: [&str; 13] = [
     "tree",
     "star12",
     "tight",
+    "broom",
 ];
 
 #[test]
@@ -130,10 +132,10 @@ fn low_minima_are_retried_and_the_best_run_kept() {
     let (s, _) = read_skeleton(&data("y.json"), &Default::default()).unwrap();
     // No mesh of the Y reaches 0.99: every density is tried, then the padding before the
     // subdivision. Its branches are 120° apart, so splitting degree-3 points from 45° changes
-    // nothing, and that retry is not made.
+    // nothing, and that retry is not made; nor the degree-4 split's (it has none).
     let out = mesh_skeleton(&s, &every_retry(), &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), every_retry().retries, "{attempts:?}");
+    assert_eq!(attempts.len(), every_retry().retries - 1, "{attempts:?}");
     let default_angle = SplitOptions::DEFAULT.tight_angle_deg_degree_3;
     assert!(
         attempts
@@ -184,13 +186,18 @@ fn low_minima_are_retried_and_the_best_run_kept() {
 /// The first retry splits degree-3 branching points from 45° instead of 24°: on the 25° and
 /// 37° pairs of `tight.json` it is made (before the densities), at the first run's density,
 /// and its junctions differ from the first run's; with the split switched off (0°) it is
-/// not made.
+/// not made. The second retry, the degree-4 split from 50°, is not made either: the 25°
+/// pair's point is split already, the same way.
 #[test]
 fn the_first_retry_splits_wider_degree_3_junctions() {
     let (s, _) = read_skeleton(&data("tight.json"), &Default::default()).unwrap();
     let out = mesh_skeleton(&s, &every_retry(), &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), 1 + every_retry().retries, "{attempts:?}");
+    assert_eq!(attempts.len(), every_retry().retries, "{attempts:?}");
+    assert!(
+        attempts.iter().all(|a| a.tight_angle_deg == 30.0),
+        "{attempts:?}"
+    );
     let (first, wider) = (&attempts[0], &attempts[1]);
     assert_eq!(first.tight_angle_deg_degree_3, 24.0);
     assert_eq!(wider.tight_angle_deg_degree_3, 45.0);
@@ -229,8 +236,54 @@ fn the_first_retry_splits_wider_degree_3_junctions() {
     };
     let out = mesh_skeleton(&s, &never, &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), every_retry().retries, "{attempts:?}");
+    assert_eq!(attempts.len(), every_retry().retries - 1, "{attempts:?}");
     assert!(attempts.iter().all(|a| a.tight_angle_deg_degree_3 == 0.0));
+}
+
+/// The second retry splits degree-4 branching points from 50° instead of 30°. The broom's
+/// three forward branches leave its centre 33°, 58° and 86° apart: the first run leaves it
+/// whole, and its 33° crotch falls below the floor; the retry moves the pair to a sub-centre
+/// of its own (at the first run's density), and is kept. With the degree-4 split switched
+/// off (0°) the retry is not made.
+#[test]
+fn the_second_retry_splits_wider_degree_4_junctions() {
+    let (s, _) = read_skeleton(&data("broom.json"), &Default::default()).unwrap();
+    let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
+    let attempts = &out.report.attempts;
+    assert!(attempts.len() >= 2, "{attempts:?}");
+    let (first, wider) = (&attempts[0], &attempts[1]);
+    assert_eq!((first.tight_angle_deg, wider.tight_angle_deg), (30.0, 50.0));
+    // No degree-3 point: the first retry changes nothing, and is not made.
+    assert_eq!(wider.tight_angle_deg_degree_3, 24.0);
+    assert_eq!(wider.sampling, first.sampling);
+    assert!(first.min_scaled_jacobian < 0.5, "{attempts:?}");
+    assert!(wider.chosen, "{attempts:?}");
+    let q = &out.report.quality;
+    assert!(
+        q.min >= 0.5 && q.mean >= 0.90 && q.inverted_count == 0,
+        "{q:?}"
+    );
+    assert_eq!(out.report.self_overlap_faces, 0);
+    let splits = &out.report.junction_splits;
+    assert!(
+        splits
+            .iter()
+            .any(|j| j.degree == 4 && j.min_angle_before_deg > 30.0),
+        "{splits:?}"
+    );
+    let never = MeshOptions {
+        junctions: SplitOptions {
+            tight_angle_deg: 0.0,
+            ..SplitOptions::DEFAULT
+        },
+        ..every_retry()
+    };
+    let out = mesh_skeleton(&s, &never, &Silent).unwrap();
+    let attempts = &out.report.attempts;
+    assert!(
+        attempts.iter().all(|a| a.tight_angle_deg == 0.0),
+        "{attempts:?}"
+    );
 }
 
 /// Branches 25° and 37° apart (`tight.json`): their tubes overlap for 4.5 radii. Besides what
@@ -280,8 +333,9 @@ fn tight_junctions_are_inversion_free() {
 /// → 0.537, 0.416 → 0.567). big_tree0 since the reader drops a leaf beside its neighbour
 /// (`Warning::EnclosedBranch`: 0.316 → 0.752). tree1, tree2 and tree5 since the first retry
 /// splits degree-3 points from 45° (0.212 → 0.736, 0.413 → 0.519, 0.314 → 0.686). block
-/// since the last retry pads its best run before the subdivision (0.461 → 0.518).
-const SHARED_AT_MIN_FLOOR: [&str; 40] = [
+/// since the last retry pads its best run before the subdivision (0.461 → 0.518). tree0
+/// since the second retry splits degree-4 points from 50° (0.401 → 0.737: a 31.2° pair).
+const SHARED_AT_MIN_FLOOR: [&str; 41] = [
     "block.skel",
     "cactus.skel",
     "dino.skel",
@@ -308,6 +362,7 @@ const SHARED_AT_MIN_FLOOR: [&str; 40] = [
     "test18.cgr",
     "test19.cgr",
     "test20.cgr",
+    "tree0.cgr",
     "tree00.cgr",
     "tree01.cgr",
     "tree1.cgr",

@@ -334,6 +334,7 @@ fn shared_graph_files_load() {
 /// (file, V, E, cycles, max degree, leaves)
 const OWN_TABLE: &[(&str, usize, usize, usize, u32, usize)] = &[
     ("arc.json", 32, 31, 0, 2, 2),
+    ("broom.json", 9, 8, 0, 4, 4),
     ("grid3x3.json", 81, 84, 4, 4, 0),
     ("jack.json", 61, 60, 0, 6, 6),
     ("plus.json", 41, 40, 0, 4, 4),
@@ -369,7 +370,7 @@ fn own_json_files_load() {
         assert_eq!(deg.iter().max(), Some(&max_degree), "{file}");
         assert_eq!(deg.iter().filter(|&&d| d == 1).count(), leaves, "{file}");
         // realistic spacing: edges 0.8–1.5 × the mean radius of their ends (but on the taper,
-        // spaced 1 apart on purpose: the test of radius-adaptive resampling)
+        // spaced 1 apart on purpose: the test of radius-adaptive resampling;
         if file == "taper.json" {
             let lengths: Vec<f64> = s
                 .edges
@@ -377,6 +378,14 @@ fn own_json_files_load() {
                 .map(|&[a, b]| s.positions[a as usize].distance(s.positions[b as usize]))
                 .collect();
             assert!(lengths.iter().all(|l| (l - 1.0).abs() < 1e-12), "{file}");
+            continue;
+        }
+        // and on the broom, 12.5 radii long as the thin trees' edges (whose junctions it is)
+        if file == "broom.json" {
+            for &[a, b] in &s.edges {
+                let len = s.positions[a as usize].distance(s.positions[b as usize]);
+                assert!((len - 12.5).abs() < 1e-6, "{file}: {len}");
+            }
             continue;
         }
         for &[a, b] in &s.edges {

@@ -19,6 +19,9 @@ as long as the radius (radius 1 unless said). Output is deterministic.
                  shrink 0.7x per level, children at 40 degrees from their parent
   taper          a 20-long straight tube along x whose radius falls 5x, 1 -> 0.2, vertices
                  1 apart (the spacing is the resampler's to fix)
+  broom          a degree-4 point with three branches forward, two of them 33 degrees apart
+                 (58 and 86 from the third), and a trunk back; every arm two 12.5-long edges
+                 (the thin trees' junctions, whose tubes overlap for 3.5 radii)
 """
 
 import json
@@ -213,6 +216,20 @@ def main():
         b.edge(prev, v)
         prev = v
     b.write("taper")
+
+    # broom: the forward branches b1, b2 (33 degrees apart) and b3 (58 from b1, 86 from b2),
+    # the trunk opposite their sum.
+    b1 = [1.0, 0.0, 0.0]
+    b2 = [math.cos(math.radians(33)), math.sin(math.radians(33)), 0.0]
+    c58, c86 = math.cos(math.radians(58)), math.cos(math.radians(86))
+    y = (c86 - c58 * b2[0]) / b2[1]
+    b3 = [c58, y, math.sqrt(1 - c58 * c58 - y * y)]
+    trunk = normalize(scale(add(add(b1, b2), b3), -1))
+    b = Builder()
+    centre = b.vertex([0, 0, 0])
+    for d in (trunk, b1, b2, b3):
+        b.branch(centre, d, 25, 2)
+    b.write("broom")
 
     write_capsule()
 
