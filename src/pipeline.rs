@@ -91,7 +91,8 @@ pub struct MeshOptions {
     /// floor, in its third run instead of its sixth, and tri_tore.cgr 0.555 → 0.612: tree0's
     /// worst hexes sat in the crotch of a 31.2° pair, whose tubes overlap for 3.7 radii. It
     /// is not the first run's threshold: from 50° tree6.cgr's first run has 22 boundary faces
-    /// inside other hexes, and from 35° tree3.cgr fell 0.570 → 0.529.
+    /// inside other hexes, and from 35° in every run tree3.cgr fell 0.570 → 0.529 (twenty-fifth
+    /// session).
     /// The padding retry (twenty-third session) lifted block.skel 0.461 → 0.518 over the floor
     /// (its 0.8 density); not the first run's padding, as it lowers others: tree3.cgr 0.606 →
     /// 0.490, tri_tore.cgr 0.555 → 0.451 with all of their retries padded first.
