@@ -314,11 +314,19 @@ fn a_low_minimum_is_made_again_in_the_canonical_pose() {
         .filter(|t| t.stage == "pose_retry")
         .count();
     assert_eq!(stages, 1);
+    // The first run's padding retry waits for the pose retry, which is better: it is not made.
+    let padding_retried =
+        |r: &tubehex::pipeline::MeshReport| r.timings_ms.iter().any(|t| t.stage == "padding_retry");
+    assert!(!padding_retried(r), "{:?}", r.timings_ms);
+    assert!(r.attempts.iter().all(|a| a.padded_before_subdivision));
     let once = mesh_changed(&moved, "horse.off moved", |o| o.pose_retries = 0);
     let r = &once.report;
     assert!(given().any(|a| a.min_scaled_jacobian == r.quality.min));
     assert!(r.attempts.iter().all(|a| a.canonical_turn.is_none()));
     assert!(!r.timings_ms.iter().any(|t| t.stage == "pose_retry"));
+    // Kept as given, the run gets its padding retry (its distance is within the retry's
+    // reach).
+    assert!(padding_retried(r), "{:?}", r.timings_ms);
 }
 
 #[test]

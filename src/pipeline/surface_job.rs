@@ -67,7 +67,8 @@ impl MeshOptions {
 /// of its diagonal, but within [`PADDING_RETRY_REACH`] times that, the job is made again with
 /// the padding after the subdivision, and that mesh is kept if it meets the bound. The report's
 /// attempts then list both runs with their distances, and the second run's time is its
-/// `padding_retry` stage.
+/// `padding_retry` stage. A first run made as given that asks for a pose retry gets its
+/// padding retry after the pose retries, and only if none of them is better.
 pub fn mesh_surface(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
@@ -76,9 +77,17 @@ pub fn mesh_surface(
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
     let first_pose = pose::chosen(opts.canonical_pose, &surface.positions);
+    // A first run made as given that a pose retry may replace gets its padding retry only
+    // if it is kept (horse.off under three rigid motions: 0.48–0.75 s for a run the canonical
+    // pose then beat).
+    let deferred = first_pose.is_none() && opts.pose_retries > 0;
     let mut best = match &first_pose {
         Some(pose) => mesh_surface_in(surface, skeleton, opts, observer, pose)?,
-        None => mesh_surface_as_posed(surface, skeleton, opts, observer)?,
+        None => mesh_surface_as_posed(surface, skeleton, opts, observer, !deferred)?,
+    };
+    let padding_later = |out: MeshOutput| match deferred {
+        true => retry_padding_of(out, surface, skeleton, opts, observer),
+        false => Ok(out),
     };
     if best.report.surface_distance.is_none() {
         best.report.surface_distance = Some(boundary_distance(&best.mesh, surface));
@@ -95,20 +104,21 @@ pub fn mesh_surface(
         _ => 0,
     };
     if opts.pose_retries == 0 || !wants_pose_retry(&best) {
-        return Ok(best);
+        return padding_later(best);
     }
     let canonical = match first_pose {
         Some(pose) if first_turn == 1 => Some(pose),
         _ => Pose::of_points(&surface.positions),
     };
     let Some(canonical) = canonical else {
-        return Ok(best);
+        return padding_later(best);
     };
     let mut attempts = std::mem::take(&mut best.report.attempts);
     let mut timings = std::mem::take(&mut best.report.timings_ms);
     let mut clock = Clock::new(observer);
     let quiet = CancelOnly(observer);
     let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
+    let mut first_kept = true;
     clock.start("pose_retry")?;
     for turn in (first_turn..).take(retries) {
         // The first run asked for it already.
@@ -124,13 +134,50 @@ pub fn mesh_surface(
         join_attempts(&mut attempts, later, keep_other);
         if keep_other {
             best = other;
+            first_kept = false;
         }
     }
     clock.stop();
     timings.extend(clock.timings);
     best.report.attempts = attempts;
     best.report.timings_ms = timings;
+    if first_kept {
+        return padding_later(best);
+    }
     Ok(best)
+}
+
+/// The padding retry of `out`, a run of `surface` made as given without it (see
+/// [`mesh_surface`]): on the skeleton it was meshed from, with the surface's target built
+/// again.
+fn retry_padding_of(
+    out: MeshOutput,
+    surface: &TriangleSurface,
+    skeleton: Option<&Skeleton>,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+) -> Result<MeshOutput, PipelineError> {
+    let padding_chosen = opts.padding.before_subdivision.is_some();
+    let opts = opts.for_surface_job();
+    if padding_chosen || !pads_before_subdivision(&opts) {
+        return Ok(out);
+    }
+    let Some(input) = skeleton.or(out.extracted.as_ref()).cloned() else {
+        return Ok(out);
+    };
+    let target = SurfaceTarget::new(surface)?;
+    let job = Job {
+        input: &input,
+        surface,
+        target: &target,
+        observer,
+    };
+    // The extraction is the first run's, whichever run is kept.
+    let (extracted, extraction) = (out.extracted.clone(), out.report.extraction.clone());
+    let mut kept = job.retry_padding(out, &opts)?;
+    kept.extracted = extracted;
+    kept.report.extraction = extraction;
+    Ok(kept)
 }
 
 /// The most [`MeshOptions::pose_retries`]: the rotations of the canonical pose that map its
@@ -178,7 +225,13 @@ fn mesh_surface_in(
     let posed_surface = pose::surface_to_canonical(pose, surface);
     let posed_skeleton = skeleton.map(|s| pose::skeleton_to_canonical(pose, s));
     let opts = pose::options_to_canonical(pose, opts);
-    let out = mesh_surface_as_posed(&posed_surface, posed_skeleton.as_ref(), &opts, observer)?;
+    let out = mesh_surface_as_posed(
+        &posed_surface,
+        posed_skeleton.as_ref(),
+        &opts,
+        observer,
+        true,
+    )?;
     let mut out = pose::output_from_canonical(pose, out);
     // The distances of the padding retry were measured in the canonical pose, relative to
     // its bounding box; the report's are the returned mesh's.
@@ -186,14 +239,16 @@ fn mesh_surface_in(
     Ok(out)
 }
 
-/// [`mesh_surface`] in the pose it is given. The distances are reported only when the padding
-/// retry measured them (in this pose, relative to this pose's bounding box: the choice is the
-/// same for a moved copy meshed in its canonical pose).
+/// [`mesh_surface`] in the pose it is given, with its padding retry when `retry_padding`. The
+/// distances are reported only when the padding retry measured them (in this pose, relative
+/// to this pose's bounding box: the choice is the same for a moved copy meshed in its
+/// canonical pose).
 fn mesh_surface_as_posed(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
     opts: &MeshOptions,
     observer: &dyn Observer,
+    retry_padding: bool,
 ) -> Result<MeshOutput, PipelineError> {
     let mut clock = Clock::new(observer);
     // The target (BVH and pseudo-normals) serves the extraction and the fit; its building is
@@ -223,7 +278,7 @@ fn mesh_surface_as_posed(
     let padding_chosen = opts.padding.before_subdivision.is_some();
     let opts = opts.for_surface_job();
     let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
-    if !padding_chosen && pads_before_subdivision(&opts) {
+    if retry_padding && !padding_chosen && pads_before_subdivision(&opts) {
         let job = Job {
             input,
             surface,

@@ -284,10 +284,28 @@ enum RunEnd {
     Stopped(StopReason),
 }
 
+/// A job's progress from the index of the stage running: the stages plus one for writing the
+/// files, never falling. The retries do not run in the list's order (a surface job's padding
+/// retry can follow its pose retry, or come before it): a stage earlier in the list than one
+/// seen before counts as that one.
+#[derive(Debug, Default)]
+struct Progress {
+    furthest: std::sync::atomic::AtomicUsize,
+}
+
+impl Progress {
+    /// The fraction done when stage `index` of `count` starts.
+    fn at(&self, index: usize, count: usize) -> f64 {
+        let index = self.furthest.fetch_max(index, Ordering::SeqCst).max(index);
+        index.min(count) as f64 / (count + 1) as f64
+    }
+}
+
 struct JobObserver<'a> {
     id: JobId,
     /// The pipeline's stage count, as last told (writing the files comes after).
     stages: std::sync::atomic::AtomicUsize,
+    progress: Progress,
     control: &'a RunControl,
     deadline: Instant,
     store: &'a dyn JobStore,
@@ -297,10 +315,11 @@ struct JobObserver<'a> {
 impl Observer for JobObserver<'_> {
     /// Progress counts the pipeline's stages plus one for writing the files. The pipeline's
     /// count leaves out some optional stages (`untangle`, `subdivide`, `refine`, `pad`), so
-    /// an index can pass it: progress is capped below the write stage's.
+    /// an index can pass it: progress is capped below the write stage's. It never falls
+    /// ([`Progress`]).
     fn stage(&self, name: &'static str, index: usize, count: usize) {
         self.stages.store(count, Ordering::SeqCst);
-        let progress = index.min(count) as f64 / (count + 1) as f64;
+        let progress = self.progress.at(index, count);
         if let Err(e) =
             self.rt
                 .block_on(self.store.set_progress(self.id, name.to_string(), progress))
@@ -522,6 +541,7 @@ impl Runner {
         let observer = JobObserver {
             id: job.id,
             stages: std::sync::atomic::AtomicUsize::new(0),
+            progress: Progress::default(),
             control,
             deadline,
             store: self.store.as_ref(),
@@ -706,6 +726,18 @@ mod tests {
         q.close();
         assert_eq!(q.pop_blocking(), None);
         assert_eq!(q.reserve().err(), Some(ReserveError::Closed));
+    }
+
+    #[test]
+    fn progress_never_falls_and_stays_below_the_write() {
+        let p = Progress::default();
+        assert_eq!(p.at(0, 16), 0.0);
+        assert_eq!(p.at(13, 16), 13.0 / 17.0);
+        // A pose retry (15), then the padding retry it deferred (14).
+        assert_eq!(p.at(15, 16), 15.0 / 17.0);
+        assert_eq!(p.at(14, 16), 15.0 / 17.0);
+        // An index past the count (a stage the count leaves out) is capped.
+        assert_eq!(p.at(20, 16), 16.0 / 17.0);
     }
 
     #[test]
