@@ -501,7 +501,8 @@ fn moved(s: &tubehex::Skeleton, motion: (glam::DQuat, f64, glam::DVec3)) -> tube
 /// and the 25° pair keep min ≥ 0.5 and mean ≥ 0.90 and the same hex count. The optimizer is
 /// not exactly invariant (last-bit differences change its path): star12's minimum is
 /// 0.518–0.660 under these motions (0.637 unmoved); before the second polish-and-finish
-/// round it was 0.489–0.633 and star12 was left out.
+/// round it was 0.489–0.633 and star12 was left out. The broom keeps the floors under them
+/// too, without a hex count of its own (below).
 #[test]
 fn floors_hold_under_rigid_motions_and_scaling() {
     for name in ["y", "jack", "star7", "star12", "tight"] {
@@ -513,7 +514,8 @@ fn floors_hold_under_rigid_motions_and_scaling() {
             assert_eq!(
                 out.mesh.hexes.len(),
                 base.mesh.hexes.len(),
-                "{name} motion {k}"
+                "{name} motion {k}: {q:?} {:?}",
+                out.report.attempts
             );
             assert!(
                 q.min >= 0.5 && q.mean >= 0.90,
@@ -522,6 +524,20 @@ fn floors_hold_under_rigid_motions_and_scaling() {
                 q.mean
             );
         }
+    }
+    // The broom's floors hold too, but not always with the same mesh: its unsplit first run
+    // is a draw near the floor (0.285 unmoved, 0.509 under the second motion, which is then
+    // kept), the retry's split mesh about 0.80.
+    let (s, _) = read_skeleton(&data("broom.json"), &Default::default()).unwrap();
+    for (k, &motion) in motions().iter().enumerate() {
+        let out = mesh_skeleton(&moved(&s, motion), &MeshOptions::DEFAULT, &Silent).unwrap();
+        let q = &out.report.quality;
+        assert!(
+            q.min >= 0.5 && q.mean >= 0.90 && q.inverted_count == 0,
+            "broom motion {k}: {q:?} {:?}",
+            out.report.attempts
+        );
+        assert_eq!(out.report.self_overlap_faces, 0, "broom motion {k}");
     }
 }
 
