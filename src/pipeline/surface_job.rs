@@ -85,9 +85,12 @@ pub fn mesh_surface(
         Some(pose) => mesh_surface_in(surface, skeleton, opts, observer, pose)?,
         None => mesh_surface_as_posed(surface, skeleton, opts, observer, !deferred)?,
     };
-    let padding_later = |out: MeshOutput| match deferred {
-        true => retry_padding_of(out, surface, skeleton, opts, observer),
-        false => Ok(out),
+    let padding_later = |out: MeshOutput| {
+        if deferred {
+            retry_padding_of(out, surface, skeleton, opts, observer)
+        } else {
+            Ok(out)
+        }
     };
     if best.report.surface_distance.is_none() {
         best.report.surface_distance = Some(boundary_distance(&best.mesh, surface));
