@@ -88,7 +88,7 @@ pub struct MeshOptions {
     /// inverted hexes, then without self-overlap (a boundary quad inside another hex), then
     /// with the highest minimum. Default value: 6.
     /// The degree-4 split (twenty-seventh session) lifted tree0.cgr 0.401 → 0.737 over the
-    /// floor, in its third run instead of its sixth, and tri_tore.cgr 0.555 → 0.612: tree0's
+    /// floor, after three runs instead of six, and tri_tore.cgr 0.555 → 0.612: tree0's
     /// worst hexes sat in the crotch of a 31.2° pair, whose tubes overlap for 3.7 radii. It
     /// is not the first run's threshold: from 50° tree6.cgr's first run has 22 boundary faces
     /// inside other hexes, and from 35° in every run tree3.cgr fell 0.570 → 0.529 (twenty-fifth
