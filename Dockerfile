@@ -1,14 +1,18 @@
 # tubehex: the HTTP meshing service in a small image.
 #   docker build -t tubehex:0.1.0 .
 #   docker run -p 8080:8080 -v tubehex-data:/data tubehex:0.1.0
-# Build stage: the release binary.
+# Build stage: the release binary. For hosts whose processors all have AVX2 (x86-64-v3),
+#   docker build --build-arg RUSTFLAGS="-C target-cpu=x86-64-v3" -t tubehex:0.1.0 .
+# gives the same meshes a little faster (README, "Measured: the coarse mesher"); on a
+# processor without AVX2 such a binary stops with an illegal instruction.
 FROM rust:1.95-bookworm AS build
+ARG RUSTFLAGS=""
 WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY benches ./benches
 COPY tests ./tests
-RUN cargo build --release --locked --bin tubehex \
+RUN RUSTFLAGS="$RUSTFLAGS" cargo build --release --locked --bin tubehex \
     && strip target/release/tubehex
 
 # Runtime stage: Debian slim, CA roots for HTTPS callbacks, a non-root user, the binary.

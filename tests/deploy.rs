@@ -301,6 +301,16 @@ fn dockerfile_agrees_with_the_service() {
     assert!(has(&format!(
         "CMD [\"serve\", \"--addr\", \"0.0.0.0:{PORT}\"]"
     )));
+    // The default image runs on any x86-64: a target CPU only when the builder asks for one
+    // through the build argument (the comments show how).
+    assert!(
+        has("ARG RUSTFLAGS=\"\""),
+        "RUSTFLAGS build argument, empty by default"
+    );
+    assert!(
+        !lines.iter().any(|l| l.contains("target-cpu")),
+        "no target CPU in the default build"
+    );
     // What the build stage copies is what the manifest needs.
     for dir in ["src", "benches", "tests"] {
         assert!(text.contains(&format!("COPY {dir} ./{dir}")), "COPY {dir}");
