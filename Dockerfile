@@ -12,7 +12,8 @@ COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY benches ./benches
 COPY tests ./tests
-RUN RUSTFLAGS="$RUSTFLAGS" cargo build --release --locked --bin tubehex \
+# (A build argument is in the environment of RUN, where cargo reads RUSTFLAGS.)
+RUN cargo build --release --locked --bin tubehex \
     && strip target/release/tubehex
 
 # Runtime stage: Debian slim, CA roots for HTTPS callbacks, a non-root user, the binary.
