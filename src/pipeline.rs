@@ -19,7 +19,7 @@ use crate::quality::{
 use crate::refine::{LocalRefineError, PadOptions, PadStats, pad, subdivide, trisect};
 use crate::skeleton::{
     Incidence, JunctionSplit, ResampleOptions, Skeleton, SplitOptions, branches, resample,
-    resampled_vertex_estimate, split_junctions,
+    resampled_vertex_estimate, split_junctions_at,
 };
 use crate::surface::SurfaceError;
 use glam::DVec3;
@@ -29,10 +29,12 @@ use std::time::Instant;
 mod check;
 mod local_refinement;
 mod pose;
+mod retry;
 mod surface_job;
 pub use check::{MAX_SUBDIVISION_LEVELS, OptionError};
 use local_refinement::refine_branches;
 pub use local_refinement::{LocalRefinementOptions, LocalRefinementReport, named_branches};
+use retry::mesh_with_retries;
 pub use surface_job::{
     MAX_POSE_RETRIES, PADDING_RETRY_REACH, POSE_RETRY_BELOW, SURFACE_DISTANCE_BOUND, mesh_surface,
 };
@@ -81,12 +83,21 @@ pub struct MeshOptions {
     /// [`SplitOptions::tight_angle_deg_degree_3`] is below that but not 0, and the split
     /// changes anything; otherwise this retry is not made, nor counted), then with degree-4
     /// ones split from 50° (the same way, for [`SplitOptions::tight_angle_deg`]), then with
+    /// each branching point split as the one of these runs that meshed it best did (the
+    /// per-junction retry: the hexes within 8 radii of a branching point are its own; one
+    /// whose minimum in the first run is below the floor takes the options of the run with the
+    /// highest minimum there, and so do the branching points within 16 radii of it; not made,
+    /// nor counted, when no point changes or the splits are one of a run made), then with
     /// other resampling densities (× 0.8, × 1.5, × 0.65, in that order), last with the best
     /// run's options and its padding laid before the subdivision
     /// ([`PadOptions::before_subdivision`]; not made, nor counted, when it already was or
     /// cannot be). The first mesh without those faults is kept, else the one with the fewest
     /// inverted hexes, then without self-overlap (a boundary quad inside another hex), then
-    /// with the highest minimum. Default value: 6.
+    /// with the highest minimum. Default value: 7.
+    /// The per-junction retry (thirty-first session) lifted tree6.cgr 0.347 → 0.568 over the
+    /// floor, in its fourth run instead of seven (64 s against 109 s): each of its three runs
+    /// at the first density had its worst hexes at other branching points (0.226, 0.218,
+    /// 0.181), and the best run near each of the eight poor points was over 0.56 there.
     /// The degree-4 split (twenty-seventh session) lifted tree0.cgr 0.401 → 0.737 over the
     /// floor, after three runs instead of six, and tri_tore.cgr 0.555 → 0.612: tree0's
     /// worst hexes sat in the crotch of a 31.2° pair, whose tubes overlap for 3.7 radii. It
@@ -168,7 +179,7 @@ pub struct MeshOptions {
 /// [`MeshOptions::tube_blend`]'s default.
 const DEFAULT_TUBE_BLEND: f64 = 0.15;
 /// [`MeshOptions::retries`]' default.
-const DEFAULT_RETRIES: usize = 6;
+const DEFAULT_RETRIES: usize = 7;
 /// [`MeshOptions::pose_retries`]' default.
 const DEFAULT_POSE_RETRIES: usize = 1;
 /// [`MeshOptions::retry_below`]'s value for skeleton jobs: the floor issue 3 asks for.
@@ -441,6 +452,10 @@ pub struct Attempt {
     /// ([`SplitOptions::tight_angle_deg`]).
     #[serde(default = "default_tight_angle_deg")]
     pub tight_angle_deg: f64,
+    /// Branching points split with the angles of another run (the per-junction retry; see
+    /// [`MeshOptions::retries`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub junction_overrides: usize,
     /// Hexes of its mesh.
     pub hex_count: usize,
     /// Smallest scaled Jacobian of its mesh.
@@ -478,29 +493,10 @@ fn default_tight_angle_deg() -> f64 {
     SplitOptions::DEFAULT.tight_angle_deg
 }
 
-/// What a retry changes: in the first run's options, or for [`Retry::PaddingFirst`] in the
-/// best run's (see [`MeshOptions::retries`]).
-#[derive(Debug, Clone, Copy)]
-enum Retry {
-    /// Degree-3 branching points split from this angle (degrees) on, if wider than asked.
-    WiderDegree3Split(f64),
-    /// Degree-4 branching points split from this angle (degrees) on, if wider than asked.
-    WiderDegree4Split(f64),
-    /// The resampling density times this factor.
-    Sampling(f64),
-    /// The best run so far, its padding laid before the subdivision, if it was not.
-    PaddingFirst,
+/// Counts left out of a report when 0.
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
-
-/// The retries, in order (see [`MeshOptions::retries`]).
-const RETRIES: [Retry; 6] = [
-    Retry::WiderDegree3Split(45.0),
-    Retry::WiderDegree4Split(50.0),
-    Retry::Sampling(0.8),
-    Retry::Sampling(1.5),
-    Retry::Sampling(0.65),
-    Retry::PaddingFirst,
-];
 
 /// The quality sweeps of a mesh that will be subdivided or padded: those stages want
 /// near-isotropic hexes, which the mean ratio shapes and the finish does not.
@@ -600,123 +596,6 @@ pub fn mesh_skeleton(
     Ok(pose::output_from_canonical(&pose, out))
 }
 
-/// [`mesh_with_target`], run again with other resampling densities while the mesh keeps
-/// inverted hexes or a minimum below [`MeshOptions::retry_below`] (see
-/// [`MeshOptions::retries`]). Retries report their time as one `retry`
-/// stage; the chosen run's report is returned, with the first run's stage timings.
-fn mesh_with_retries(
-    input: &Skeleton,
-    surface: Option<&SurfaceTarget>,
-    opts: &MeshOptions,
-    clock: Clock<'_>,
-) -> Result<MeshOutput, PipelineError> {
-    let observer = clock.observer;
-    let mut best = mesh_with_target(input, surface, opts, clock)?;
-    let attempt_of = |out: &MeshOutput, o: &MeshOptions| Attempt {
-        sampling: o.resampling.sampling,
-        tight_angle_deg_degree_3: o.junctions.tight_angle_deg_degree_3,
-        tight_angle_deg: o.junctions.tight_angle_deg,
-        hex_count: out.report.hex_count,
-        min_scaled_jacobian: out.report.quality.min,
-        inverted_count: out.report.quality.inverted_count,
-        self_overlap_faces: out.report.self_overlap_faces,
-        padded_before_subdivision: pads_before_subdivision(o),
-        hausdorff_relative: None,
-        canonical_turn: None,
-        chosen: false,
-    };
-    let mut attempts = vec![attempt_of(&best, opts)];
-    let first_splits = best.report.junction_splits.clone();
-    let mut chosen = 0;
-    let mut best_opts = opts.clone();
-    let mut timings = std::mem::take(&mut best.report.timings_ms);
-    let retries = if opts.resample && opts.optimize {
-        opts.retries.min(RETRIES.len())
-    } else {
-        0
-    };
-    // `None` here is a skeleton job (surface jobs set 0 before).
-    let below = opts.retry_below.unwrap_or(DEFAULT_RETRY_BELOW);
-    // A low minimum is retried on meshes of moderate size only: beyond, a run takes minutes
-    // (the 10⁴-edge benchmark tree, 735 936 hexes: 0.364 → 0.440 for three more runs of
-    // about two minutes each). Self-overlap does not ask for a retry (it is mostly the input's
-    // own: tubes that cross), but among the runs made one without it is preferred.
-    let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
-    let unhappy = |m: &MeshOutput| {
-        let r = &m.report;
-        r.quality.inverted_count > 0 || (retry_low && r.quality.min < below)
-    };
-    // Which run is kept: fewest inverted hexes, then without self-overlap, then the highest
-    // minimum.
-    let rank = |m: &MeshOutput| {
-        let r = &m.report;
-        (
-            r.quality.inverted_count,
-            r.self_overlap_faces > 0,
-            -r.quality.min,
-        )
-    };
-    if unhappy(&best) && retries > 0 {
-        let mut clock = Clock::new(observer);
-        clock.start("retry")?;
-        let quiet = CancelOnly(observer);
-        // A retry that would change nothing is not made, and does not count.
-        let mut made = 0;
-        for retry in &RETRIES {
-            if made == retries {
-                break;
-            }
-            let mut o = match retry {
-                Retry::PaddingFirst => best_opts.clone(),
-                _ => opts.clone(),
-            };
-            match *retry {
-                Retry::WiderDegree3Split(angle) | Retry::WiderDegree4Split(angle) => {
-                    let j = &mut o.junctions;
-                    let threshold = match *retry {
-                        Retry::WiderDegree3Split(_) => &mut j.tight_angle_deg_degree_3,
-                        _ => &mut j.tight_angle_deg,
-                    };
-                    if *threshold <= 0.0 || *threshold >= angle {
-                        continue;
-                    }
-                    *threshold = angle;
-                    // The splits are cheap to find; the run is made only if they differ.
-                    let fits = |dirs: &[DVec3]| connection::fits_template(dirs, &o.connection);
-                    if split_junctions(input, &o.junctions, &fits).1 == first_splits {
-                        continue;
-                    }
-                }
-                Retry::Sampling(factor) => o.resampling.sampling *= factor,
-                Retry::PaddingFirst => {
-                    o.padding.before_subdivision = Some(true);
-                    if pads_before_subdivision(&best_opts) || !pads_before_subdivision(&o) {
-                        continue;
-                    }
-                }
-            }
-            made += 1;
-            let inner = Clock::new(&quiet);
-            let out = mesh_with_target(input, surface, &o, inner)?;
-            attempts.push(attempt_of(&out, &o));
-            if rank(&out) < rank(&best) {
-                best = out;
-                best_opts = o;
-                chosen = attempts.len() - 1;
-            }
-            if !unhappy(&best) {
-                break;
-            }
-        }
-        clock.stop();
-        timings.extend(clock.timings);
-    }
-    attempts[chosen].chosen = true;
-    best.report.timings_ms = timings;
-    best.report.attempts = attempts;
-    Ok(best)
-}
-
 /// Whether a run with `opts` lays its padding before the subdivision: when asked, with at
 /// least one level and no local refinement ([`PadOptions::before_subdivision`]).
 fn pads_before_subdivision(opts: &MeshOptions) -> bool {
@@ -786,6 +665,7 @@ fn mesh_with_target(
     input: &Skeleton,
     surface: Option<&SurfaceTarget>,
     opts: &MeshOptions,
+    split_overrides: &[(u32, SplitOptions)],
     mut clock: Clock<'_>,
 ) -> Result<MeshOutput, PipelineError> {
     let observer = clock.observer;
@@ -794,7 +674,8 @@ fn mesh_with_target(
     }
     clock.start("junctions")?;
     let fits_template = |dirs: &[DVec3]| connection::fits_template(dirs, &opts.connection);
-    let (split, junction_splits) = split_junctions(input, &opts.junctions, &fits_template);
+    let (split, junction_splits) =
+        split_junctions_at(input, &opts.junctions, split_overrides, &fits_template);
     clock.start("resample")?;
     // Refused before anything is allocated. Any refinement counts as refining everything:
     // the bound is the index space, far above what named branches could add.

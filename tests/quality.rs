@@ -132,10 +132,12 @@ fn low_minima_are_retried_and_the_best_run_kept() {
     let (s, _) = read_skeleton(&data("y.json"), &Default::default()).unwrap();
     // No mesh of the Y reaches 0.99: every density is tried, then the padding before the
     // subdivision. Its branches are 120° apart, so splitting degree-3 points from 45° changes
-    // nothing, and that retry is not made; nor the degree-4 split's (it has none).
+    // nothing, and that retry is not made; nor the degree-4 split's (it has none), nor the
+    // two per-junction ones (no other split to choose).
     let out = mesh_skeleton(&s, &every_retry(), &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), every_retry().retries - 1, "{attempts:?}");
+    assert_eq!(attempts.len(), 1 + 3 + 1, "{attempts:?}");
+    assert!(attempts.iter().all(|a| a.junction_overrides == 0));
     let default_angle = SplitOptions::DEFAULT.tight_angle_deg_degree_3;
     assert!(
         attempts
@@ -187,13 +189,15 @@ fn low_minima_are_retried_and_the_best_run_kept() {
 /// 37° pairs of `tight.json` it is made (before the densities), at the first run's density,
 /// and its junctions differ from the first run's; with the split switched off (0°) it is
 /// not made. The second retry, the degree-4 split from 50°, is not made either: the 25°
-/// pair's point is split already, the same way.
+/// pair's point is split already, the same way; nor the per-junction ones: each point's
+/// choice splits as one of the two runs made.
 #[test]
 fn the_first_retry_splits_wider_degree_3_junctions() {
     let (s, _) = read_skeleton(&data("tight.json"), &Default::default()).unwrap();
     let out = mesh_skeleton(&s, &every_retry(), &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), every_retry().retries, "{attempts:?}");
+    assert_eq!(attempts.len(), 2 + 3 + 1, "{attempts:?}");
+    assert!(attempts.iter().all(|a| a.junction_overrides == 0));
     assert!(
         attempts.iter().all(|a| a.tight_angle_deg == 30.0),
         "{attempts:?}"
@@ -236,7 +240,7 @@ fn the_first_retry_splits_wider_degree_3_junctions() {
     };
     let out = mesh_skeleton(&s, &never, &Silent).unwrap();
     let attempts = &out.report.attempts;
-    assert_eq!(attempts.len(), every_retry().retries - 1, "{attempts:?}");
+    assert_eq!(attempts.len(), 1 + 3 + 1, "{attempts:?}");
     assert!(attempts.iter().all(|a| a.tight_angle_deg_degree_3 == 0.0));
 }
 
@@ -335,7 +339,10 @@ fn tight_junctions_are_inversion_free() {
 /// splits degree-3 points from 45° (0.212 → 0.736, 0.413 → 0.519, 0.314 → 0.686). block
 /// since the last retry pads its best run before the subdivision (0.461 → 0.518). tree0
 /// since the second retry splits degree-4 points from 50° (0.401 → 0.737: a 31.2° pair).
-const SHARED_AT_MIN_FLOOR: [&str; 41] = [
+/// tree6 since the per-junction retries split each branching point as the run that meshed
+/// it best did (0.347 → 0.593: its runs at the first density had their worst hexes at
+/// other points).
+const SHARED_AT_MIN_FLOOR: [&str; 42] = [
     "block.skel",
     "cactus.skel",
     "dino.skel",
@@ -372,6 +379,7 @@ const SHARED_AT_MIN_FLOOR: [&str; 41] = [
     "tree5.cgr",
     "tree5_1.cgr",
     "tree5_2.cgr",
+    "tree6.cgr",
     "tree_filtered.cgr",
     "tri_tore.cgr",
     "truncated_oct.cgr",
@@ -425,6 +433,16 @@ fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
             if SHARED_AT_MIN_FLOOR.contains(&file) {
                 assert!(q.min >= 0.5, "{name}: min {}", q.min);
                 floors += 1;
+            }
+            if file == "tree6.cgr" {
+                // Its floor is the per-junction retries' doing.
+                let attempts = &out.report.attempts;
+                assert!(
+                    attempts
+                        .iter()
+                        .any(|a| a.chosen && a.junction_overrides > 0),
+                    "{attempts:?}"
+                );
             }
             if !SHARED_BELOW_MEAN_FLOOR.contains(&file) {
                 assert!(q.mean >= 0.90, "{name}: mean {}", q.mean);

@@ -14,7 +14,7 @@ pub use read::{
     ReadOptions, SkeletonError, SkeletonFormat, parse_skeleton, read_skeleton, read_skeleton_as,
 };
 pub use resample::{ResampleOptions, resample, resampled_vertex_estimate};
-pub use split::{JunctionSplit, SplitOptions, split_junctions};
+pub use split::{JunctionSplit, SplitOptions, split_junctions, split_junctions_at};
 pub use validate::{
     COINCIDENT_TOLERANCE, RawEdge, RawSkeleton, RawVertex, Source, Warning, repair, validate,
 };

@@ -172,44 +172,69 @@ pub fn split_junctions(
     opts: &SplitOptions,
     fits_template: &(dyn Fn(&[DVec3]) -> bool + Sync),
 ) -> (Skeleton, Vec<JunctionSplit>) {
+    split_junctions_at(skeleton, opts, &[], fits_template)
+}
+
+/// [`split_junctions`] with other options at some branching points: `overrides` holds
+/// (input vertex, its options), sorted by vertex; a sub-centre split off such a point in a
+/// later pass keeps its options. The pipeline's per-junction retry uses it to split each
+/// branching point as the run that meshed it best did.
+pub fn split_junctions_at(
+    skeleton: &Skeleton,
+    opts: &SplitOptions,
+    overrides: &[(u32, SplitOptions)],
+    fits_template: &(dyn Fn(&[DVec3]) -> bool + Sync),
+) -> (Skeleton, Vec<JunctionSplit>) {
     if opts.min_degree < 3 {
         return (skeleton.clone(), Vec::new());
     }
-    let (mut out, mut all) = split_pass(skeleton, opts, fits_template, 0);
+    let override_of = |origin: u32| {
+        overrides
+            .binary_search_by_key(&origin, |&(v, _)| v)
+            .ok()
+            .map(|i| &overrides[i].1)
+    };
+    let origin: Vec<u32> = (0..skeleton.positions.len() as u32).collect();
+    let (mut out, mut origin, mut all) =
+        split_pass(skeleton, &origin, opts, &override_of, fits_template, 0);
     for pass in 1..MAX_PASSES {
-        let (next, more) = split_pass(&out, opts, fits_template, pass);
+        let (next, next_origin, more) =
+            split_pass(&out, &origin, opts, &override_of, fits_template, pass);
         if more.is_empty() {
             break;
         }
         out = next;
+        origin = next_origin;
         all.extend(more);
     }
     (out, all)
 }
 
 /// One pass of [`split_junctions`].
-fn split_pass(
+/// `origin` gives each vertex's input vertex (a sub-centre's is its hub's), `override_of`
+/// the options there if not `base`; the new skeleton's origins are returned with it.
+fn split_pass<'o>(
     skeleton: &Skeleton,
-    opts: &SplitOptions,
+    origin: &[u32],
+    base: &SplitOptions,
+    override_of: &(dyn Fn(u32) -> Option<&'o SplitOptions> + Sync),
     fits_template: &(dyn Fn(&[DVec3]) -> bool + Sync),
     pass: usize,
-) -> (Skeleton, Vec<JunctionSplit>) {
+) -> (Skeleton, Vec<u32>, Vec<JunctionSplit>) {
     let incident = skeleton.incident_edges();
     let n = skeleton.positions.len();
     let other = |e: u32, v: u32| {
         let [a, b] = skeleton.edges[e as usize];
         if a == v { b } else { a }
     };
-    let mut order: Vec<u32> = (0..n as u32)
+    // Candidates, and whether only an override makes them one.
+    let mut candidates: Vec<(u32, bool)> = (0..n as u32)
         .into_par_iter()
         .with_min_len(4096)
-        .filter(|&v| {
+        .filter_map(|v| {
             let d = incident[v as usize].len();
             if !(3..=MAX_SPLIT_DEGREE).contains(&d) {
-                return false;
-            }
-            if d >= opts.min_degree {
-                return true;
+                return None;
             }
             let x = skeleton.positions[v as usize];
             let dirs: Vec<DVec3> = incident[v as usize]
@@ -217,21 +242,35 @@ fn split_pass(
                 .map(|&e| (skeleton.positions[other(e, v) as usize] - x).normalize_or_zero())
                 .collect();
             let angle = min_angle_between(&dirs);
-            match d {
-                3 => angle < opts.tight_angle_deg_degree_3,
-                4 => {
-                    angle < opts.tight_angle_deg
-                        || (angle >= opts.wide_angle_deg_degree_4 && !fits_template(&dirs))
-                }
-                _ => angle < opts.tight_angle_deg,
+            let wanted = |opts: &SplitOptions| {
+                d >= opts.min_degree
+                    || match d {
+                        3 => angle < opts.tight_angle_deg_degree_3,
+                        4 => {
+                            angle < opts.tight_angle_deg
+                                || (angle >= opts.wide_angle_deg_degree_4 && !fits_template(&dirs))
+                        }
+                        _ => angle < opts.tight_angle_deg,
+                    }
+            };
+            let own = override_of(origin[v as usize]);
+            if !wanted(own.unwrap_or(base)) {
+                return None;
             }
+            Some((v, own.is_some() && !wanted(base)))
         })
         .collect();
-    if order.is_empty() {
+    if candidates.is_empty() {
         // Most skeletons: no branch decomposition needed.
-        return (skeleton.clone(), Vec::new());
+        return (skeleton.clone(), origin.to_vec(), Vec::new());
     }
-    order.sort_by_key(|&v| (std::cmp::Reverse(incident[v as usize].len()), v));
+    // Highest degree first. A split locks the branches it re-attaches, so of two neighbours
+    // only the first is split in this pass, and a point left for the next pass can be locked
+    // again: the points only an override makes candidates come after the others, which are
+    // then split as without overrides (tree6.cgr's 14.7° point stayed whole behind its 28.6°
+    // neighbour, split by an override).
+    candidates.sort_by_key(|&(v, extra)| (extra, std::cmp::Reverse(incident[v as usize].len()), v));
+    let order: Vec<u32> = candidates.into_iter().map(|(v, _)| v).collect();
     // The branches leaving each candidate, outward, in the order of its incident edges.
     let mut is_candidate = vec![false; n];
     for &v in &order {
@@ -263,7 +302,7 @@ fn split_pass(
     let mut splits = Vec::new();
     let mut new_edges: Vec<[u32; 2]> = Vec::new();
     let mut removed_edges = vec![false; skeleton.edges.len()];
-    let mut new_positions: Vec<(DVec3, f64)> = Vec::new();
+    let mut new_positions: Vec<(DVec3, f64, u32)> = Vec::new();
     for c in order {
         if locked[c as usize] {
             continue;
@@ -311,7 +350,7 @@ fn split_pass(
                 continue;
             }
             let id = (n + new_positions.len()) as u32;
-            new_positions.push((centre, r));
+            new_positions.push((centre, r, origin[c as usize]));
             new_edges.push([c, id]);
             for (i, arm) in arms.iter().enumerate() {
                 if best.group[i] == j {
@@ -332,22 +371,25 @@ fn split_pass(
         });
     }
     if splits.is_empty() {
-        return (skeleton.clone(), splits);
+        return (skeleton.clone(), origin.to_vec(), splits);
     }
     // Renumber: kept vertices in order, then the sub-centres.
     let mut index = vec![u32::MAX; n + new_positions.len()];
     let mut out = Skeleton::default();
+    let mut out_origin = Vec::with_capacity(n + new_positions.len());
     for v in 0..n {
         if !dropped[v] {
             index[v] = out.positions.len() as u32;
             out.positions.push(skeleton.positions[v]);
             out.radii.push(skeleton.radii[v]);
+            out_origin.push(origin[v]);
         }
     }
-    for (k, &(p, r)) in new_positions.iter().enumerate() {
+    for (k, &(p, r, o)) in new_positions.iter().enumerate() {
         index[n + k] = out.positions.len() as u32;
         out.positions.push(p);
         out.radii.push(r);
+        out_origin.push(o);
     }
     for (e, &[a, b]) in skeleton.edges.iter().enumerate() {
         if !removed_edges[e] && !dropped[a as usize] && !dropped[b as usize] {
@@ -357,7 +399,7 @@ fn split_pass(
     for [a, b] in new_edges {
         out.edges.push([index[a as usize], index[b as usize]]);
     }
-    (out, splits)
+    (out, out_origin, splits)
 }
 
 /// The valid candidate with the largest smallest angle, if any. When no arm layout allows
@@ -835,6 +877,104 @@ mod tests {
             -DVec3::X,
         ];
         assert!(split(&star(&dirs, 20), &SplitOptions::DEFAULT).1.is_empty());
+    }
+
+    /// Two degree-3 junctions joined by a trunk of 20 unit edges: at the origin a pair
+    /// `wide` degrees apart along +x, at (-20, 0, 0) a pair `tight` degrees apart along -x;
+    /// the second junction has the higher index. Radius 1.
+    fn two_junctions(wide: f64, tight: f64) -> (Skeleton, u32, u32) {
+        let mut s = Skeleton {
+            positions: vec![DVec3::ZERO],
+            radii: vec![1.0],
+            edges: Vec::new(),
+        };
+        let arm = |s: &mut Skeleton, from: u32, dir: DVec3, n: usize| {
+            let start = s.positions[from as usize];
+            let mut prev = from;
+            for k in 1..=n {
+                s.positions.push(start + dir * k as f64);
+                s.radii.push(1.0);
+                let id = s.positions.len() as u32 - 1;
+                s.edges.push([prev, id]);
+                prev = id;
+            }
+            prev
+        };
+        let far = arm(&mut s, 0, -DVec3::X, 20);
+        for (at, axis, angle) in [(0, DVec3::X, wide), (far, -DVec3::X, tight)] {
+            let half = (angle / 2.0).to_radians();
+            for side in [1.0, -1.0] {
+                let dir = DVec3::new(axis.x * half.cos(), side * half.sin(), 0.0);
+                arm(&mut s, at, dir, 20);
+            }
+        }
+        (s, 0, far)
+    }
+
+    #[test]
+    fn overrides_split_only_their_own_branching_points() {
+        let (s, wide, tight) = two_junctions(35.0, 20.0);
+        let at = |splits: &[JunctionSplit], v: u32| {
+            let p = s.positions[v as usize].to_array();
+            splits.iter().filter(|j| j.position == p).count()
+        };
+        // By default (from 24°) only the 20° pair is split.
+        let (_, splits) = split(&s, &SplitOptions::DEFAULT);
+        assert_eq!(
+            (at(&splits, tight), at(&splits, wide)),
+            (1, 0),
+            "{splits:?}"
+        );
+        // From 45° at the other point, both are; a sub-centre keeps its hub's options.
+        let wider = SplitOptions {
+            tight_angle_deg_degree_3: 45.0,
+            ..SplitOptions::DEFAULT
+        };
+        let overrides = [(wide, wider)];
+        let (_, splits) =
+            split_junctions_at(&s, &SplitOptions::DEFAULT, &overrides, &fits_defaults);
+        assert_eq!(
+            (at(&splits, tight), at(&splits, wide)),
+            (1, 1),
+            "{splits:?}"
+        );
+        // Never at the 20° point, overridden: the other point's options stay the defaults.
+        let never = SplitOptions {
+            tight_angle_deg_degree_3: 10.0,
+            ..SplitOptions::DEFAULT
+        };
+        let overrides = [(tight, never)];
+        let (out, splits) =
+            split_junctions_at(&s, &SplitOptions::DEFAULT, &overrides, &fits_defaults);
+        assert!(splits.is_empty(), "{splits:?}");
+        assert_eq!(out, s);
+    }
+
+    #[test]
+    fn points_only_an_override_splits_come_last() {
+        // A split locks the branches it re-attaches, so of the two neighbours only the first
+        // is split in the first pass: by the index the 35° one, and so it is when every
+        // point is split from 45°; the 20° one when only an override splits the other.
+        let (s, wide, tight) = two_junctions(35.0, 20.0);
+        let wider = SplitOptions {
+            tight_angle_deg_degree_3: 45.0,
+            ..SplitOptions::DEFAULT
+        };
+        assert!(wide < tight);
+        let (_, splits) = split(&s, &wider);
+        let first: Vec<_> = splits.iter().filter(|j| j.pass == 0).collect();
+        assert_eq!(first.len(), 1, "{splits:?}");
+        assert_eq!(first[0].position, s.positions[wide as usize].to_array());
+        let (_, splits) =
+            split_junctions_at(&s, &SplitOptions::DEFAULT, &[(wide, wider)], &fits_defaults);
+        let first: Vec<_> = splits.iter().filter(|j| j.pass == 0).collect();
+        assert_eq!(first.len(), 1, "{splits:?}");
+        assert_eq!(first[0].position, s.positions[tight as usize].to_array());
+        assert!(
+            splits
+                .iter()
+                .any(|j| j.pass == 1 && j.position == s.positions[wide as usize].to_array())
+        );
     }
 
     #[test]

@@ -1,0 +1,523 @@
+//! Retries: a run whose mesh keeps an inverted hex, or a minimum below the floor, is made
+//! again with other options (see [`MeshOptions::retries`]), and the best run is kept.
+//!
+//! Most retries change an option for the whole skeleton. The per-junction retry does not:
+//! on a tree with tens of branching points one split threshold is right for some of them and
+//! wrong for others (tree6.cgr: each of its three runs at the first density has its worst
+//! hexes at other branching points), so each branching point is split as the run that meshed
+//! its neighbourhood best split it.
+
+use super::{
+    Attempt, CancelOnly, Clock, DEFAULT_RETRY_BELOW, MeshOptions, MeshOutput, PipelineError,
+    RETRY_BELOW_MAX_HEXES, mesh_with_target, pads_before_subdivision,
+};
+use crate::connection;
+use crate::fit::SurfaceTarget;
+use crate::kdtree::KdTree;
+use crate::skeleton::{JunctionSplit, Skeleton, SplitOptions, split_junctions_at};
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// What a retry changes: in the first run's options, or for [`Retry::PaddingFirst`] in the
+/// best run's (see [`MeshOptions::retries`]).
+#[derive(Debug, Clone, Copy)]
+enum Retry {
+    /// Degree-3 branching points split from this angle (degrees) on, if wider than asked.
+    WiderDegree3Split(f64),
+    /// Degree-4 branching points split from this angle (degrees) on, if wider than asked.
+    WiderDegree4Split(f64),
+    /// Each branching point split as the run at the first density that meshed it best did
+    /// (see [`JunctionMinima::choice`]); the second such retry starts from the first's.
+    PerJunction,
+    /// The resampling density times this factor.
+    Sampling(f64),
+    /// The best run so far, its padding laid before the subdivision, if it was not.
+    PaddingFirst,
+}
+
+/// The retries, in order (see [`MeshOptions::retries`]).
+const RETRIES: [Retry; 8] = [
+    Retry::WiderDegree3Split(45.0),
+    Retry::WiderDegree4Split(50.0),
+    Retry::PerJunction,
+    Retry::PerJunction,
+    Retry::Sampling(0.8),
+    Retry::Sampling(1.5),
+    Retry::Sampling(0.65),
+    Retry::PaddingFirst,
+];
+
+/// A hex belongs to its nearest branching point when its centroid lies within this many of
+/// that point's radii: a split moves the mesh within about 8 radii of the point (sub-centres
+/// up to 5 radii out, branches re-attached up to 3 radii beyond).
+const JUNCTION_REACH: f64 = 8.0;
+
+/// Options of one run: the pipeline's, and the branching points split with others
+/// ((input vertex, options), sorted by vertex; see [`split_junctions_at`]).
+#[derive(Debug, Clone)]
+struct RunOptions {
+    opts: MeshOptions,
+    overrides: Vec<(u32, SplitOptions)>,
+}
+
+/// A run [`JunctionMinima`] keeps: its options per branching point, its splits, and its
+/// minimum near each branching point.
+struct RecordedRun {
+    split: SplitOptions,
+    overrides: Vec<(u32, SplitOptions)>,
+    splits: Vec<JunctionSplit>,
+    minima: Vec<f64>,
+    min: f64,
+}
+
+impl RecordedRun {
+    /// Its options at input vertex `v`.
+    fn options_at(&self, v: u32) -> SplitOptions {
+        self.overrides
+            .binary_search_by_key(&v, |&(w, _)| w)
+            .map_or(self.split, |i| self.overrides[i].1)
+    }
+}
+
+/// The branching points of the input and, for each run at the first run's density and
+/// padding, the smallest scaled Jacobian of the hexes near each.
+struct JunctionMinima {
+    vertices: Vec<u32>,
+    positions: Vec<DVec3>,
+    radii: Vec<f64>,
+    tree: KdTree,
+    runs: Vec<RecordedRun>,
+}
+
+impl JunctionMinima {
+    fn new(input: &Skeleton) -> JunctionMinima {
+        let vertices: Vec<u32> = (0..input.positions.len() as u32)
+            .zip(input.degrees())
+            .filter(|&(_, d)| d >= 3)
+            .map(|(v, _)| v)
+            .collect();
+        let positions: Vec<DVec3> = vertices
+            .iter()
+            .map(|&v| input.positions[v as usize])
+            .collect();
+        let radii = vertices.iter().map(|&v| input.radii[v as usize]).collect();
+        let tree = KdTree::new(&positions);
+        JunctionMinima {
+            vertices,
+            positions,
+            radii,
+            tree,
+            runs: Vec::new(),
+        }
+    }
+
+    /// Records a run's minima near each branching point.
+    fn record(&mut self, run: &RunOptions, out: &MeshOutput) {
+        let minima = near_minima(
+            &out.mesh.positions,
+            &out.mesh.hexes,
+            &out.scaled_jacobian,
+            &self.tree,
+            &self.positions,
+            &self.radii,
+        );
+        self.runs.push(RecordedRun {
+            split: run.opts.junctions,
+            overrides: run.overrides.clone(),
+            splits: out.report.junction_splits.clone(),
+            minima,
+            min: out.report.quality.min,
+        });
+    }
+
+    /// The options per branching point for the next per-junction run, as overrides of
+    /// `split` (the first run's): those of the recorded run with the highest minimum (the
+    /// base), but each branching point whose neighbourhood the base meshed below `below`
+    /// takes the options of the run that meshed it best, and so do the branching points
+    /// within twice [`JUNCTION_REACH`] (whose splits shape its neighbourhood too: tree6.cgr's
+    /// degree-3 point 58 is best in the run that splits a degree-4 neighbour), the poorest
+    /// first. Empty when fewer than two runs were recorded.
+    fn choice(&self, split: &SplitOptions, below: f64) -> Vec<(u32, SplitOptions)> {
+        if self.runs.len() < 2 {
+            return Vec::new();
+        }
+        let Some(base) = (0..self.runs.len()).max_by(|&a, &b| {
+            // The earliest of equal minima.
+            self.runs[a]
+                .min
+                .total_cmp(&self.runs[b].min)
+                .then(b.cmp(&a))
+        }) else {
+            return Vec::new();
+        };
+        let of_base = &self.runs[base].minima;
+        let mut poor: Vec<usize> = (0..self.vertices.len())
+            .filter(|&k| of_base[k] < below)
+            .collect();
+        poor.sort_by(|&a, &b| of_base[a].total_cmp(&of_base[b]).then(a.cmp(&b)));
+        let mut taken: Vec<usize> = vec![base; self.vertices.len()];
+        let mut set = vec![false; self.vertices.len()];
+        for k in poor {
+            let mut best = (of_base[k], base);
+            for (r, run) in self.runs.iter().enumerate() {
+                if run.minima[k] > best.0 {
+                    best = (run.minima[k], r);
+                }
+            }
+            if best.1 == base {
+                continue;
+            }
+            for v in 0..self.vertices.len() {
+                let reach = 2.0 * JUNCTION_REACH * self.radii[k].max(self.radii[v]);
+                if !set[v] && self.positions[k].distance(self.positions[v]) <= reach {
+                    set[v] = true;
+                    taken[v] = best.1;
+                }
+            }
+        }
+        self.vertices
+            .iter()
+            .zip(taken)
+            .filter_map(|(&v, r)| {
+                let options = self.runs[r].options_at(v);
+                (options != *split).then_some((v, options))
+            })
+            .collect()
+    }
+
+    /// Whether a run with these splits was recorded.
+    fn made(&self, splits: &[JunctionSplit]) -> bool {
+        self.runs.iter().any(|r| r.splits == splits)
+    }
+}
+
+/// The smallest scaled Jacobian of the hexes whose centroid lies within [`JUNCTION_REACH`]
+/// radii of their nearest branching point, per branching point (1 where there is none).
+fn near_minima(
+    positions: &[DVec3],
+    hexes: &[[u32; 8]],
+    scaled_jacobian: &[f64],
+    tree: &KdTree,
+    junctions: &[DVec3],
+    radii: &[f64],
+) -> Vec<f64> {
+    let n = junctions.len();
+    hexes
+        .par_iter()
+        .zip(scaled_jacobian)
+        .with_min_len(4096)
+        .fold(
+            || vec![1.0f64; n],
+            |mut minima, (hex, &q)| {
+                let centroid = hex.iter().map(|&i| positions[i as usize]).sum::<DVec3>() / 8.0;
+                if let Some((j, d2)) = tree.nearest(centroid, u32::MAX) {
+                    let reach = JUNCTION_REACH * radii[j as usize];
+                    if d2 <= reach * reach {
+                        let m = &mut minima[j as usize];
+                        *m = m.min(q);
+                    }
+                }
+                minima
+            },
+        )
+        .reduce(
+            || vec![1.0f64; n],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x = x.min(y);
+                }
+                a
+            },
+        )
+}
+
+/// [`mesh_with_target`], run again with other options while the mesh keeps inverted hexes
+/// or a minimum below [`MeshOptions::retry_below`] (see [`MeshOptions::retries`]). Retries
+/// report their time as one `retry` stage; the chosen run's report is returned, with the
+/// first run's stage timings.
+pub(super) fn mesh_with_retries(
+    input: &Skeleton,
+    surface: Option<&SurfaceTarget>,
+    opts: &MeshOptions,
+    clock: Clock<'_>,
+) -> Result<MeshOutput, PipelineError> {
+    let observer = clock.observer;
+    let mut best = mesh_with_target(input, surface, opts, &[], clock)?;
+    let attempt_of = |out: &MeshOutput, run: &RunOptions| {
+        let o = &run.opts;
+        Attempt {
+            sampling: o.resampling.sampling,
+            tight_angle_deg_degree_3: o.junctions.tight_angle_deg_degree_3,
+            tight_angle_deg: o.junctions.tight_angle_deg,
+            junction_overrides: run.overrides.len(),
+            hex_count: out.report.hex_count,
+            min_scaled_jacobian: out.report.quality.min,
+            inverted_count: out.report.quality.inverted_count,
+            self_overlap_faces: out.report.self_overlap_faces,
+            padded_before_subdivision: pads_before_subdivision(o),
+            hausdorff_relative: None,
+            canonical_turn: None,
+            chosen: false,
+        }
+    };
+    let first = RunOptions {
+        opts: opts.clone(),
+        overrides: Vec::new(),
+    };
+    let mut attempts = vec![attempt_of(&best, &first)];
+    let first_splits = best.report.junction_splits.clone();
+    let mut chosen = 0;
+    let mut best_run = first.clone();
+    let mut timings = std::mem::take(&mut best.report.timings_ms);
+    let retries = if opts.resample && opts.optimize {
+        opts.retries.min(RETRIES.len())
+    } else {
+        0
+    };
+    // `None` here is a skeleton job (surface jobs set 0 before).
+    let below = opts.retry_below.unwrap_or(DEFAULT_RETRY_BELOW);
+    // A low minimum is retried on meshes of moderate size only: beyond, a run takes minutes
+    // (the 10⁴-edge benchmark tree, 735 936 hexes: 0.364 → 0.440 for three more runs of
+    // about two minutes each). Self-overlap does not ask for a retry (it is mostly the input's
+    // own: tubes that cross), but among the runs made one without it is preferred.
+    let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
+    let unhappy = |m: &MeshOutput| {
+        let r = &m.report;
+        r.quality.inverted_count > 0 || (retry_low && r.quality.min < below)
+    };
+    // Which run is kept: fewest inverted hexes, then without self-overlap, then the highest
+    // minimum.
+    let rank = |m: &MeshOutput| {
+        let r = &m.report;
+        (
+            r.quality.inverted_count,
+            r.self_overlap_faces > 0,
+            -r.quality.min,
+        )
+    };
+    if unhappy(&best) && retries > 0 {
+        let mut clock = Clock::new(observer);
+        clock.start("retry")?;
+        let quiet = CancelOnly(observer);
+        let fits = |dirs: &[DVec3]| connection::fits_template(dirs, &opts.connection);
+        let mut minima = JunctionMinima::new(input);
+        minima.record(&first, &best);
+        // A retry that would change nothing is not made, and does not count.
+        let mut made = 0;
+        for retry in &RETRIES {
+            if made == retries {
+                break;
+            }
+            let mut run = match retry {
+                Retry::PaddingFirst => best_run.clone(),
+                _ => first.clone(),
+            };
+            let o = &mut run.opts;
+            match *retry {
+                Retry::WiderDegree3Split(angle) | Retry::WiderDegree4Split(angle) => {
+                    let j = &mut o.junctions;
+                    let threshold = match *retry {
+                        Retry::WiderDegree3Split(_) => &mut j.tight_angle_deg_degree_3,
+                        _ => &mut j.tight_angle_deg,
+                    };
+                    if *threshold <= 0.0 || *threshold >= angle {
+                        continue;
+                    }
+                    *threshold = angle;
+                    // The splits are cheap to find; the run is made only if they differ.
+                    if split_junctions_at(input, &o.junctions, &[], &fits).1 == first_splits {
+                        continue;
+                    }
+                }
+                Retry::PerJunction => {
+                    run.overrides = minima.choice(&o.junctions, below);
+                    if run.overrides.is_empty() {
+                        continue;
+                    }
+                    let splits = split_junctions_at(input, &o.junctions, &run.overrides, &fits).1;
+                    if minima.made(&splits) {
+                        continue;
+                    }
+                }
+                Retry::Sampling(factor) => o.resampling.sampling *= factor,
+                Retry::PaddingFirst => {
+                    o.padding.before_subdivision = Some(true);
+                    if pads_before_subdivision(&best_run.opts) || !pads_before_subdivision(o) {
+                        continue;
+                    }
+                }
+            }
+            made += 1;
+            let inner = Clock::new(&quiet);
+            let out = mesh_with_target(input, surface, &run.opts, &run.overrides, inner)?;
+            attempts.push(attempt_of(&out, &run));
+            if matches!(
+                retry,
+                Retry::WiderDegree3Split(_) | Retry::WiderDegree4Split(_) | Retry::PerJunction
+            ) {
+                minima.record(&run, &out);
+            }
+            if rank(&out) < rank(&best) {
+                best = out;
+                best_run = run;
+                chosen = attempts.len() - 1;
+            }
+            if !unhappy(&best) {
+                break;
+            }
+        }
+        clock.stop();
+        timings.extend(clock.timings);
+    }
+    attempts[chosen].chosen = true;
+    best.report.timings_ms = timings;
+    best.report.attempts = attempts;
+    Ok(best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Unit cubes centred at `centres`, as flat positions and hexes.
+    fn cubes(centres: &[DVec3]) -> (Vec<DVec3>, Vec<[u32; 8]>) {
+        let mut positions = Vec::new();
+        let mut hexes = Vec::new();
+        for &c in centres {
+            let base = positions.len() as u32;
+            for corner in [
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [1.0, 0.0, 1.0],
+                [1.0, 1.0, 1.0],
+                [0.0, 1.0, 1.0],
+            ] {
+                positions.push(c + DVec3::from_array(corner) - DVec3::splat(0.5));
+            }
+            hexes.push(std::array::from_fn(|i| base + i as u32));
+        }
+        (positions, hexes)
+    }
+
+    /// A run recorded with its options, overrides, minima near each point and minimum.
+    type Run = (SplitOptions, Vec<(u32, SplitOptions)>, Vec<f64>, f64);
+
+    /// Branching points 10, 11, … at `junctions`, radius 1, and these runs.
+    fn minima_at(junctions: &[DVec3], runs: Vec<Run>) -> JunctionMinima {
+        JunctionMinima {
+            vertices: (10..10 + junctions.len() as u32).collect(),
+            positions: junctions.to_vec(),
+            radii: vec![1.0; junctions.len()],
+            tree: KdTree::new(junctions),
+            runs: runs
+                .into_iter()
+                .map(|(split, overrides, minima, min)| RecordedRun {
+                    split,
+                    overrides,
+                    splits: Vec::new(),
+                    minima,
+                    min,
+                })
+                .collect(),
+        }
+    }
+
+    const WIDER3: SplitOptions = SplitOptions {
+        tight_angle_deg_degree_3: 45.0,
+        ..SplitOptions::DEFAULT
+    };
+    const WIDER4: SplitOptions = SplitOptions {
+        tight_angle_deg: 50.0,
+        ..SplitOptions::DEFAULT
+    };
+
+    fn x(x: f64) -> DVec3 {
+        DVec3::new(x, 0.0, 0.0)
+    }
+
+    #[test]
+    fn a_hex_counts_for_its_nearest_branching_point_within_reach() {
+        let junctions = [DVec3::ZERO, DVec3::new(100.0, 0.0, 0.0)];
+        let (positions, hexes) = cubes(&[
+            DVec3::new(3.0, 0.0, 0.0),
+            DVec3::new(5.0, 1.0, 0.0),
+            DVec3::new(96.0, 0.0, 0.0),
+            // Nearer the first point, but beyond 8 of its radii: no one's.
+            DVec3::new(50.0, 0.0, 0.0),
+        ]);
+        let tree = KdTree::new(&junctions);
+        let q = [0.4, 0.7, 0.6, 0.1];
+        let minima = near_minima(&positions, &hexes, &q, &tree, &junctions, &[1.0, 1.0]);
+        assert_eq!(minima, vec![0.4, 0.6]);
+        // A radius of 10 reaches it.
+        let minima = near_minima(&positions, &hexes, &q, &tree, &junctions, &[10.0, 1.0]);
+        assert_eq!(minima, vec![0.1, 0.6]);
+    }
+
+    #[test]
+    fn a_poor_branching_point_and_its_neighbours_take_the_best_runs_splits() {
+        let default = SplitOptions::DEFAULT;
+        let junctions = [x(0.0), x(10.0), x(100.0), x(200.0)];
+        let runs = vec![
+            (default, vec![], vec![0.3, 0.9, 0.9, 0.45], 0.3),
+            (WIDER3, vec![], vec![0.7, 0.8, 0.95, 0.45], 0.2),
+            (WIDER4, vec![], vec![0.6, 0.95, 0.2, 0.45], 0.2),
+        ];
+        let minima = minima_at(&junctions, runs.clone());
+        // The first run has the highest minimum. Its first point is poor and best in the
+        // second run: it and its neighbour 10 radii away take that run's options; the one 100
+        // away, fine in the first run, keeps them, and so does the poor one no run improves.
+        assert_eq!(
+            minima.choice(&default, 0.5),
+            vec![(10, WIDER3), (11, WIDER3)]
+        );
+        // Nothing is poor from 0.25 on.
+        assert!(minima.choice(&default, 0.25).is_empty());
+        // One run alone has nothing to choose from.
+        let alone = minima_at(&junctions, runs[..1].to_vec());
+        assert!(alone.choice(&default, 0.5).is_empty());
+    }
+
+    #[test]
+    fn the_poorest_point_chooses_first() {
+        // Two poor neighbours that want different runs: the poorer one's choice holds for
+        // both.
+        let default = SplitOptions::DEFAULT;
+        let minima = minima_at(
+            &[x(0.0), x(10.0)],
+            vec![
+                (default, vec![], vec![0.4, 0.2], 0.2),
+                (WIDER3, vec![], vec![0.8, 0.3], 0.1),
+                (WIDER4, vec![], vec![0.5, 0.7], 0.1),
+            ],
+        );
+        assert_eq!(
+            minima.choice(&default, 0.5),
+            vec![(10, WIDER4), (11, WIDER4)]
+        );
+    }
+
+    #[test]
+    fn a_second_choice_starts_from_the_best_run_so_far() {
+        // The per-junction run (the last) mended the first point but left the second, 30
+        // radii away, poor; the second choice keeps the first point's options and gives the
+        // second those of the run best there.
+        let default = SplitOptions::DEFAULT;
+        let minima = minima_at(
+            &[x(0.0), x(30.0)],
+            vec![
+                (default, vec![], vec![0.3, 0.9], 0.3),
+                (WIDER3, vec![], vec![0.8, 0.3], 0.1),
+                (WIDER4, vec![], vec![0.2, 0.95], 0.05),
+                (default, vec![(10, WIDER3)], vec![0.8, 0.4], 0.4),
+            ],
+        );
+        assert_eq!(
+            minima.choice(&default, 0.5),
+            vec![(10, WIDER3), (11, WIDER4)]
+        );
+    }
+}
