@@ -86,18 +86,20 @@ pub struct MeshOptions {
     /// each branching point split as the one of these runs that meshed it best did (the
     /// per-junction retry: the hexes within 8 radii of a branching point are its own; one
     /// whose minimum in the first run is below the floor takes the options of the run with the
-    /// highest minimum there, and so do the branching points within 16 radii of it; not made,
-    /// nor counted, when no point changes or the splits are one of a run made), then with
+    /// highest minimum there, and so do the branching points within 16 radii of it; then once
+    /// more from the best of all these runs; not made, nor counted, when no point changes or
+    /// the splits are one of a run made), then with
     /// other resampling densities (× 0.8, × 1.5, × 0.65, in that order), last with the best
     /// run's options and its padding laid before the subdivision
     /// ([`PadOptions::before_subdivision`]; not made, nor counted, when it already was or
     /// cannot be). The first mesh without those faults is kept, else the one with the fewest
     /// inverted hexes, then without self-overlap (a boundary quad inside another hex), then
-    /// with the highest minimum. Default value: 7.
+    /// with the highest minimum. Default value: 8 (all of them).
     /// The per-junction retry (thirty-first session) lifted tree6.cgr 0.347 → 0.568 over the
-    /// floor, in its fourth run instead of seven (64 s against 109 s): each of its three runs
+    /// floor, in its fifth run instead of seven (73 s against 105 s): each of its three runs
     /// at the first density had its worst hexes at other branching points (0.226, 0.218,
-    /// 0.181), and the best run near each of the eight poor points was over 0.56 there.
+    /// 0.083), and the best run near each of the eight poor points was over 0.56 there; the
+    /// first per-junction run left one point at 0.351, the second none.
     /// The degree-4 split (twenty-seventh session) lifted tree0.cgr 0.401 → 0.737 over the
     /// floor, after three runs instead of six, and tri_tore.cgr 0.555 → 0.612: tree0's
     /// worst hexes sat in the crotch of a 31.2° pair, whose tubes overlap for 3.7 radii. It
@@ -179,7 +181,7 @@ pub struct MeshOptions {
 /// [`MeshOptions::tube_blend`]'s default.
 const DEFAULT_TUBE_BLEND: f64 = 0.15;
 /// [`MeshOptions::retries`]' default.
-const DEFAULT_RETRIES: usize = 7;
+const DEFAULT_RETRIES: usize = 8;
 /// [`MeshOptions::pose_retries`]' default.
 const DEFAULT_POSE_RETRIES: usize = 1;
 /// [`MeshOptions::retry_below`]'s value for skeleton jobs: the floor issue 3 asks for.
