@@ -135,8 +135,9 @@ impl JunctionMinima {
     /// base), but each branching point whose neighbourhood the base meshed below `below`
     /// takes the options of the run that meshed it best, and so do the branching points
     /// within twice [`JUNCTION_REACH`] (whose splits shape its neighbourhood too: tree6.cgr's
-    /// degree-3 point 58 is best in the run that splits a degree-4 neighbour), the poorest
-    /// first. Empty when fewer than two runs were recorded.
+    /// degree-3 point 58 is best in the run that splits a degree-4 neighbour) unless that run
+    /// meshed them below the floor and below the base, the poorest first. Empty when fewer
+    /// than two runs were recorded.
     fn choice(&self, split: &SplitOptions, below: f64) -> Vec<(u32, SplitOptions)> {
         if self.runs.len() < 2 {
             return Vec::new();
@@ -167,9 +168,13 @@ impl JunctionMinima {
             if best.1 == base {
                 continue;
             }
+            let chosen = &self.runs[best.1].minima;
             for v in 0..self.vertices.len() {
                 let reach = 2.0 * JUNCTION_REACH * self.radii[k].max(self.radii[v]);
-                if !set[v] && self.positions[k].distance(self.positions[v]) <= reach {
+                // A neighbour the chosen run meshed poorly keeps its options (tree2.cgr
+                // moved: the 45° split that mends two points spoils a third beside them).
+                let spoiled = v != k && chosen[v] < below.min(of_base[v]);
+                if !set[v] && !spoiled && self.positions[k].distance(self.positions[v]) <= reach {
                     set[v] = true;
                     taken[v] = best.1;
                 }
@@ -479,6 +484,33 @@ mod tests {
         // One run alone has nothing to choose from.
         let alone = minima_at(&junctions, runs[..1].to_vec());
         assert!(alone.choice(&default, 0.5).is_empty());
+    }
+
+    #[test]
+    fn a_neighbour_the_chosen_run_spoils_keeps_its_options() {
+        // The second run mends the first point but spoils its neighbour, 10 radii away:
+        // the neighbour keeps the base's options.
+        let default = SplitOptions::DEFAULT;
+        let minima = minima_at(
+            &[x(0.0), x(10.0)],
+            vec![
+                (default, vec![], vec![0.3, 0.9], 0.3),
+                (WIDER3, vec![], vec![0.8, 0.25], 0.25),
+            ],
+        );
+        assert_eq!(minima.choice(&default, 0.5), vec![(10, WIDER3)]);
+        // Not spoilt when the base was as poor there.
+        let minima = minima_at(
+            &[x(0.0), x(10.0)],
+            vec![
+                (default, vec![], vec![0.3, 0.2], 0.2),
+                (WIDER3, vec![], vec![0.8, 0.2], 0.1),
+            ],
+        );
+        assert_eq!(
+            minima.choice(&default, 0.5),
+            vec![(10, WIDER3), (11, WIDER3)]
+        );
     }
 
     #[test]
