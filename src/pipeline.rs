@@ -85,17 +85,18 @@ pub struct MeshOptions {
     /// ones split from 50° (the same way, for [`SplitOptions::tight_angle_deg`]), then with
     /// each branching point split as the one of these runs that meshed it best did (the
     /// per-junction retry: the hexes within 8 radii of a branching point are its own; one
-    /// whose minimum in the first run is below the floor takes the options of the run with the
-    /// highest minimum there, and so do the branching points within 16 radii of it; then once
-    /// more from the best of all these runs; not made, nor counted, when no point changes or
-    /// the splits are one of a run made), then with
+    /// whose minimum in the best of these runs is below the floor takes the options of the
+    /// run with the highest minimum there, and so do the branching points within 16 radii of
+    /// it that run did not mesh worse than the floor and the best run; then once more, from
+    /// the best of all these runs; not made, nor counted, when the splits are those of a run
+    /// made), then with
     /// other resampling densities (× 0.8, × 1.5, × 0.65, in that order), last with the best
     /// run's options and its padding laid before the subdivision
     /// ([`PadOptions::before_subdivision`]; not made, nor counted, when it already was or
     /// cannot be). The first mesh without those faults is kept, else the one with the fewest
     /// inverted hexes, then without self-overlap (a boundary quad inside another hex), then
     /// with the highest minimum. Default value: 8 (all of them).
-    /// The per-junction retry (thirty-first session) lifted tree6.cgr 0.347 → 0.568 over the
+    /// The per-junction retry (thirty-first session) lifted tree6.cgr 0.347 → 0.593 over the
     /// floor, in its fifth run instead of seven (73 s against 105 s): each of its three runs
     /// at the first density had its worst hexes at other branching points (0.226, 0.218,
     /// 0.083), and the best run near each of the eight poor points was over 0.56 there; the

@@ -13,6 +13,7 @@ use super::{
 };
 use crate::connection;
 use crate::fit::SurfaceTarget;
+use crate::hexmesh::HexMesh;
 use crate::kdtree::KdTree;
 use crate::skeleton::{JunctionSplit, Skeleton, SplitOptions, split_junctions_at};
 use glam::DVec3;
@@ -27,7 +28,8 @@ enum Retry {
     /// Degree-4 branching points split from this angle (degrees) on, if wider than asked.
     WiderDegree4Split(f64),
     /// Each branching point split as the run at the first density that meshed it best did
-    /// (see [`JunctionMinima::choice`]); the second such retry starts from the first's.
+    /// (see [`JunctionMinima::choice`]); each such retry starts from the best of the runs at
+    /// the first density so far.
     PerJunction,
     /// The resampling density times this factor.
     Sampling(f64),
@@ -113,14 +115,7 @@ impl JunctionMinima {
 
     /// Records a run's minima near each branching point.
     fn record(&mut self, run: &RunOptions, out: &MeshOutput) {
-        let minima = near_minima(
-            &out.mesh.positions,
-            &out.mesh.hexes,
-            &out.scaled_jacobian,
-            &self.tree,
-            &self.positions,
-            &self.radii,
-        );
+        let minima = near_minima(&out.mesh, &out.scaled_jacobian, &self.tree, &self.radii);
         self.runs.push(RecordedRun {
             split: run.opts.junctions,
             overrides: run.overrides.clone(),
@@ -142,22 +137,20 @@ impl JunctionMinima {
         if self.runs.len() < 2 {
             return Vec::new();
         }
-        let Some(base) = (0..self.runs.len()).max_by(|&a, &b| {
-            // The earliest of equal minima.
-            self.runs[a]
-                .min
-                .total_cmp(&self.runs[b].min)
-                .then(b.cmp(&a))
-        }) else {
-            return Vec::new();
-        };
+        // The earliest of equal minima.
+        let base = (0..self.runs.len())
+            .max_by(|&a, &b| {
+                let (ra, rb) = (&self.runs[a], &self.runs[b]);
+                ra.min.total_cmp(&rb.min).then(b.cmp(&a))
+            })
+            .unwrap_or(0);
         let of_base = &self.runs[base].minima;
         let mut poor: Vec<usize> = (0..self.vertices.len())
             .filter(|&k| of_base[k] < below)
             .collect();
         poor.sort_by(|&a, &b| of_base[a].total_cmp(&of_base[b]).then(a.cmp(&b)));
-        let mut taken: Vec<usize> = vec![base; self.vertices.len()];
-        let mut set = vec![false; self.vertices.len()];
+        // The run each branching point takes its options from, once chosen.
+        let mut taken: Vec<Option<usize>> = vec![None; self.vertices.len()];
         for k in poor {
             let mut best = (of_base[k], base);
             for (r, run) in self.runs.iter().enumerate() {
@@ -169,14 +162,14 @@ impl JunctionMinima {
                 continue;
             }
             let chosen = &self.runs[best.1].minima;
-            for v in 0..self.vertices.len() {
+            for (v, taken) in taken.iter_mut().enumerate() {
                 let reach = 2.0 * JUNCTION_REACH * self.radii[k].max(self.radii[v]);
                 // A neighbour the chosen run meshed poorly keeps its options (tree2.cgr
                 // moved: the 45° split that mends two points spoils a third beside them).
                 let spoiled = v != k && chosen[v] < below.min(of_base[v]);
-                if !set[v] && !spoiled && self.positions[k].distance(self.positions[v]) <= reach {
-                    set[v] = true;
-                    taken[v] = best.1;
+                let near = self.positions[k].distance(self.positions[v]) <= reach;
+                if taken.is_none() && !spoiled && near {
+                    *taken = Some(best.1);
                 }
             }
         }
@@ -184,7 +177,7 @@ impl JunctionMinima {
             .iter()
             .zip(taken)
             .filter_map(|(&v, r)| {
-                let options = self.runs[r].options_at(v);
+                let options = self.runs[r.unwrap_or(base)].options_at(v);
                 (options != *split).then_some((v, options))
             })
             .collect()
@@ -197,24 +190,18 @@ impl JunctionMinima {
 }
 
 /// The smallest scaled Jacobian of the hexes whose centroid lies within [`JUNCTION_REACH`]
-/// radii of their nearest branching point, per branching point (1 where there is none).
-fn near_minima(
-    positions: &[DVec3],
-    hexes: &[[u32; 8]],
-    scaled_jacobian: &[f64],
-    tree: &KdTree,
-    junctions: &[DVec3],
-    radii: &[f64],
-) -> Vec<f64> {
-    let n = junctions.len();
-    hexes
-        .par_iter()
+/// radii of their nearest branching point, per branching point (1 where there is none);
+/// `tree` holds the branching points, `radii` their radii.
+fn near_minima(mesh: &HexMesh, scaled_jacobian: &[f64], tree: &KdTree, radii: &[f64]) -> Vec<f64> {
+    let n = radii.len();
+    (0..mesh.hexes.len())
+        .into_par_iter()
         .zip(scaled_jacobian)
         .with_min_len(4096)
         .fold(
             || vec![1.0f64; n],
-            |mut minima, (hex, &q)| {
-                let centroid = hex.iter().map(|&i| positions[i as usize]).sum::<DVec3>() / 8.0;
+            |mut minima, (h, &q)| {
+                let centroid = mesh.hex_points(h).iter().sum::<DVec3>() / 8.0;
                 if let Some((j, d2)) = tree.nearest(centroid, u32::MAX) {
                     let reach = JUNCTION_REACH * radii[j as usize];
                     if d2 <= reach * reach {
@@ -383,28 +370,20 @@ pub(super) fn mesh_with_retries(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::refine::HEX_CORNER_PARAMETRIC;
 
-    /// Unit cubes centred at `centres`, as flat positions and hexes.
-    fn cubes(centres: &[DVec3]) -> (Vec<DVec3>, Vec<[u32; 8]>) {
-        let mut positions = Vec::new();
-        let mut hexes = Vec::new();
+    /// Unit cubes centred at `centres`.
+    fn cubes(centres: &[DVec3]) -> HexMesh {
+        let mut mesh = HexMesh::default();
         for &c in centres {
-            let base = positions.len() as u32;
-            for corner in [
-                [0.0, 0.0, 0.0],
-                [1.0, 0.0, 0.0],
-                [1.0, 1.0, 0.0],
-                [0.0, 1.0, 0.0],
-                [0.0, 0.0, 1.0],
-                [1.0, 0.0, 1.0],
-                [1.0, 1.0, 1.0],
-                [0.0, 1.0, 1.0],
-            ] {
-                positions.push(c + DVec3::from_array(corner) - DVec3::splat(0.5));
+            let base = mesh.positions.len() as u32;
+            for [x, y, z] in HEX_CORNER_PARAMETRIC {
+                let corner = DVec3::new(x as f64, y as f64, z as f64);
+                mesh.positions.push(c + corner - DVec3::splat(0.5));
             }
-            hexes.push(std::array::from_fn(|i| base + i as u32));
+            mesh.hexes.push(std::array::from_fn(|i| base + i as u32));
         }
-        (positions, hexes)
+        mesh
     }
 
     /// A run recorded with its options, overrides, minima near each point and minimum.
@@ -446,7 +425,7 @@ mod tests {
     #[test]
     fn a_hex_counts_for_its_nearest_branching_point_within_reach() {
         let junctions = [DVec3::ZERO, DVec3::new(100.0, 0.0, 0.0)];
-        let (positions, hexes) = cubes(&[
+        let mesh = cubes(&[
             DVec3::new(3.0, 0.0, 0.0),
             DVec3::new(5.0, 1.0, 0.0),
             DVec3::new(96.0, 0.0, 0.0),
@@ -455,10 +434,10 @@ mod tests {
         ]);
         let tree = KdTree::new(&junctions);
         let q = [0.4, 0.7, 0.6, 0.1];
-        let minima = near_minima(&positions, &hexes, &q, &tree, &junctions, &[1.0, 1.0]);
+        let minima = near_minima(&mesh, &q, &tree, &[1.0, 1.0]);
         assert_eq!(minima, vec![0.4, 0.6]);
         // A radius of 10 reaches it.
-        let minima = near_minima(&positions, &hexes, &q, &tree, &junctions, &[10.0, 1.0]);
+        let minima = near_minima(&mesh, &q, &tree, &[10.0, 1.0]);
         assert_eq!(minima, vec![0.1, 0.6]);
     }
 

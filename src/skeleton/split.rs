@@ -178,7 +178,8 @@ pub fn split_junctions(
 /// [`split_junctions`] with other options at some branching points: `overrides` holds
 /// (input vertex, its options), sorted by vertex; a sub-centre split off such a point in a
 /// later pass keeps its options. The pipeline's per-junction retry uses it to split each
-/// branching point as the run that meshed it best did.
+/// branching point as the run that meshed it best did. With splitting off in `opts`
+/// (`min_degree` below 3) nothing is split, overrides or not.
 pub fn split_junctions_at(
     skeleton: &Skeleton,
     opts: &SplitOptions,
@@ -911,6 +912,12 @@ mod tests {
         (s, 0, far)
     }
 
+    /// Degree-3 points split from 45°, the pipeline's first retry.
+    const WIDER_DEGREE_3: SplitOptions = SplitOptions {
+        tight_angle_deg_degree_3: 45.0,
+        ..SplitOptions::DEFAULT
+    };
+
     #[test]
     fn overrides_split_only_their_own_branching_points() {
         let (s, wide, tight) = two_junctions(35.0, 20.0);
@@ -926,11 +933,7 @@ mod tests {
             "{splits:?}"
         );
         // From 45° at the other point, both are; a sub-centre keeps its hub's options.
-        let wider = SplitOptions {
-            tight_angle_deg_degree_3: 45.0,
-            ..SplitOptions::DEFAULT
-        };
-        let overrides = [(wide, wider)];
+        let overrides = [(wide, WIDER_DEGREE_3)];
         let (_, splits) =
             split_junctions_at(&s, &SplitOptions::DEFAULT, &overrides, &fits_defaults);
         assert_eq!(
@@ -956,17 +959,17 @@ mod tests {
         // is split in the first pass: by the index the 35° one, and so it is when every
         // point is split from 45°; the 20° one when only an override splits the other.
         let (s, wide, tight) = two_junctions(35.0, 20.0);
-        let wider = SplitOptions {
-            tight_angle_deg_degree_3: 45.0,
-            ..SplitOptions::DEFAULT
-        };
         assert!(wide < tight);
-        let (_, splits) = split(&s, &wider);
+        let (_, splits) = split(&s, &WIDER_DEGREE_3);
         let first: Vec<_> = splits.iter().filter(|j| j.pass == 0).collect();
         assert_eq!(first.len(), 1, "{splits:?}");
         assert_eq!(first[0].position, s.positions[wide as usize].to_array());
-        let (_, splits) =
-            split_junctions_at(&s, &SplitOptions::DEFAULT, &[(wide, wider)], &fits_defaults);
+        let (_, splits) = split_junctions_at(
+            &s,
+            &SplitOptions::DEFAULT,
+            &[(wide, WIDER_DEGREE_3)],
+            &fits_defaults,
+        );
         let first: Vec<_> = splits.iter().filter(|j| j.pass == 0).collect();
         assert_eq!(first.len(), 1, "{splits:?}");
         assert_eq!(first[0].position, s.positions[tight as usize].to_array());
