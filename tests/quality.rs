@@ -559,6 +559,89 @@ fn floors_hold_under_rigid_motions_and_scaling() {
     }
 }
 
+/// The thin trees: their floors under motions are measured (README, Status), and only their
+/// freedom from inverted hexes is asserted here (below).
+const THIN_TREES: [&str; 13] = [
+    "big_tree0",
+    "tree0",
+    "tree00",
+    "tree01",
+    "tree1",
+    "tree2",
+    "tree3",
+    "tree4",
+    "tree5",
+    "tree5_1",
+    "tree5_2",
+    "tree6",
+    "tri_tore",
+];
+
+/// Every other shared skeleton and graph keeps the floors (min ≥ 0.5, mean ≥ 0.90), no
+/// inverted hex, no boundary face inside another hex and a valid topology under a rigid
+/// motion with scaling: each file under one of the three [`motions`] in turn (by its place
+/// in the sorted listing), as are the self-made skeletons the test above leaves out, under
+/// all three. Thirty-second session: these 29 shared files under six other motions (seeds
+/// 3–8 of `docs/scripts/move_cgr.py`, scales 0.37, 2.9 and 13) all kept them too.
+#[test]
+fn other_shared_skeletons_keep_the_floors_under_rigid_motions() {
+    let check = |name: &str, s: &tubehex::Skeleton| {
+        let out = mesh_skeleton(s, &MeshOptions::DEFAULT, &Silent)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let q = &out.report.quality;
+        assert!(
+            q.min >= 0.5 && q.mean >= 0.90 && q.inverted_count == 0,
+            "{name}: {q:?} {:?}",
+            out.report.attempts
+        );
+        assert_eq!(out.report.self_overlap_faces, 0, "{name}");
+        assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
+    };
+    for name in [
+        "straight_tube",
+        "taper",
+        "arc",
+        "t",
+        "plus",
+        "ring_arms",
+        "grid3x3",
+        "tree",
+    ] {
+        let (s, _) = read_skeleton(&data(&format!("{name}.json")), &Default::default()).unwrap();
+        for (k, &motion) in motions().iter().enumerate() {
+            check(&format!("{name} motion {k}"), &moved(&s, motion));
+        }
+    }
+    let opts = tubehex::skeleton::ReadOptions {
+        default_radius: Some(0.05),
+    };
+    let mut seen = 0;
+    for sub in ["skeletons", "graphs"] {
+        let Some(dir) = crate::util::shared_data(sub) else {
+            return;
+        };
+        let mut files: Vec<_> = std::fs::read_dir(&dir)
+            .expect("shared data")
+            .map(|e| e.expect("entry").path())
+            .filter(|p| {
+                let stem = p.file_stem().and_then(|f| f.to_str()).unwrap_or_default();
+                !THIN_TREES.contains(&stem)
+            })
+            .collect();
+        files.sort();
+        for path in files {
+            let (s, _) = read_skeleton(&path, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let k = seen % motions().len();
+            check(
+                &format!("{} motion {k}", path.display()),
+                &moved(&s, motions()[k]),
+            );
+            seen += 1;
+        }
+    }
+    assert!(seen >= 29, "only {seen} shared skeletons");
+}
+
 /// dinopet.skel beats the paper's Table 1 (min .540, mean .919), inversion-free, under the
 /// three motions too. Before the polish got its long last step, one motion left a padding
 /// hex whose wall quad was a dart (angles 28°–156°) at 0.412.
