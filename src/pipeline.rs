@@ -12,6 +12,7 @@ use crate::optimize::{
     CornerMeasure, FitStats, OptimizeOptions, OptimizeStats, children_scaled_jacobians,
     fit_boundary, optimize_until,
 };
+use crate::pose::Pose;
 use crate::quality::{
     QualitySummary, max_edge_ratio, min_mean_inverted, min_scaled_jacobian, scaled_jacobians,
     summarize,
@@ -34,7 +35,7 @@ mod surface_job;
 pub use check::{MAX_SUBDIVISION_LEVELS, OptionError};
 use local_refinement::refine_branches;
 pub use local_refinement::{LocalRefinementOptions, LocalRefinementReport, named_branches};
-use retry::mesh_with_retries;
+use retry::{mesh_with_retries, retry_in_canonical_poses};
 pub use surface_job::{
     MAX_POSE_RETRIES, PADDING_RETRY_REACH, POSE_RETRY_BELOW, SURFACE_DISTANCE_BOUND, mesh_surface,
 };
@@ -143,6 +144,13 @@ pub struct MeshOptions {
     /// ([`Pose::rescaling`](crate::pose::Pose::rescaling)), as the quality measures would
     /// overflow or underflow.
     pub canonical_pose: bool,
+    /// A skeleton job whose chosen run, after its [`MeshOptions::retries`], keeps an inverted
+    /// hex or (at most 200 000 hexes) a minimum below [`MeshOptions::retry_below`] is made
+    /// again with its retries, at most this many times, in canonical poses of the skeleton as
+    /// below; the better run is kept (fewest inverted hexes, then without self-overlap, then
+    /// the highest minimum). A rigidly moved or scaled copy of an input with a canonical pose
+    /// gets the same draw: tree2.cgr's second moved copy in README's Status 0.342 → 0.618.
+    ///
     /// A surface job whose mesh keeps an inverted hex, a boundary quad inside another hex or a
     /// minimum scaled Jacobian below 0.5 is made again, at most this many times (at most 23),
     /// each time in another canonical pose of the surface ([`Pose::turned`]: its canonical
@@ -589,14 +597,18 @@ pub fn mesh_skeleton(
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
     let clock = Clock::new(observer);
-    let pose = pose::chosen(opts.canonical_pose, &input.positions);
-    let Some(pose) = pose else {
-        return mesh_with_retries(input, None, opts, clock);
+    let first = match pose::chosen(opts.canonical_pose, &input.positions) {
+        None => mesh_with_retries(input, None, opts, clock)?,
+        Some(pose) => {
+            let canonical = pose::skeleton_to_canonical(&pose, input);
+            let posed_opts = pose::options_to_canonical(&pose, opts);
+            let out = mesh_with_retries(&canonical, None, &posed_opts, clock)?;
+            pose::output_from_canonical(&pose, out)
+        }
     };
-    let canonical = pose::skeleton_to_canonical(&pose, input);
-    let opts = pose::options_to_canonical(&pose, opts);
-    let out = mesh_with_retries(&canonical, None, &opts, clock)?;
-    Ok(pose::output_from_canonical(&pose, out))
+    // `chosen` falls back to a rescaling when asked for a canonical pose the input lacks.
+    let first_canonical = opts.canonical_pose && Pose::of_points(&input.positions).is_some();
+    retry_in_canonical_poses(input, opts, observer, first, first_canonical)
 }
 
 /// Whether a run with `opts` lays its padding before the subdivision: when asked, with at

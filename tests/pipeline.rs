@@ -362,6 +362,75 @@ mod invariance {
         }
     }
 
+    /// A skeleton job whose chosen run still misses `retry_below` after its retries is made
+    /// again in its canonical pose, and the better run is kept. With a floor no mesh reaches
+    /// (0.99) and the other retries off, star7.json (distinct principal axes) and a moved copy
+    /// of it each get one more run, in the canonical pose: the same draw for both, so the same
+    /// minimum. `pose_retries` 2 adds the pose turned once; 0 adds nothing, and a run at the
+    /// default floor asks for no pose retry.
+    #[test]
+    fn a_skeleton_run_below_its_floor_is_made_again_in_the_canonical_pose() {
+        let s = fixture("star7.json");
+        let opts = MeshOptions {
+            retries: 0,
+            retry_below: Some(0.99),
+            ..MeshOptions::DEFAULT
+        };
+        let motion = (
+            DQuat::from_axis_angle(DVec3::new(-2.0, 1.0, 0.5).normalize(), 2.1),
+            0.35,
+            DVec3::new(10.0, 3.0, -1.0),
+        );
+        let turns = |out: &tubehex::pipeline::MeshOutput| -> Vec<Option<usize>> {
+            out.report
+                .attempts
+                .iter()
+                .map(|a| a.canonical_turn)
+                .collect()
+        };
+        let base = mesh_skeleton(&s, &opts, &Silent).unwrap();
+        let copy = mesh_skeleton(&moved(&s, motion.0, motion.1, motion.2), &opts, &Silent).unwrap();
+        for out in [&base, &copy] {
+            let attempts = &out.report.attempts;
+            assert_eq!(turns(out), [None, Some(0)], "{attempts:?}");
+            let chosen: Vec<_> = attempts.iter().filter(|a| a.chosen).collect();
+            assert_eq!(chosen.len(), 1, "{attempts:?}");
+            let highest = attempts
+                .iter()
+                .map(|a| a.min_scaled_jacobian)
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert_eq!(chosen[0].min_scaled_jacobian, highest);
+            assert_eq!(out.report.quality.min, highest);
+            assert!(
+                out.report
+                    .timings_ms
+                    .iter()
+                    .any(|t| t.stage == "pose_retry"),
+                "{:?}",
+                out.report.timings_ms
+            );
+        }
+        assert_eq!(
+            base.report.attempts[1].min_scaled_jacobian,
+            copy.report.attempts[1].min_scaled_jacobian
+        );
+        let two = MeshOptions {
+            pose_retries: 2,
+            ..opts.clone()
+        };
+        let out = mesh_skeleton(&s, &two, &Silent).unwrap();
+        assert_eq!(turns(&out), [None, Some(0), Some(1)]);
+        let none = MeshOptions {
+            pose_retries: 0,
+            ..opts
+        };
+        let out = mesh_skeleton(&s, &none, &Silent).unwrap();
+        assert_eq!(turns(&out), [None]);
+        let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent).unwrap();
+        assert!(out.report.quality.min >= 0.5);
+        assert_eq!(turns(&out), [None]);
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
         #[test]

@@ -108,10 +108,12 @@ fn default_pipeline_on_self_made_skeletons() {
 }
 
 /// Retries whenever the minimum is below 0.99, which no mesh here reaches: every retry that
-/// changes anything is made.
+/// changes anything is made; not the pose retry, which would make them all again in the
+/// canonical pose (tested on its own: `pipeline::invariance`).
 fn every_retry() -> MeshOptions {
     MeshOptions {
         retry_below: Some(0.99),
+        pose_retries: 0,
         ..MeshOptions::DEFAULT
     }
 }

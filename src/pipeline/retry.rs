@@ -8,13 +8,15 @@
 //! its neighbourhood best split it.
 
 use super::{
-    Attempt, CancelOnly, Clock, DEFAULT_RETRY_BELOW, MeshOptions, MeshOutput, PipelineError,
-    RETRY_BELOW_MAX_HEXES, mesh_with_target, pads_before_subdivision,
+    Attempt, CancelOnly, Clock, DEFAULT_RETRY_BELOW, MAX_POSE_RETRIES, MeshOptions, MeshOutput,
+    Observer, PipelineError, RETRY_BELOW_MAX_HEXES, mesh_with_target, pads_before_subdivision,
+    pose,
 };
 use crate::connection;
 use crate::fit::SurfaceTarget;
 use crate::hexmesh::HexMesh;
 use crate::kdtree::KdTree;
+use crate::pose::Pose;
 use crate::skeleton::{JunctionSplit, Skeleton, SplitOptions, split_junctions_at};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -273,20 +275,7 @@ pub(super) fn mesh_with_retries(
     // about two minutes each). Self-overlap does not ask for a retry (it is mostly the input's
     // own: tubes that cross), but among the runs made one without it is preferred.
     let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
-    let unhappy = |m: &MeshOutput| {
-        let r = &m.report;
-        r.quality.inverted_count > 0 || (retry_low && r.quality.min < below)
-    };
-    // Which run is kept: fewest inverted hexes, then without self-overlap, then the highest
-    // minimum.
-    let rank = |m: &MeshOutput| {
-        let r = &m.report;
-        (
-            r.quality.inverted_count,
-            r.self_overlap_faces > 0,
-            -r.quality.min,
-        )
-    };
+    let unhappy = |m: &MeshOutput| asks_for_retry(m, below, retry_low);
     if unhappy(&best) && retries > 0 {
         let mut clock = Clock::new(observer);
         clock.start("retry")?;
@@ -349,7 +338,7 @@ pub(super) fn mesh_with_retries(
             ) {
                 minima.record(&run, &out);
             }
-            if rank(&out) < rank(&best) {
+            if better(&out, &best) {
                 best = out;
                 best_run = run;
                 chosen = attempts.len() - 1;
@@ -364,6 +353,98 @@ pub(super) fn mesh_with_retries(
     attempts[chosen].chosen = true;
     best.report.timings_ms = timings;
     best.report.attempts = attempts;
+    Ok(best)
+}
+
+/// Whether a skeleton job's run asks to be made again: an inverted hex, or a minimum below
+/// `below` (or NaN) when `retry_low`.
+fn asks_for_retry(out: &MeshOutput, below: f64, retry_low: bool) -> bool {
+    let q = &out.report.quality;
+    q.inverted_count > 0 || (retry_low && (q.min.is_nan() || q.min < below))
+}
+
+/// Whether run `a` is kept over run `b`: fewer inverted hexes, then without self-overlap,
+/// then a higher minimum.
+fn better(a: &MeshOutput, b: &MeshOutput) -> bool {
+    let faults = |m: &MeshOutput| {
+        (
+            m.report.quality.inverted_count,
+            m.report.self_overlap_faces > 0,
+        )
+    };
+    match faults(a).cmp(&faults(b)) {
+        std::cmp::Ordering::Less => true,
+        std::cmp::Ordering::Greater => false,
+        std::cmp::Ordering::Equal => a.report.quality.min > b.report.quality.min,
+    }
+}
+
+/// A skeleton job whose chosen run still asks for a retry after [`mesh_with_retries`] (an
+/// inverted hex, or a minimum below [`MeshOptions::retry_below`] on a mesh of moderate size)
+/// is made again, with its retries, in canonical poses of the skeleton
+/// ([`MeshOptions::pose_retries`]; from the canonical pose itself unless `first_canonical`,
+/// when the first run was made in it): each is another draw of the optimizer's path, and
+/// the same draw for every rigid motion and scaling of the input. The better run is kept
+/// ([`better`]); the retries' runs join the report's attempts with their `canonical_turn`, and
+/// their time is the `pose_retry` stage.
+pub(super) fn retry_in_canonical_poses(
+    input: &Skeleton,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+    mut best: MeshOutput,
+    first_canonical: bool,
+) -> Result<MeshOutput, PipelineError> {
+    let below = opts.retry_below.unwrap_or(DEFAULT_RETRY_BELOW);
+    let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
+    let first_turn = usize::from(first_canonical);
+    if first_canonical {
+        for a in &mut best.report.attempts {
+            a.canonical_turn = Some(0);
+        }
+    }
+    let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
+    if !opts.optimize || retries == 0 || !asks_for_retry(&best, below, retry_low) {
+        return Ok(best);
+    }
+    let Some(canonical) = Pose::of_points(&input.positions) else {
+        return Ok(best);
+    };
+    let mut attempts = std::mem::take(&mut best.report.attempts);
+    let mut timings = std::mem::take(&mut best.report.timings_ms);
+    let mut clock = Clock::new(observer);
+    let quiet = CancelOnly(observer);
+    clock.start("pose_retry")?;
+    for turn in (first_turn..).take(retries) {
+        if turn > first_turn && !asks_for_retry(&best, below, retry_low) {
+            break;
+        }
+        let pose = canonical.turned(turn);
+        let posed = pose::skeleton_to_canonical(&pose, input);
+        let posed_opts = pose::options_to_canonical(&pose, opts);
+        let other = mesh_with_retries(&posed, None, &posed_opts, Clock::new(&quiet))?;
+        let mut other = pose::output_from_canonical(&pose, other);
+        let mut later = std::mem::take(&mut other.report.attempts);
+        for a in &mut later {
+            a.canonical_turn = Some(turn);
+        }
+        let keep_other = better(&other, &best);
+        let dropped = if keep_other {
+            &mut attempts
+        } else {
+            &mut later
+        };
+        for a in dropped.iter_mut() {
+            a.chosen = false;
+        }
+        attempts.extend(later);
+        if keep_other {
+            best = other;
+        }
+    }
+    clock.stop();
+    timings.extend(clock.timings);
+    best.report.attempts = attempts;
+    best.report.timings_ms = timings;
     Ok(best)
 }
 

@@ -368,7 +368,7 @@ pub struct StageTiming {
     /// are refined locally, `pad`, `fit`, `optimize`, `quality`, `retry` when the first mesh
     /// kept inverted hexes or, for a skeleton job, a minimum below `options.retry_below`,
     /// `padding_retry` when a surface job padded first missed the distance bound by little,
-    /// `pose_retry` when a surface job's mesh asked to be made again in the surface's
+    /// `pose_retry` when a job's mesh asked to be made again in its surface's or skeleton's
     /// canonical pose (`options.pose_retries`), `write`).
     pub stage: String,
     /// Milliseconds.
