@@ -597,18 +597,25 @@ pub fn mesh_skeleton(
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
     let clock = Clock::new(observer);
-    let first = match pose::chosen(opts.canonical_pose, &input.positions) {
+    let first_pose = pose::chosen(opts.canonical_pose, &input.positions);
+    let first = match &first_pose {
         None => mesh_with_retries(input, None, opts, clock)?,
-        Some(pose) => {
-            let canonical = pose::skeleton_to_canonical(&pose, input);
-            let posed_opts = pose::options_to_canonical(&pose, opts);
-            let out = mesh_with_retries(&canonical, None, &posed_opts, clock)?;
-            pose::output_from_canonical(&pose, out)
-        }
+        Some(pose) => mesh_skeleton_in(input, opts, clock, pose)?,
     };
-    // `chosen` falls back to a rescaling when asked for a canonical pose the input lacks.
-    let first_canonical = opts.canonical_pose && Pose::of_points(&input.positions).is_some();
-    retry_in_canonical_poses(input, opts, observer, first, first_canonical)
+    retry_in_canonical_poses(input, opts, observer, first, first_pose)
+}
+
+/// [`mesh_with_retries`] of `input` in `pose`, the output moved back.
+fn mesh_skeleton_in(
+    input: &Skeleton,
+    opts: &MeshOptions,
+    clock: Clock<'_>,
+    pose: &Pose,
+) -> Result<MeshOutput, PipelineError> {
+    let posed = pose::skeleton_to_canonical(pose, input);
+    let posed_opts = pose::options_to_canonical(pose, opts);
+    let out = mesh_with_retries(&posed, None, &posed_opts, clock)?;
+    Ok(pose::output_from_canonical(pose, out))
 }
 
 /// Whether a run with `opts` lays its padding before the subdivision: when asked, with at

@@ -6,11 +6,14 @@
 //! wrong for others (tree6.cgr: each of its three runs at the first density has its worst
 //! hexes at other branching points), so each branching point is split as the run that meshed
 //! its neighbourhood best split it.
+//!
+//! A run that still asks for one after them all is made again in canonical poses of its
+//! input (the pose retries, [`retry_in_turns`]; for surfaces in `surface_job`).
 
 use super::{
     Attempt, CancelOnly, Clock, DEFAULT_RETRY_BELOW, MAX_POSE_RETRIES, MeshOptions, MeshOutput,
-    Observer, PipelineError, RETRY_BELOW_MAX_HEXES, mesh_with_target, pads_before_subdivision,
-    pose,
+    Observer, PipelineError, RETRY_BELOW_MAX_HEXES, SURFACE_DISTANCE_BOUND, mesh_skeleton_in,
+    mesh_with_target, pads_before_subdivision,
 };
 use crate::connection;
 use crate::fit::SurfaceTarget;
@@ -356,21 +359,23 @@ pub(super) fn mesh_with_retries(
     Ok(best)
 }
 
-/// Whether a skeleton job's run asks to be made again: an inverted hex, or a minimum below
-/// `below` (or NaN) when `retry_low`.
+/// Whether a run asks to be made again: an inverted hex, or a minimum below `below` (or NaN)
+/// when `retry_low` (surface jobs' `below` is 0: only inverted hexes ask).
 fn asks_for_retry(out: &MeshOutput, below: f64, retry_low: bool) -> bool {
     let q = &out.report.quality;
     q.inverted_count > 0 || (retry_low && (q.min.is_nan() || q.min < below))
 }
 
 /// Whether run `a` is kept over run `b`: fewer inverted hexes, then without self-overlap,
-/// then a higher minimum.
-fn better(a: &MeshOutput, b: &MeshOutput) -> bool {
+/// then within the distance bound ([`SURFACE_DISTANCE_BOUND`]; surface jobs' runs whose
+/// distance is measured), then a higher minimum.
+pub(super) fn better(a: &MeshOutput, b: &MeshOutput) -> bool {
     let faults = |m: &MeshOutput| {
-        (
-            m.report.quality.inverted_count,
-            m.report.self_overlap_faces > 0,
-        )
+        let r = &m.report;
+        let far = r
+            .surface_distance
+            .is_some_and(|d| d.hausdorff_relative > SURFACE_DISTANCE_BOUND);
+        (r.quality.inverted_count, r.self_overlap_faces > 0, far)
     };
     match faults(a).cmp(&faults(b)) {
         std::cmp::Ordering::Less => true,
@@ -379,72 +384,112 @@ fn better(a: &MeshOutput, b: &MeshOutput) -> bool {
     }
 }
 
-/// A skeleton job whose chosen run still asks for a retry after [`mesh_with_retries`] (an
-/// inverted hex, or a minimum below [`MeshOptions::retry_below`] on a mesh of moderate size)
-/// is made again, with its retries, in canonical poses of the skeleton
-/// ([`MeshOptions::pose_retries`]; from the canonical pose itself unless `first_canonical`,
-/// when the first run was made in it): each is another draw of the optimizer's path, and
-/// the same draw for every rigid motion and scaling of the input. The better run is kept
-/// ([`better`]); the retries' runs join the report's attempts with their `canonical_turn`, and
-/// their time is the `pose_retry` stage.
-pub(super) fn retry_in_canonical_poses(
-    input: &Skeleton,
-    opts: &MeshOptions,
-    observer: &dyn Observer,
-    mut best: MeshOutput,
-    first_canonical: bool,
-) -> Result<MeshOutput, PipelineError> {
-    let below = opts.retry_below.unwrap_or(DEFAULT_RETRY_BELOW);
-    let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
-    let first_turn = usize::from(first_canonical);
-    if first_canonical {
-        for a in &mut best.report.attempts {
-            a.canonical_turn = Some(0);
-        }
-    }
-    let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
-    if !opts.optimize || retries == 0 || !asks_for_retry(&best, below, retry_low) {
-        return Ok(best);
-    }
-    let Some(canonical) = Pose::of_points(&input.positions) else {
-        return Ok(best);
+/// Appends a later run's `later` attempts to the earlier runs' `attempts`, the chosen one
+/// staying chosen only on the side kept (`keep_later` or not).
+pub(super) fn join_attempts(
+    attempts: &mut Vec<Attempt>,
+    mut later: Vec<Attempt>,
+    keep_later: bool,
+) {
+    let dropped = if keep_later {
+        &mut *attempts
+    } else {
+        &mut later
     };
+    for a in dropped.iter_mut() {
+        a.chosen = false;
+    }
+    attempts.extend(later);
+}
+
+/// The pose retries of a run `best` that asks for them: `run` made in the turns
+/// `first_turn..` of `canonical` ([`Pose::turned`]), at most `retries`, each after the first
+/// only while the best run so far still asks (`wants`), with a quiet observer that only
+/// cancels; the better run is kept ([`better`]), the runs' attempts joined with their
+/// `canonical_turn`, their time the `pose_retry` stage. Returns the run kept and whether it
+/// is a retry's.
+pub(super) fn retry_in_turns(
+    mut best: MeshOutput,
+    canonical: Pose,
+    first_turn: usize,
+    retries: usize,
+    observer: &dyn Observer,
+    wants: &dyn Fn(&MeshOutput) -> bool,
+    run: &dyn Fn(&Pose, &dyn Observer) -> Result<MeshOutput, PipelineError>,
+) -> Result<(MeshOutput, bool), PipelineError> {
     let mut attempts = std::mem::take(&mut best.report.attempts);
     let mut timings = std::mem::take(&mut best.report.timings_ms);
     let mut clock = Clock::new(observer);
     let quiet = CancelOnly(observer);
+    let mut retried = false;
     clock.start("pose_retry")?;
     for turn in (first_turn..).take(retries) {
-        if turn > first_turn && !asks_for_retry(&best, below, retry_low) {
+        // The first run asked for it already.
+        if turn > first_turn && !wants(&best) {
             break;
         }
-        let pose = canonical.turned(turn);
-        let posed = pose::skeleton_to_canonical(&pose, input);
-        let posed_opts = pose::options_to_canonical(&pose, opts);
-        let other = mesh_with_retries(&posed, None, &posed_opts, Clock::new(&quiet))?;
-        let mut other = pose::output_from_canonical(&pose, other);
+        let mut other = run(&canonical.turned(turn), &quiet)?;
         let mut later = std::mem::take(&mut other.report.attempts);
         for a in &mut later {
             a.canonical_turn = Some(turn);
         }
         let keep_other = better(&other, &best);
-        let dropped = if keep_other {
-            &mut attempts
-        } else {
-            &mut later
-        };
-        for a in dropped.iter_mut() {
-            a.chosen = false;
-        }
-        attempts.extend(later);
+        join_attempts(&mut attempts, later, keep_other);
         if keep_other {
             best = other;
+            retried = true;
         }
     }
     clock.stop();
     timings.extend(clock.timings);
     best.report.attempts = attempts;
     best.report.timings_ms = timings;
+    Ok((best, retried))
+}
+
+/// A skeleton job whose chosen run still asks for a retry after [`mesh_with_retries`] (an
+/// inverted hex, or a minimum below [`MeshOptions::retry_below`] on a mesh of moderate size)
+/// is made again, with its retries, in canonical poses of the skeleton
+/// ([`MeshOptions::pose_retries`]; from the canonical pose itself unless the first run was
+/// made in it, `first_pose` with [`MeshOptions::canonical_pose`]): each is another draw of the
+/// optimizer's path, and the same draw for every rigid motion and scaling of the input
+/// ([`retry_in_turns`]).
+pub(super) fn retry_in_canonical_poses(
+    input: &Skeleton,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+    mut best: MeshOutput,
+    first_pose: Option<Pose>,
+) -> Result<MeshOutput, PipelineError> {
+    let first_canonical = opts.canonical_pose && first_pose.is_some();
+    if first_canonical {
+        for a in &mut best.report.attempts {
+            a.canonical_turn = Some(0);
+        }
+    }
+    let below = opts.retry_below.unwrap_or(DEFAULT_RETRY_BELOW);
+    let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
+    let wants = |m: &MeshOutput| asks_for_retry(m, below, retry_low);
+    if !opts.optimize || opts.pose_retries == 0 || !wants(&best) {
+        return Ok(best);
+    }
+    let canonical = match first_pose {
+        Some(pose) if first_canonical => Some(pose),
+        _ => Pose::of_points(&input.positions),
+    };
+    let Some(canonical) = canonical else {
+        return Ok(best);
+    };
+    let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
+    let (best, _) = retry_in_turns(
+        best,
+        canonical,
+        usize::from(first_canonical),
+        retries,
+        observer,
+        &wants,
+        &|pose, quiet| mesh_skeleton_in(input, opts, Clock::new(quiet), pose),
+    )?;
     Ok(best)
 }
 

@@ -2,9 +2,10 @@
 //! fitted to the surface, the padding retried where laying it first cost the distance, and a
 //! poor run made again in the surface's canonical pose.
 
+use super::retry::{join_attempts, retry_in_turns};
 use super::{
-    Attempt, CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError,
-    mesh_with_retries, pads_before_subdivision, pose,
+    CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError, mesh_with_retries,
+    pads_before_subdivision, pose,
 };
 use crate::extract::{ExtractError, extract_skeleton_with_target};
 use crate::fit::{SurfaceTarget, boundary_distance, boundary_distance_to};
@@ -116,35 +117,17 @@ pub fn mesh_surface(
     let Some(canonical) = canonical else {
         return padding_later(best);
     };
-    let mut attempts = std::mem::take(&mut best.report.attempts);
-    let mut timings = std::mem::take(&mut best.report.timings_ms);
-    let mut clock = Clock::new(observer);
-    let quiet = CancelOnly(observer);
     let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
-    let mut first_kept = true;
-    clock.start("pose_retry")?;
-    for turn in (first_turn..).take(retries) {
-        // The first run asked for it already.
-        if turn > first_turn && !wants_pose_retry(&best) {
-            break;
-        }
-        let mut other = mesh_surface_in(surface, skeleton, opts, &quiet, &canonical.turned(turn))?;
-        let mut later = std::mem::take(&mut other.report.attempts);
-        for a in &mut later {
-            a.canonical_turn = Some(turn);
-        }
-        let keep_other = better(&other, &best);
-        join_attempts(&mut attempts, later, keep_other);
-        if keep_other {
-            best = other;
-            first_kept = false;
-        }
-    }
-    clock.stop();
-    timings.extend(clock.timings);
-    best.report.attempts = attempts;
-    best.report.timings_ms = timings;
-    if first_kept {
+    let (best, retried) = retry_in_turns(
+        best,
+        canonical,
+        first_turn,
+        retries,
+        observer,
+        &wants_pose_retry,
+        &|pose, quiet| mesh_surface_in(surface, skeleton, opts, quiet, pose),
+    )?;
+    if !retried {
         return padding_later(best);
     }
     Ok(best)
@@ -197,23 +180,6 @@ fn wants_pose_retry(out: &MeshOutput) -> bool {
     // A NaN minimum (a degenerate hex) asks too.
     let low = r.quality.min.is_nan() || r.quality.min < POSE_RETRY_BELOW;
     r.quality.inverted_count > 0 || r.self_overlap_faces > 0 || low
-}
-
-/// Whether run `a` is better than run `b`: fewer inverted hexes, then without self-overlap,
-/// then within the distance bound, then a higher minimum.
-fn better(a: &MeshOutput, b: &MeshOutput) -> bool {
-    let faults = |m: &MeshOutput| {
-        let r = &m.report;
-        let far = r
-            .surface_distance
-            .is_some_and(|d| d.hausdorff_relative > SURFACE_DISTANCE_BOUND);
-        (r.quality.inverted_count, r.self_overlap_faces > 0, far)
-    };
-    match faults(a).cmp(&faults(b)) {
-        std::cmp::Ordering::Less => true,
-        std::cmp::Ordering::Greater => false,
-        std::cmp::Ordering::Equal => a.report.quality.min > b.report.quality.min,
-    }
 }
 
 /// [`mesh_surface_as_posed`] in `pose`, the output moved back, with its distances to
@@ -341,20 +307,6 @@ impl Job<'_> {
         kept.report.timings_ms = timings;
         Ok(kept)
     }
-}
-
-/// Appends a later run's `later` attempts to the earlier runs' `attempts`, the chosen one
-/// staying chosen only on the side kept (`keep_later` or not).
-fn join_attempts(attempts: &mut Vec<Attempt>, mut later: Vec<Attempt>, keep_later: bool) {
-    let dropped = if keep_later {
-        &mut *attempts
-    } else {
-        &mut later
-    };
-    for a in dropped.iter_mut() {
-        a.chosen = false;
-    }
-    attempts.extend(later);
 }
 
 /// Records `hausdorff_relative` on the chosen attempt of `out`.
