@@ -396,6 +396,29 @@ const SHARED_AT_MIN_FLOOR: [&str; 42] = [
 /// 0.924).
 const SHARED_BELOW_MEAN_FLOOR: [&str; 0] = [];
 
+/// Every file of `../shared/data/skeletons`, then of `../shared/data/graphs`, each sorted by
+/// name, read with radius 0.05 where it gives none; None (with a message) when a folder is
+/// absent.
+fn shared_skeletons() -> Option<Vec<(std::path::PathBuf, tubehex::Skeleton)>> {
+    let opts = tubehex::skeleton::ReadOptions {
+        default_radius: Some(0.05),
+    };
+    let mut all = Vec::new();
+    for sub in ["skeletons", "graphs"] {
+        let dir = crate::util::shared_data(sub)?;
+        let mut files: Vec<_> = std::fs::read_dir(&dir)
+            .expect("shared data")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        files.sort();
+        for path in files {
+            let (s, _) = read_skeleton(&path, &opts).unwrap_or_else(|e| panic!("{e}"));
+            all.push((path, s));
+        }
+    }
+    Some(all)
+}
+
 /// The default pipeline on every file of `../shared/data/skeletons` and `../shared/data/graphs`
 /// (`--radius 0.05` where a file gives none): a valid mesh without a single inverted hex, and
 /// the minimum floor on [`SHARED_AT_MIN_FLOOR`], the mean floor on all but
@@ -403,66 +426,55 @@ const SHARED_BELOW_MEAN_FLOOR: [&str; 0] = [];
 /// Status).
 #[test]
 fn default_pipeline_on_shared_skeletons_has_no_inverted_hex() {
-    let opts = tubehex::skeleton::ReadOptions {
-        default_radius: Some(0.05),
+    let Some(shared) = shared_skeletons() else {
+        return;
     };
     let (mut seen, mut floors, mut mean_floors, mut overlapped) = (0, 0, 0, 0);
-    for sub in ["skeletons", "graphs"] {
-        let Some(dir) = crate::util::shared_data(sub) else {
-            return;
-        };
-        let mut files: Vec<_> = std::fs::read_dir(&dir)
-            .expect("shared data")
-            .map(|e| e.expect("entry").path())
-            .collect();
-        files.sort();
-        for path in files {
-            let name = path.display().to_string();
-            let (s, _) = read_skeleton(&path, &opts).unwrap_or_else(|e| panic!("{e}"));
-            let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent)
-                .unwrap_or_else(|e| panic!("{name}: {e}"));
-            let q = &out.report.quality;
-            assert_eq!(
-                q.inverted_count, 0,
-                "{name}: {q:?} {:?}",
-                out.report.attempts
-            );
-            assert!(q.min > 0.0, "{name}: {q:?}");
-            let file = path
-                .file_name()
-                .and_then(|f| f.to_str())
-                .unwrap_or_default();
-            if SHARED_AT_MIN_FLOOR.contains(&file) {
-                assert!(q.min >= 0.5, "{name}: min {}", q.min);
-                floors += 1;
-            }
-            if file == "tree6.cgr" {
-                // Its floor is the per-junction retries' doing.
-                let attempts = &out.report.attempts;
-                assert!(
-                    attempts
-                        .iter()
-                        .any(|a| a.chosen && a.junction_overrides > 0),
-                    "{attempts:?}"
-                );
-            }
-            if !SHARED_BELOW_MEAN_FLOOR.contains(&file) {
-                assert!(q.mean >= 0.90, "{name}: mean {}", q.mean);
-                mean_floors += 1;
-            }
-            assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
-            let overlapping = crate::util::boundary_faces_inside_other_hexes(&out.mesh);
-            eprintln!("{name}: {overlapping} boundary faces inside other hexes");
-            if SHARED_SELF_OVERLAP.contains(&file) {
-                // The check sees it (hexcheck agreed on the last ones: tree5 29 faces, 30);
-                // once it is gone, the file leaves the list.
-                assert!(overlapping > 0, "{name}: no overlap any more");
-                overlapped += 1;
-            } else {
-                assert_eq!(overlapping, 0, "{name}: boundary faces inside other hexes");
-            }
-            seen += 1;
+    for (path, s) in shared {
+        let name = path.display().to_string();
+        let out = mesh_skeleton(&s, &MeshOptions::DEFAULT, &Silent)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let q = &out.report.quality;
+        assert_eq!(
+            q.inverted_count, 0,
+            "{name}: {q:?} {:?}",
+            out.report.attempts
+        );
+        assert!(q.min > 0.0, "{name}: {q:?}");
+        let file = path
+            .file_name()
+            .and_then(|f| f.to_str())
+            .unwrap_or_default();
+        if SHARED_AT_MIN_FLOOR.contains(&file) {
+            assert!(q.min >= 0.5, "{name}: min {}", q.min);
+            floors += 1;
         }
+        if file == "tree6.cgr" {
+            // Its floor is the per-junction retries' doing.
+            let attempts = &out.report.attempts;
+            assert!(
+                attempts
+                    .iter()
+                    .any(|a| a.chosen && a.junction_overrides > 0),
+                "{attempts:?}"
+            );
+        }
+        if !SHARED_BELOW_MEAN_FLOOR.contains(&file) {
+            assert!(q.mean >= 0.90, "{name}: mean {}", q.mean);
+            mean_floors += 1;
+        }
+        assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
+        let overlapping = crate::util::boundary_faces_inside_other_hexes(&out.mesh);
+        eprintln!("{name}: {overlapping} boundary faces inside other hexes");
+        if SHARED_SELF_OVERLAP.contains(&file) {
+            // The check sees it (hexcheck agreed on the last ones: tree5 29 faces, 30);
+            // once it is gone, the file leaves the list.
+            assert!(overlapping > 0, "{name}: no overlap any more");
+            overlapped += 1;
+        } else {
+            assert_eq!(overlapping, 0, "{name}: boundary faces inside other hexes");
+        }
+        seen += 1;
     }
     assert!(seen >= 40, "only {seen} shared skeletons");
     assert_eq!(floors, SHARED_AT_MIN_FLOOR.len());
@@ -550,15 +562,24 @@ fn floors_hold_under_rigid_motions_and_scaling() {
     // kept), the retry's split mesh about 0.80.
     let (s, _) = read_skeleton(&data("broom.json"), &Default::default()).unwrap();
     for (k, &motion) in motions().iter().enumerate() {
-        let out = mesh_skeleton(&moved(&s, motion), &MeshOptions::DEFAULT, &Silent).unwrap();
-        let q = &out.report.quality;
-        assert!(
-            q.min >= 0.5 && q.mean >= 0.90 && q.inverted_count == 0,
-            "broom motion {k}: {q:?} {:?}",
-            out.report.attempts
-        );
-        assert_eq!(out.report.self_overlap_faces, 0, "broom motion {k}");
+        assert_floors_hold(&format!("broom motion {k}"), &moved(&s, motion));
     }
+}
+
+/// The default pipeline on `s` (called `name` in messages) keeps the floors (min ≥ 0.5, mean
+/// ≥ 0.90), without an inverted hex or a boundary face inside another hex, with a valid
+/// topology.
+fn assert_floors_hold(name: &str, s: &tubehex::Skeleton) {
+    let out =
+        mesh_skeleton(s, &MeshOptions::DEFAULT, &Silent).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let q = &out.report.quality;
+    assert!(
+        q.min >= 0.5 && q.mean >= 0.90 && q.inverted_count == 0,
+        "{name}: {q:?} {:?}",
+        out.report.attempts
+    );
+    assert_eq!(out.report.self_overlap_faces, 0, "{name}");
+    assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
 }
 
 /// The thin trees: their floors under motions are measured (README, Status), and only their
@@ -584,21 +605,9 @@ const THIN_TREES: [&str; 13] = [
 /// motion with scaling: each file under one of the three [`motions`] in turn (by its place
 /// in the sorted listing), as are the self-made skeletons the test above leaves out, under
 /// all three. Thirty-second session: these 29 shared files under six other motions (seeds
-/// 3–8 of `docs/scripts/move_cgr.py`, scales 0.37, 2.9 and 13) all kept them too.
+/// 3–8 of `docs/scripts/move_skeleton.py`, scales 0.37, 2.9 and 13) all kept them too.
 #[test]
 fn other_shared_skeletons_keep_the_floors_under_rigid_motions() {
-    let check = |name: &str, s: &tubehex::Skeleton| {
-        let out = mesh_skeleton(s, &MeshOptions::DEFAULT, &Silent)
-            .unwrap_or_else(|e| panic!("{name}: {e}"));
-        let q = &out.report.quality;
-        assert!(
-            q.min >= 0.5 && q.mean >= 0.90 && q.inverted_count == 0,
-            "{name}: {q:?} {:?}",
-            out.report.attempts
-        );
-        assert_eq!(out.report.self_overlap_faces, 0, "{name}");
-        assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
-    };
     for name in [
         "straight_tube",
         "taper",
@@ -611,35 +620,25 @@ fn other_shared_skeletons_keep_the_floors_under_rigid_motions() {
     ] {
         let (s, _) = read_skeleton(&data(&format!("{name}.json")), &Default::default()).unwrap();
         for (k, &motion) in motions().iter().enumerate() {
-            check(&format!("{name} motion {k}"), &moved(&s, motion));
+            assert_floors_hold(&format!("{name} motion {k}"), &moved(&s, motion));
         }
     }
-    let opts = tubehex::skeleton::ReadOptions {
-        default_radius: Some(0.05),
+    let Some(shared) = shared_skeletons() else {
+        return;
     };
     let mut seen = 0;
-    for sub in ["skeletons", "graphs"] {
-        let Some(dir) = crate::util::shared_data(sub) else {
-            return;
-        };
-        let mut files: Vec<_> = std::fs::read_dir(&dir)
-            .expect("shared data")
-            .map(|e| e.expect("entry").path())
-            .filter(|p| {
-                let stem = p.file_stem().and_then(|f| f.to_str()).unwrap_or_default();
-                !THIN_TREES.contains(&stem)
-            })
-            .collect();
-        files.sort();
-        for path in files {
-            let (s, _) = read_skeleton(&path, &opts).unwrap_or_else(|e| panic!("{e}"));
-            let k = seen % motions().len();
-            check(
-                &format!("{} motion {k}", path.display()),
-                &moved(&s, motions()[k]),
-            );
-            seen += 1;
+    for (path, s) in shared {
+        let stem = path
+            .file_stem()
+            .and_then(|f| f.to_str())
+            .unwrap_or_default();
+        if THIN_TREES.contains(&stem) {
+            continue;
         }
+        let k = seen % motions().len();
+        let name = format!("{} motion {k}", path.display());
+        assert_floors_hold(&name, &moved(&s, motions()[k]));
+        seen += 1;
     }
     assert!(seen >= 29, "only {seen} shared skeletons");
 }

@@ -2,7 +2,7 @@
 skeleton, and prints the scale (a file without radii is meshed with `--radius` 0.05 times
 it).
 
-usage: python3 docs/scripts/move_cgr.py IN OUT SEED
+usage: python3 docs/scripts/move_skeleton.py IN OUT SEED
 
 The rotation is drawn uniformly (a random unit quaternion), the scale from 0.37, 2.9 and
 13, the translation from [-5, 5]^3, all from SEED; radii are scaled too. README's
