@@ -159,12 +159,18 @@ pub struct MeshOptions {
     /// run in it). Another pose is another draw of the extraction's and the optimizer's paths.
     /// The best run is kept: fewest inverted hexes, then without self-overlap, then within the
     /// distance bound ([`SURFACE_DISTANCE_BOUND`](surface_job::SURFACE_DISTANCE_BOUND)), then
-    /// the highest minimum. Default value: 1. Twenty-sixth session, the five shared surfaces
-    /// each unmoved and under four rigid motions with scaling: horse.off's worst minimum of
-    /// its five poses 0.094 → 0.606 (its canonical pose has 0.627).
+    /// the highest minimum. Twenty-sixth session, the five shared surfaces each unmoved and
+    /// under four rigid motions with scaling: horse.off's worst minimum of its five poses
+    /// 0.094 → 0.606 (its canonical pose has 0.627).
+    ///
+    /// Default value: `None`, which the pipeline makes 3 for skeleton jobs and 1 for surface
+    /// jobs. Thirty-third session: tree6.cgr's moved copies below the floor (0.456 and 0.425
+    /// after 17 runs, README's Status) reach 0.510 in the canonical pose turned twice (0.362
+    /// and 0.378 before); fertility.off, the only shared surface that asks for a pose retry,
+    /// has inverted hexes or boundary quads inside other hexes in each of its turns 1–4.
     ///
     /// [`Pose::turned`]: crate::pose::Pose::turned
-    pub pose_retries: usize,
+    pub pose_retries: Option<usize>,
     /// Turn the frames of each branch towards the principal axes of the target surface's
     /// cross-sections (surface jobs; a skeleton's tube is round), measured by rays in the
     /// plane normal to the skeleton at each joint: an elongated section stretches the quads of
@@ -185,14 +191,31 @@ pub struct MeshOptions {
     /// subdivision follows anyway, it lowered the minima (dinopet.skel 0.669 → 0.611, star7.json
     /// 0.760 → 0.724). With one level (the default) it changes nothing.
     pub fit_between_levels: Option<bool>,
+    /// A surface job whose mesh is farther from the surface than the distance bound
+    /// ([`SURFACE_DISTANCE_BOUND`](surface_job::SURFACE_DISTANCE_BOUND): Hausdorff 1.5 % of
+    /// the surface's bounding-box diagonal) after its retries is made again with one more
+    /// subdivision level, when that mesh would have at most this many hexes (estimated from
+    /// the first one's hex and padding counts); the finer mesh is kept when it is nearer to the
+    /// surface, has no more inverted hexes nor boundary quads inside other hexes, and its
+    /// minimum scaled Jacobian is at least the first one's or 0.5. Its time is the
+    /// `level_retry` stage, its runs are in the report's attempts with their
+    /// `subdivision_levels`. 0: never. Default value: 40 000. Thirty-third session: santa.off
+    /// (6 688 hexes, Hausdorff 2.81 %, min 0.536, mean 0.921) gets 33 920 hexes at 1.53 %,
+    /// 0.558 / 0.962, in 10 s instead of 1.3 s; the other shared surfaces meet the bound or
+    /// would be larger (fertility.off: 43 008 hexes estimated).
+    pub finer_level_max_hexes: usize,
 }
 
 /// [`MeshOptions::tube_blend`]'s default.
 const DEFAULT_TUBE_BLEND: f64 = 0.15;
 /// [`MeshOptions::retries`]' default.
 const DEFAULT_RETRIES: usize = 8;
-/// [`MeshOptions::pose_retries`]' default.
-const DEFAULT_POSE_RETRIES: usize = 1;
+/// [`MeshOptions::pose_retries`]' value for skeleton jobs.
+const SKELETON_POSE_RETRIES: usize = 3;
+/// [`MeshOptions::pose_retries`]' value for surface jobs.
+const SURFACE_POSE_RETRIES: usize = 1;
+/// [`MeshOptions::finer_level_max_hexes`]' default.
+const DEFAULT_FINER_LEVEL_MAX_HEXES: usize = 40_000;
 /// [`MeshOptions::retry_below`]'s value for skeleton jobs: the floor issue 3 asks for.
 const DEFAULT_RETRY_BELOW: f64 = 0.5;
 /// Runs whose first mesh has more hexes than this are not repeated for a low minimum (see
@@ -218,9 +241,10 @@ impl MeshOptions {
         retries: DEFAULT_RETRIES,
         retry_below: None,
         canonical_pose: false,
-        pose_retries: DEFAULT_POSE_RETRIES,
+        pose_retries: None,
         align_to_sections: true,
         fit_between_levels: None,
+        finer_level_max_hexes: DEFAULT_FINER_LEVEL_MAX_HEXES,
     };
 }
 
@@ -244,9 +268,10 @@ impl MeshOptions {
         retries: DEFAULT_RETRIES,
         retry_below: None,
         canonical_pose: false,
-        pose_retries: DEFAULT_POSE_RETRIES,
+        pose_retries: None,
         align_to_sections: true,
         fit_between_levels: None,
+        finer_level_max_hexes: DEFAULT_FINER_LEVEL_MAX_HEXES,
     };
 }
 
@@ -476,6 +501,10 @@ pub struct Attempt {
     /// Boundary quads of its mesh whose outside lies inside another hex.
     #[serde(default)]
     pub self_overlap_faces: usize,
+    /// Its subdivision levels ([`MeshOptions::subdivision_levels`]; one more than asked in a
+    /// surface job's finer run, see [`MeshOptions::finer_level_max_hexes`]).
+    #[serde(default = "default_subdivision_levels")]
+    pub subdivision_levels: u32,
     /// Whether its padding was laid before the subdivision
     /// ([`PadOptions::before_subdivision`]).
     #[serde(default)]
@@ -492,6 +521,11 @@ pub struct Attempt {
     pub canonical_turn: Option<usize>,
     /// Whether its mesh is the one returned.
     pub chosen: bool,
+}
+
+/// Reports stored before attempts said their subdivision levels had the default ones.
+fn default_subdivision_levels() -> u32 {
+    MeshOptions::DEFAULT.subdivision_levels
 }
 
 /// Reports stored before attempts said their split angle had the default one.

@@ -416,12 +416,12 @@ fn skeleton_too_long_for_its_radius_fails_with_one_line() {
 /// `--retry-below` sets the minimum under which a run is repeated: 0.99 (above the Y's
 /// minimum) makes five runs (the first, the three densities and the best of them padded
 /// before the subdivision: the Y has no tight pair to split wider), and as the best of them
-/// is still below it, the same five again in the canonical pose (`pose_retries`); 0 makes
-/// one; outside [0, 1] it is refused.
+/// is still below it, the same five again in each of the canonical pose's first three turns
+/// (`pose_retries`, 3 for skeleton jobs); 0 makes one; outside [0, 1] it is refused.
 #[test]
 fn retry_below_flag_sets_the_retries() {
     let dir = tempfile::tempdir().unwrap();
-    // The runs made as given, and in the canonical pose.
+    // The runs made as given, and in the canonical pose's turns.
     let attempts = |below: &str| {
         let (out, r) = mesh_y_with_report(dir.path(), &["--retry-below", below]);
         assert!(out.status.success(), "{out:?}");
@@ -430,11 +430,11 @@ fn retry_below_flag_sets_the_retries() {
         let runs = r["attempts"].as_array().unwrap();
         let posed = runs
             .iter()
-            .filter(|a| a["canonical_turn"].as_u64() == Some(0))
+            .filter(|a| a["canonical_turn"].as_u64().is_some())
             .count();
         (runs.len() - posed, posed)
     };
-    assert_eq!(attempts("0.99"), (5, 5));
+    assert_eq!(attempts("0.99"), (5, 15));
     assert_eq!(attempts("0"), (1, 0));
     let (out, _) = mesh_y_with_report(dir.path(), &["--retry-below", "1.5"]);
     let err = one_line_failure(&out);

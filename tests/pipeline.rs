@@ -365,9 +365,10 @@ mod invariance {
     /// A skeleton job whose chosen run still misses `retry_below` after its retries is made
     /// again in its canonical pose, and the better run is kept. With a floor no mesh reaches
     /// (0.99) and the other retries off, star7.json (distinct principal axes) and a moved copy
-    /// of it each get one more run, in the canonical pose: the same draw for both, so the same
-    /// minimum. `pose_retries` 2 adds the pose turned once; 0 adds nothing, and a run at the
-    /// default floor asks for no pose retry.
+    /// of it each get three more runs (the default for skeleton jobs), in the canonical pose and
+    /// its first two turns: the same draws for both, so the same minima. `pose_retries` 2 makes
+    /// the first two of them; 0 adds nothing, and a run at the default floor asks for no pose
+    /// retry.
     #[test]
     fn a_skeleton_run_below_its_floor_is_made_again_in_the_canonical_pose() {
         let s = fixture("star7.json");
@@ -392,7 +393,11 @@ mod invariance {
         let copy = mesh_skeleton(&moved(&s, motion.0, motion.1, motion.2), &opts, &Silent).unwrap();
         for out in [&base, &copy] {
             let attempts = &out.report.attempts;
-            assert_eq!(turns(out), [None, Some(0)], "{attempts:?}");
+            assert_eq!(
+                turns(out),
+                [None, Some(0), Some(1), Some(2)],
+                "{attempts:?}"
+            );
             let chosen: Vec<_> = attempts.iter().filter(|a| a.chosen).collect();
             assert_eq!(chosen.len(), 1, "{attempts:?}");
             let highest = attempts
@@ -410,18 +415,20 @@ mod invariance {
                 out.report.timings_ms
             );
         }
-        assert_eq!(
-            base.report.attempts[1].min_scaled_jacobian,
-            copy.report.attempts[1].min_scaled_jacobian
-        );
+        for turn in 1..4 {
+            assert_eq!(
+                base.report.attempts[turn].min_scaled_jacobian,
+                copy.report.attempts[turn].min_scaled_jacobian
+            );
+        }
         let two = MeshOptions {
-            pose_retries: 2,
+            pose_retries: Some(2),
             ..opts.clone()
         };
         let out = mesh_skeleton(&s, &two, &Silent).unwrap();
         assert_eq!(turns(&out), [None, Some(0), Some(1)]);
         let none = MeshOptions {
-            pose_retries: 0,
+            pose_retries: Some(0),
             ..opts
         };
         let out = mesh_skeleton(&s, &none, &Silent).unwrap();

@@ -113,7 +113,7 @@ fn default_pipeline_on_self_made_skeletons() {
 fn every_retry() -> MeshOptions {
     MeshOptions {
         retry_below: Some(0.99),
-        pose_retries: 0,
+        pose_retries: Some(0),
         ..MeshOptions::DEFAULT
     }
 }

@@ -60,6 +60,10 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
         // cycles (fertility: 4).
         assert_valid_topology(&out.mesh, genus, 1);
         assert_eq!(out.extracted.as_ref().map(|s| s.cycle_count()), Some(genus));
+        // Only santa is made again one level finer: the others meet the distance bound at
+        // one level, or would be larger than the budget finer (fertility: 43 008 hexes).
+        let finer = r.attempts.iter().any(|a| a.subdivision_levels == 2);
+        assert_eq!(finer, name == "santa.off", "{name}: {:?}", r.attempts);
         // The extracted skeleton had the reader's repairs: a second one drops nothing.
         let extracted = out.extracted.as_ref().unwrap();
         let (_, again) = tubehex::skeleton::repair(extracted).unwrap();
@@ -111,7 +115,11 @@ fn the_carried_covering_fit_lies_nearer_to_the_surface() {
     for name in ["santa.off", "vessel.off"] {
         let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
         let distance = |carry: Option<bool>| {
-            let out = mesh_changed(&surface, name, |o| o.optimization.carry_interior = carry);
+            let out = mesh_changed(&surface, name, |o| {
+                o.optimization.carry_interior = carry;
+                // Both at one level.
+                o.finer_level_max_hexes = 0;
+            });
             out.report.surface_distance.unwrap()
         };
         let (carried, alone) = (distance(None), distance(Some(false)));
@@ -141,8 +149,9 @@ fn closing_the_gaps_brings_the_wall_nearer_to_the_surface() {
             mesh_changed(&surface, name, |o| {
                 o.optimization.close_gaps = close;
                 o.padding.before_subdivision = Some(false);
-                // The same extraction for both.
-                o.pose_retries = 0;
+                // The same extraction for both, at one level.
+                o.pose_retries = Some(0);
+                o.finer_level_max_hexes = 0;
             })
         };
         let (closed, open) = (run(None), run(Some(false)));
@@ -183,7 +192,7 @@ fn fitting_between_levels_follows_the_bulges() {
             o.fit_between_levels = between;
             o.padding.before_subdivision = Some(false);
             // The same extraction for both.
-            o.pose_retries = 0;
+            o.pose_retries = Some(0);
         })
     };
     let (fitted, chords) = (run(None), run(Some(false)));
@@ -210,9 +219,11 @@ fn surface_jobs_pad_first_and_beat_table_1_on_horse() {
     for name in ["horse.off", "santa.off"] {
         let (_, _, min, mean, paper_hexes) = TABLE_1.into_iter().find(|t| t.0 == name).unwrap();
         let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
-        let first = mesh_changed(&surface, name, |_| {});
+        // Both at one level (santa.off's finer run has its own test).
+        let first = mesh_changed(&surface, name, |o| o.finer_level_max_hexes = 0);
         let after = mesh_changed(&surface, name, |o| {
-            o.padding.before_subdivision = Some(false)
+            o.padding.before_subdivision = Some(false);
+            o.finer_level_max_hexes = 0;
         });
         let (q, q_after) = (&first.report.quality, &after.report.quality);
         eprintln!("{name}: padded first {q:?}, after the subdivision {q_after:?}");
@@ -228,6 +239,64 @@ fn surface_jobs_pad_first_and_beat_table_1_on_horse() {
             assert!(q.mean >= mean, "{name}: {q:?}");
         }
     }
+}
+
+/// santa.off misses the distance bound at one level (its belly bulges two radii from the
+/// skeleton, and the wall's chords cut across it): the job is made again one level finer,
+/// as its estimate (35 456 hexes) is within the budget, and that mesh is kept, nearer to
+/// the surface and above Table 1's minimum at less than twice the paper's hexes (measured
+/// 2.81 → 1.53 %, 0.536 / 0.921 → 0.558 / 0.962, 6 688 → 33 920 hexes). A budget one hex
+/// short of the estimate makes no finer run.
+#[test]
+fn santa_too_far_from_its_surface_is_made_one_level_finer() {
+    let Some(dir) = shared_data("surfaces") else {
+        return;
+    };
+    let name = "santa.off";
+    let (_, _, min, _, paper_hexes) = TABLE_1.into_iter().find(|t| t.0 == name).unwrap();
+    let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
+    let out = mesh_changed(&surface, name, |_| {});
+    let r = &out.report;
+    let attempts = &r.attempts;
+    eprintln!(
+        "{name}: {:?} {:?} {attempts:?}",
+        r.quality, r.surface_distance
+    );
+    let first = &attempts[0];
+    assert_eq!(first.subdivision_levels, 1, "{attempts:?}");
+    let far = first.hausdorff_relative.unwrap();
+    assert!(far > SURFACE_DISTANCE_BOUND, "{attempts:?}");
+    let chosen: Vec<_> = attempts.iter().filter(|a| a.chosen).collect();
+    assert_eq!(chosen.len(), 1, "{attempts:?}");
+    assert_eq!(chosen[0].subdivision_levels, 2, "{attempts:?}");
+    assert_eq!(chosen[0].hex_count, r.hex_count);
+    assert!(r.timings_ms.iter().any(|t| t.stage == "level_retry"));
+    let d = r.surface_distance.unwrap();
+    assert!(d.hausdorff_relative < far, "{d:?}");
+    assert!(r.quality.min >= min, "{:?}", r.quality);
+    assert!(r.hex_count <= 2 * paper_hexes, "{}", r.hex_count);
+    // The finer run as given is the estimate's count.
+    let as_given = attempts
+        .iter()
+        .find(|a| a.subdivision_levels == 2 && a.canonical_turn.is_none())
+        .unwrap();
+    let short = mesh_changed(&surface, name, |o| {
+        o.finer_level_max_hexes = as_given.hex_count - 1
+    });
+    let levels: Vec<u32> = short
+        .report
+        .attempts
+        .iter()
+        .map(|a| a.subdivision_levels)
+        .collect();
+    assert!(levels.iter().all(|&l| l == 1), "{levels:?}");
+    assert!(
+        !short
+            .report
+            .timings_ms
+            .iter()
+            .any(|t| t.stage == "level_retry")
+    );
 }
 
 /// The distance from `p` to the boundary of `out`'s mesh, relative to its surface's diagonal.
@@ -319,7 +388,7 @@ fn a_low_minimum_is_made_again_in_the_canonical_pose() {
         |r: &tubehex::pipeline::MeshReport| r.timings_ms.iter().any(|t| t.stage == "padding_retry");
     assert!(!padding_retried(r), "{:?}", r.timings_ms);
     assert!(r.attempts.iter().all(|a| a.padded_before_subdivision));
-    let once = mesh_changed(&moved, "horse.off moved", |o| o.pose_retries = 0);
+    let once = mesh_changed(&moved, "horse.off moved", |o| o.pose_retries = Some(0));
     let r = &once.report;
     assert!(given().any(|a| a.min_scaled_jacobian == r.quality.min));
     assert!(r.attempts.iter().all(|a| a.canonical_turn.is_none()));
@@ -364,9 +433,11 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     assert_eq!(second.hex_count, out.report.hex_count);
     let stages = || out.report.timings_ms.iter().map(|t| t.stage.as_str());
     assert_eq!(stages().filter(|&s| s == "padding_retry").count(), 1);
-    // Asked for, the padding is laid first and kept, with no retry.
+    // Asked for, the padding is laid first and kept, with no retry (nor, here, the finer
+    // level a mesh over the bound gets otherwise).
     let asked = mesh_changed(&surface, "cactus.obj", |o| {
-        o.padding.before_subdivision = Some(true)
+        o.padding.before_subdivision = Some(true);
+        o.finer_level_max_hexes = 0;
     });
     let r = &asked.report;
     assert_eq!(r.attempts.len(), 1, "{:?}", r.attempts);
@@ -397,7 +468,7 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 2.8 and 5.7 % of the diagonal on santa and fertility, \
+#[ignore = "not met yet: Hausdorff 1.53 and 5.7 % of the diagonal on santa and fertility, \
             santa's mean and fertility's min/mean SJ below the paper (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {
@@ -464,7 +535,7 @@ fn canonical_pose_meshes_a_moved_surface_as_the_moved_mesh() {
     let base = mesh_surface(&surface, None, &opts, &Silent).unwrap();
     // Its minimum asks for no pose retry: with none allowed, the same mesh.
     let once = MeshOptions {
-        pose_retries: 0,
+        pose_retries: Some(0),
         ..opts.clone()
     };
     let other = mesh_surface(&copy, None, &once, &Silent).unwrap();

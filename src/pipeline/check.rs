@@ -91,10 +91,12 @@ impl MeshOptions {
                 rule: "2 when local_refinement is on (its transitions are laid out for halved edges)",
             });
         }
-        if self.pose_retries > super::surface_job::MAX_POSE_RETRIES {
+        if let Some(retries) = self.pose_retries
+            && retries > super::surface_job::MAX_POSE_RETRIES
+        {
             return Err(OptionError {
                 field: "pose_retries",
-                value: self.pose_retries.to_string(),
+                value: retries.to_string(),
                 rule: "at most 23 (the other rotations of the canonical pose that map its axes onto each other)",
             });
         }
@@ -231,7 +233,7 @@ mod tests {
         type Set = fn(&mut MeshOptions);
         let refused: [(&str, Set); 35] = [
             ("pose_retries", |o| {
-                o.pose_retries = crate::pipeline::MAX_POSE_RETRIES + 1
+                o.pose_retries = Some(crate::pipeline::MAX_POSE_RETRIES + 1)
             }),
             ("subdivision_levels", |o| {
                 o.subdivision_levels = MAX_SUBDIVISION_LEVELS + 1
@@ -327,8 +329,8 @@ mod tests {
             assert!(err.to_string().starts_with(&format!("options.{field} = ")));
         }
         let admitted: [Set; 13] = [
-            |o| o.pose_retries = crate::pipeline::MAX_POSE_RETRIES,
-            |o| o.pose_retries = 0,
+            |o| o.pose_retries = Some(crate::pipeline::MAX_POSE_RETRIES),
+            |o| o.pose_retries = Some(0),
             |o| o.subdivision_levels = MAX_SUBDIVISION_LEVELS,
             |o| o.subdivision_factor = 3,
             |o| {

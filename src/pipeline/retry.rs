@@ -12,8 +12,8 @@
 
 use super::{
     Attempt, CancelOnly, Clock, DEFAULT_RETRY_BELOW, MAX_POSE_RETRIES, MeshOptions, MeshOutput,
-    Observer, PipelineError, RETRY_BELOW_MAX_HEXES, SURFACE_DISTANCE_BOUND, mesh_skeleton_in,
-    mesh_with_target, pads_before_subdivision,
+    Observer, PipelineError, RETRY_BELOW_MAX_HEXES, SKELETON_POSE_RETRIES, SURFACE_DISTANCE_BOUND,
+    mesh_skeleton_in, mesh_with_target, pads_before_subdivision,
 };
 use crate::connection;
 use crate::fit::SurfaceTarget;
@@ -251,6 +251,7 @@ pub(super) fn mesh_with_retries(
             min_scaled_jacobian: out.report.quality.min,
             inverted_count: out.report.quality.inverted_count,
             self_overlap_faces: out.report.self_overlap_faces,
+            subdivision_levels: o.subdivision_levels,
             padded_before_subdivision: pads_before_subdivision(o),
             hausdorff_relative: None,
             canonical_turn: None,
@@ -470,7 +471,11 @@ pub(super) fn retry_in_canonical_poses(
     let below = opts.retry_below.unwrap_or(DEFAULT_RETRY_BELOW);
     let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
     let wants = |m: &MeshOutput| asks_for_retry(m, below, retry_low);
-    if !opts.optimize || opts.pose_retries == 0 || !wants(&best) {
+    let retries = opts
+        .pose_retries
+        .unwrap_or(SKELETON_POSE_RETRIES)
+        .min(MAX_POSE_RETRIES);
+    if !opts.optimize || retries == 0 || !wants(&best) {
         return Ok(best);
     }
     let canonical = match first_pose {
@@ -480,7 +485,6 @@ pub(super) fn retry_in_canonical_poses(
     let Some(canonical) = canonical else {
         return Ok(best);
     };
-    let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
     let (best, _) = retry_in_turns(
         best,
         canonical,

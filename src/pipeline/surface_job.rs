@@ -1,11 +1,13 @@
 //! Surface jobs: the skeleton extracted from a triangle surface (or given with it), the wall
-//! fitted to the surface, the padding retried where laying it first cost the distance, and a
-//! poor run made again in the surface's canonical pose.
+//! fitted to the surface, the padding retried where laying it first cost the distance, a
+//! poor run made again in the surface's canonical pose, and a mesh still too far from the
+//! surface made again one subdivision level finer.
 
+use super::check::MAX_SUBDIVISION_LEVELS;
 use super::retry::{join_attempts, retry_in_turns};
 use super::{
-    CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError, mesh_with_retries,
-    pads_before_subdivision, pose,
+    CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError, SURFACE_POSE_RETRIES,
+    mesh_with_retries, pads_before_subdivision, pose,
 };
 use crate::extract::{ExtractError, extract_skeleton_with_target};
 use crate::fit::{SurfaceTarget, boundary_distance, boundary_distance_to};
@@ -70,6 +72,10 @@ impl MeshOptions {
 /// attempts then list both runs with their distances, and the second run's time is its
 /// `padding_retry` stage. A first run made as given that asks for a pose retry gets its
 /// padding retry after the pose retries, and only if none of them is better.
+///
+/// A mesh still over the distance bound after all of that is made again, with all of that,
+/// one subdivision level finer when that mesh is estimated within
+/// [`MeshOptions::finer_level_max_hexes`]; the finer one is kept on the terms given there.
 pub fn mesh_surface(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
@@ -77,11 +83,27 @@ pub fn mesh_surface(
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
+    let first = mesh_surface_at_level(surface, skeleton, opts, observer)?;
+    retry_finer(first, surface, skeleton, opts, observer)
+}
+
+/// [`mesh_surface`] at the subdivision levels of `opts`: the first run and its pose and
+/// padding retries.
+fn mesh_surface_at_level(
+    surface: &TriangleSurface,
+    skeleton: Option<&Skeleton>,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+) -> Result<MeshOutput, PipelineError> {
     let first_pose = pose::chosen(opts.canonical_pose, &surface.positions);
     // A first run made as given that a pose retry may replace gets its padding retry only
     // if it is kept (horse.off under three rigid motions: 0.48–0.75 s for a run the canonical
     // pose then beat).
-    let deferred = first_pose.is_none() && opts.pose_retries > 0;
+    let retries = opts
+        .pose_retries
+        .unwrap_or(SURFACE_POSE_RETRIES)
+        .min(MAX_POSE_RETRIES);
+    let deferred = first_pose.is_none() && retries > 0;
     let mut best = match &first_pose {
         Some(pose) => mesh_surface_in(surface, skeleton, opts, observer, pose)?,
         None => mesh_surface_as_posed(surface, skeleton, opts, observer, !deferred)?,
@@ -107,7 +129,7 @@ pub fn mesh_surface(
         }
         _ => 0,
     };
-    if opts.pose_retries == 0 || !wants_pose_retry(&best) {
+    if retries == 0 || !wants_pose_retry(&best) {
         return padding_later(best);
     }
     let canonical = match first_pose {
@@ -117,7 +139,6 @@ pub fn mesh_surface(
     let Some(canonical) = canonical else {
         return padding_later(best);
     };
-    let retries = opts.pose_retries.min(MAX_POSE_RETRIES);
     let (best, retried) = retry_in_turns(
         best,
         canonical,
@@ -131,6 +152,90 @@ pub fn mesh_surface(
         return padding_later(best);
     }
     Ok(best)
+}
+
+/// `first`, or its run with one more subdivision level when `first` is farther from
+/// `surface` than the distance bound and that run is estimated within
+/// [`MeshOptions::finer_level_max_hexes`] (see there for which is kept).
+fn retry_finer(
+    mut first: MeshOutput,
+    surface: &TriangleSurface,
+    skeleton: Option<&Skeleton>,
+    opts: &MeshOptions,
+    observer: &dyn Observer,
+) -> Result<MeshOutput, PipelineError> {
+    let far = |out: &MeshOutput| {
+        out.report
+            .surface_distance
+            .map_or(f64::INFINITY, |d| d.hausdorff_relative)
+    };
+    if far(&first) <= SURFACE_DISTANCE_BOUND
+        || !opts.optimize
+        || opts.subdivision_levels >= MAX_SUBDIVISION_LEVELS
+        || finer_hex_count_of(&first, opts) > opts.finer_level_max_hexes as f64
+    {
+        return Ok(first);
+    }
+    let mut clock = Clock::new(observer);
+    clock.start("level_retry")?;
+    let finer_opts = MeshOptions {
+        subdivision_levels: opts.subdivision_levels + 1,
+        finer_level_max_hexes: 0,
+        ..opts.clone()
+    };
+    let quiet = CancelOnly(observer);
+    let mut finer = mesh_surface_at_level(surface, skeleton, &finer_opts, &quiet)?;
+    clock.stop();
+    let faults = |out: &MeshOutput| {
+        let r = &out.report;
+        (r.quality.inverted_count, r.self_overlap_faces)
+    };
+    let (f, g) = (faults(&finer), faults(&first));
+    let keep_finer = far(&finer) < far(&first)
+        && f.0 <= g.0
+        && f.1 <= g.1
+        && finer.report.quality.min >= first.report.quality.min.min(POSE_RETRY_BELOW);
+    let mut attempts = std::mem::take(&mut first.report.attempts);
+    join_attempts(
+        &mut attempts,
+        std::mem::take(&mut finer.report.attempts),
+        keep_finer,
+    );
+    let mut timings = std::mem::take(&mut first.report.timings_ms);
+    timings.extend(clock.timings);
+    let mut kept = if keep_finer { finer } else { first };
+    kept.report.attempts = attempts;
+    kept.report.timings_ms = timings;
+    Ok(kept)
+}
+
+/// The hexes a run with `hexes` would have with one more subdivision level splitting each
+/// edge in `factor` (k): each hex makes k³, but the padding, whose `padded_quads` (p) hexes
+/// are laid on a wall of k² times as many quads. Padded before the last level, the p hexes
+/// were split in k³ by that level: k³·n − k³·p·(k³ − k²) for n hexes; padded after the
+/// subdivision, k³·n − p·(k³ − k²).
+fn finer_hex_count(hexes: usize, padded_quads: usize, padded_first: bool, factor: u32) -> f64 {
+    let k = f64::from(factor);
+    let (k2, k3) = (k * k, k * k * k);
+    let split = if padded_first { k3 } else { 1.0 };
+    k3 * hexes as f64 - split * padded_quads as f64 * (k3 - k2)
+}
+
+/// [`finer_hex_count`] of `out`'s chosen run.
+fn finer_hex_count_of(out: &MeshOutput, opts: &MeshOptions) -> f64 {
+    let r = &out.report;
+    let padded_first = r
+        .attempts
+        .iter()
+        .find(|a| a.chosen)
+        .is_some_and(|a| a.padded_before_subdivision);
+    let padded_quads = r.padding.as_ref().map_or(0, |p| p.padded_quads);
+    finer_hex_count(
+        r.hex_count,
+        padded_quads,
+        padded_first,
+        opts.subdivision_factor,
+    )
 }
 
 /// The padding retry of `out`, a run of `surface` made as given without it (see
@@ -320,6 +425,41 @@ fn mark_chosen_distance(out: &mut MeshOutput, hausdorff_relative: f64) {
 mod tests {
     use super::super::hex_count_estimate;
     use super::*;
+
+    /// The estimate of the finer run's hexes is the count one more level makes, with the
+    /// padding laid first or after, edges halved or split in three (y.json, not optimized).
+    #[test]
+    fn the_finer_hex_count_is_that_of_one_more_level() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/y.json");
+        let (y, _) = crate::skeleton::read_skeleton(path.as_ref(), &Default::default()).unwrap();
+        for padded_first in [true, false] {
+            for factor in [2, 3] {
+                let run = |levels: u32| {
+                    let mut o = MeshOptions {
+                        subdivision_levels: levels,
+                        subdivision_factor: factor,
+                        optimize: false,
+                        ..MeshOptions::DEFAULT
+                    };
+                    o.padding.before_subdivision = Some(padded_first);
+                    let out = crate::pipeline::mesh_skeleton(&y, &o, &super::super::Silent);
+                    let out = out.unwrap();
+                    let p = out.report.padding.as_ref().unwrap().padded_quads;
+                    assert_eq!(
+                        out.report.attempts[0].padded_before_subdivision,
+                        padded_first
+                    );
+                    (out.report.hex_count, p)
+                };
+                let (hexes, padded) = run(1);
+                let (finer, _) = run(2);
+                let estimate = finer_hex_count(hexes, padded, padded_first, factor);
+                assert_eq!(estimate, finer as f64, "{padded_first} {factor}");
+            }
+        }
+        // santa.off's first run (6 688 hexes, 564 padded first) and its finer run as given.
+        assert_eq!(finer_hex_count(6688, 564, true, 2), 35456.0);
+    }
 
     #[test]
     fn surface_jobs_fill_in_their_defaults_and_keep_what_is_set() {

@@ -369,7 +369,9 @@ pub struct StageTiming {
     /// kept inverted hexes or, for a skeleton job, a minimum below `options.retry_below`,
     /// `padding_retry` when a surface job padded first missed the distance bound by little,
     /// `pose_retry` when a job's mesh asked to be made again in its surface's or skeleton's
-    /// canonical pose (`options.pose_retries`), `write`).
+    /// canonical pose (`options.pose_retries`), `level_retry` when a surface job's mesh still
+    /// missed the distance bound and was made again one subdivision level finer
+    /// (`options.finer_level_max_hexes`), `write`).
     pub stage: String,
     /// Milliseconds.
     pub ms: f64,

@@ -18,7 +18,9 @@ use super::job::{
 use super::store::{Finish, JobStore};
 use super::surface::read_upload;
 use crate::io::{MeshFormat, mesh_to_bytes};
-use crate::pipeline::{MeshOutput, Observer, PipelineError, mesh_skeleton, mesh_surface};
+use crate::pipeline::{
+    MeshOptions, MeshOutput, Observer, PipelineError, mesh_skeleton, mesh_surface,
+};
 use crate::skeleton::{ReadOptions, Skeleton, SkeletonFormat, parse_skeleton};
 use crate::surface::{SurfaceFormat, TriangleSurface};
 use bytes::Bytes;
@@ -567,11 +569,17 @@ impl Runner {
             Ok(inputs) => inputs,
             Err(f) => return RunEnd::Failed(f),
         };
+        let limits = &self.config.limits;
+        // A finer run the service would refuse for its size is not made.
+        let options = MeshOptions {
+            finer_level_max_hexes: job.options.finer_level_max_hexes.min(limits.max_hexes),
+            ..job.options.clone()
+        };
         let run = self.pool.install(|| match (&surface, &skeleton) {
             (Some(surface), skeleton) => {
-                mesh_surface(surface, skeleton.as_ref(), &job.options, &observer)
+                mesh_surface(surface, skeleton.as_ref(), &options, &observer)
             }
-            (None, Some(skeleton)) => mesh_skeleton(skeleton, &job.options, &observer),
+            (None, Some(skeleton)) => mesh_skeleton(skeleton, &options, &observer),
             (None, None) => Err(PipelineError::EmptySkeleton),
         });
         let out: MeshOutput = match run {
@@ -579,7 +587,6 @@ impl Runner {
             Err(PipelineError::Canceled { .. }) => return stopped(control.reason()),
             Err(e) => return RunEnd::Failed(JobFailure::new("pipeline", e.to_string())),
         };
-        let limits = &self.config.limits;
         if out.report.hex_count > limits.max_hexes {
             return RunEnd::Failed(JobFailure::new(
                 "result_too_large",
