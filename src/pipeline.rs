@@ -196,8 +196,8 @@ pub struct MeshOptions {
     /// the surface's bounding-box diagonal) after its retries is made again with one more
     /// subdivision level, when that mesh would have at most this many hexes (estimated from
     /// the first one's hex and padding counts); the finer mesh is kept when it is nearer to the
-    /// surface, has no more inverted hexes nor boundary quads inside other hexes, and its
-    /// minimum scaled Jacobian is at least the first one's or 0.5. Its time is the
+    /// surface, has no more inverted hexes nor boundary quads inside other hexes, is within
+    /// the budget, and its minimum scaled Jacobian is at least the first one's or 0.5. Its time is the
     /// `level_retry` stage, its runs are in the report's attempts with their
     /// `subdivision_levels`. 0: never. Default value: 40 000. Thirty-third session: santa.off
     /// (6 688 hexes, Hausdorff 2.81 %, min 0.536, mean 0.921) gets 33 920 hexes at 1.53 %,

@@ -13,7 +13,7 @@
 use super::{
     Attempt, CancelOnly, Clock, DEFAULT_RETRY_BELOW, MAX_POSE_RETRIES, MeshOptions, MeshOutput,
     Observer, PipelineError, RETRY_BELOW_MAX_HEXES, SKELETON_POSE_RETRIES, SURFACE_DISTANCE_BOUND,
-    mesh_skeleton_in, mesh_with_target, pads_before_subdivision,
+    StageTiming, mesh_skeleton_in, mesh_with_target, pads_before_subdivision,
 };
 use crate::connection;
 use crate::fit::SurfaceTarget;
@@ -387,11 +387,7 @@ pub(super) fn better(a: &MeshOutput, b: &MeshOutput) -> bool {
 
 /// Appends a later run's `later` attempts to the earlier runs' `attempts`, the chosen one
 /// staying chosen only on the side kept (`keep_later` or not).
-pub(super) fn join_attempts(
-    attempts: &mut Vec<Attempt>,
-    mut later: Vec<Attempt>,
-    keep_later: bool,
-) {
+fn join_attempts(attempts: &mut Vec<Attempt>, mut later: Vec<Attempt>, keep_later: bool) {
     let dropped = if keep_later {
         &mut *attempts
     } else {
@@ -401,6 +397,25 @@ pub(super) fn join_attempts(
         a.chosen = false;
     }
     attempts.extend(later);
+}
+
+/// `first` or `second` (`keep_second`), with the attempts of both (the chosen one only on
+/// the side kept) and `first`'s stage timings followed by `retry`'s (the second run's stage).
+pub(super) fn keep_either(
+    mut first: MeshOutput,
+    mut second: MeshOutput,
+    keep_second: bool,
+    retry: Vec<StageTiming>,
+) -> MeshOutput {
+    let mut attempts = std::mem::take(&mut first.report.attempts);
+    let later = std::mem::take(&mut second.report.attempts);
+    join_attempts(&mut attempts, later, keep_second);
+    let mut timings = std::mem::take(&mut first.report.timings_ms);
+    timings.extend(retry);
+    let mut kept = if keep_second { second } else { first };
+    kept.report.attempts = attempts;
+    kept.report.timings_ms = timings;
+    kept
 }
 
 /// The pose retries of a run `best` that asks for them: `run` made in the turns

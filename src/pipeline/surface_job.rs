@@ -4,7 +4,7 @@
 //! surface made again one subdivision level finer.
 
 use super::check::MAX_SUBDIVISION_LEVELS;
-use super::retry::{join_attempts, retry_in_turns};
+use super::retry::{keep_either, retry_in_turns};
 use super::{
     CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError, SURFACE_POSE_RETRIES,
     mesh_with_retries, pads_before_subdivision, pose,
@@ -158,7 +158,7 @@ fn mesh_surface_at_level(
 /// `surface` than the distance bound and that run is estimated within
 /// [`MeshOptions::finer_level_max_hexes`] (see there for which is kept).
 fn retry_finer(
-    mut first: MeshOutput,
+    first: MeshOutput,
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
     opts: &MeshOptions,
@@ -184,29 +184,21 @@ fn retry_finer(
         ..opts.clone()
     };
     let quiet = CancelOnly(observer);
-    let mut finer = mesh_surface_at_level(surface, skeleton, &finer_opts, &quiet)?;
+    let finer = mesh_surface_at_level(surface, skeleton, &finer_opts, &quiet)?;
     clock.stop();
     let faults = |out: &MeshOutput| {
         let r = &out.report;
         (r.quality.inverted_count, r.self_overlap_faces)
     };
     let (f, g) = (faults(&finer), faults(&first));
+    // Another pose's extraction may make more chunks than the first run's: the budget holds
+    // for the mesh kept, not only for the estimate.
     let keep_finer = far(&finer) < far(&first)
+        && finer.report.hex_count <= opts.finer_level_max_hexes
         && f.0 <= g.0
         && f.1 <= g.1
         && finer.report.quality.min >= first.report.quality.min.min(POSE_RETRY_BELOW);
-    let mut attempts = std::mem::take(&mut first.report.attempts);
-    join_attempts(
-        &mut attempts,
-        std::mem::take(&mut finer.report.attempts),
-        keep_finer,
-    );
-    let mut timings = std::mem::take(&mut first.report.timings_ms);
-    timings.extend(clock.timings);
-    let mut kept = if keep_finer { finer } else { first };
-    kept.report.attempts = attempts;
-    kept.report.timings_ms = timings;
-    Ok(kept)
+    Ok(keep_either(first, finer, keep_finer, clock.timings))
 }
 
 /// The hexes a run with `hexes` would have with one more subdivision level splitting each
@@ -402,15 +394,7 @@ impl Job<'_> {
         mark_chosen_distance(&mut second, distance.hausdorff_relative);
         second.report.surface_distance = Some(distance);
         let keep_second = distance.hausdorff_relative <= bound;
-        let mut attempts = std::mem::take(&mut first.report.attempts);
-        let later = std::mem::take(&mut second.report.attempts);
-        join_attempts(&mut attempts, later, keep_second);
-        let mut timings = std::mem::take(&mut first.report.timings_ms);
-        timings.extend(clock.timings);
-        let mut kept = if keep_second { second } else { first };
-        kept.report.attempts = attempts;
-        kept.report.timings_ms = timings;
-        Ok(kept)
+        Ok(keep_either(first, second, keep_second, clock.timings))
     }
 }
 

@@ -570,7 +570,7 @@ impl Runner {
             Err(f) => return RunEnd::Failed(f),
         };
         let limits = &self.config.limits;
-        // A finer run the service would refuse for its size is not made.
+        // A finer surface mesh the service would refuse for its size is neither made nor kept.
         let options = MeshOptions {
             finer_level_max_hexes: job.options.finer_level_max_hexes.min(limits.max_hexes),
             ..job.options.clone()
