@@ -101,6 +101,11 @@ struct MeshArgs {
     /// below this, and keep the best (0: never) [default: 0.5 for skeletons, 0 for surfaces].
     #[arg(long, value_name = "MIN")]
     retry_below: Option<f64>,
+    /// Surfaces: a mesh farther from the surface than 1.5 % of its bounding-box diagonal is
+    /// made again one subdivision level finer when that mesh would have at most this many
+    /// hexes, and kept when nearer (0: never) [default: 40000].
+    #[arg(long, value_name = "HEXES")]
+    finer_level_max_hexes: Option<usize>,
     /// No padding layer.
     #[arg(long)]
     no_pad: bool,
@@ -276,6 +281,9 @@ fn run_mesh(args: MeshArgs) -> anyhow::Result<()> {
     }
     if let Some(below) = args.retry_below {
         opts.retry_below = Some(below);
+    }
+    if let Some(hexes) = args.finer_level_max_hexes {
+        opts.finer_level_max_hexes = hexes;
     }
     opts.pad &= !args.no_pad;
     if args.pad_before_subdivision {

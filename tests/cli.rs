@@ -444,6 +444,45 @@ fn retry_below_flag_sets_the_retries() {
     );
 }
 
+/// `--finer-level-max-hexes 0` keeps santa.off at one subdivision level, which by default is
+/// made again one level finer (`surface_jobs::santa_too_far_from_its_surface_is_made_one_level_finer`).
+#[test]
+fn finer_level_flag_sets_the_budget() {
+    let Some(dir) = crate::util::shared_data("surfaces") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let report = tmp.path().join("r.json");
+    let run = tubehex()
+        .arg("mesh")
+        .arg(dir.join("santa.off"))
+        .arg("-o")
+        .arg(tmp.path().join("s.mesh"))
+        .arg("--report")
+        .arg(&report)
+        .args(["--finer-level-max-hexes", "0"])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{run:?}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let attempts = r["attempts"].as_array().unwrap();
+    assert!(
+        attempts.iter().all(|a| a["subdivision_levels"] == 1),
+        "{attempts:?}"
+    );
+    let stages = r["timings_ms"].as_array().unwrap();
+    assert!(
+        !stages.iter().any(|t| t["stage"] == "level_retry"),
+        "{stages:?}"
+    );
+    assert!(
+        r["surface_distance"]["hausdorff_relative"]
+            .as_f64()
+            .unwrap()
+            > 0.015
+    );
+}
+
 /// `tubehex mesh y.json -o DIR/y.vtu --report DIR/y.json FLAGS`: the process's output, and the
 /// report when the run wrote one.
 fn mesh_y_with_report(
