@@ -418,21 +418,54 @@ pub(super) fn keep_either(
     kept
 }
 
+/// How many pose retries `opts` asks for: [`MeshOptions::pose_retries`], else `default` (that
+/// of the job's kind), at most [`MAX_POSE_RETRIES`].
+pub(super) fn pose_retries(opts: &MeshOptions, default: usize) -> usize {
+    opts.pose_retries.unwrap_or(default).min(MAX_POSE_RETRIES)
+}
+
+/// The first turn of the canonical pose that the pose retries make: 1 when the first run
+/// `best` was made in the canonical pose (`first_pose`, with [`MeshOptions::canonical_pose`]),
+/// whose attempts are then marked turn 0; else 0.
+pub(super) fn first_turn(
+    best: &mut MeshOutput,
+    first_pose: Option<&Pose>,
+    opts: &MeshOptions,
+) -> usize {
+    if !(opts.canonical_pose && first_pose.is_some()) {
+        return 0;
+    }
+    for a in &mut best.report.attempts {
+        a.canonical_turn = Some(0);
+    }
+    1
+}
+
 /// The pose retries of a run `best` that asks for them: `run` made in the turns
-/// `first_turn..` of `canonical` ([`Pose::turned`]), at most `retries`, each after the first
-/// only while the best run so far still asks (`wants`), with a quiet observer that only
-/// cancels; the better run is kept ([`better`]), the runs' attempts joined with their
-/// `canonical_turn`, their time the `pose_retry` stage. Returns the run kept and whether it
-/// is a retry's.
+/// `first_turn..` ([`first_turn`]) of the canonical pose ([`Pose::turned`]: `first_pose`
+/// when the first run was made in it, else that of `points`; none made without one), at
+/// most `retries`, each after the first only while the best run so far still asks
+/// (`wants`), with a quiet observer that only cancels; the better run is kept ([`better`]),
+/// the runs' attempts joined with their `canonical_turn`, their time the `pose_retry`
+/// stage. Returns the run kept and whether it is a retry's.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn retry_in_turns(
     mut best: MeshOutput,
-    canonical: Pose,
+    first_pose: Option<Pose>,
+    points: &[DVec3],
     first_turn: usize,
     retries: usize,
     observer: &dyn Observer,
     wants: &dyn Fn(&MeshOutput) -> bool,
     run: &dyn Fn(&Pose, &dyn Observer) -> Result<MeshOutput, PipelineError>,
 ) -> Result<(MeshOutput, bool), PipelineError> {
+    let canonical = match first_pose {
+        Some(pose) if first_turn == 1 => Some(pose),
+        _ => Pose::of_points(points),
+    };
+    let Some(canonical) = canonical else {
+        return Ok((best, false));
+    };
     let mut attempts = std::mem::take(&mut best.report.attempts);
     let mut timings = std::mem::take(&mut best.report.timings_ms);
     let mut clock = Clock::new(observer);
@@ -477,33 +510,19 @@ pub(super) fn retry_in_canonical_poses(
     mut best: MeshOutput,
     first_pose: Option<Pose>,
 ) -> Result<MeshOutput, PipelineError> {
-    let first_canonical = opts.canonical_pose && first_pose.is_some();
-    if first_canonical {
-        for a in &mut best.report.attempts {
-            a.canonical_turn = Some(0);
-        }
-    }
+    let first_turn = first_turn(&mut best, first_pose.as_ref(), opts);
     let below = opts.retry_below.unwrap_or(DEFAULT_RETRY_BELOW);
     let retry_low = best.report.hex_count <= RETRY_BELOW_MAX_HEXES;
     let wants = |m: &MeshOutput| asks_for_retry(m, below, retry_low);
-    let retries = opts
-        .pose_retries
-        .unwrap_or(SKELETON_POSE_RETRIES)
-        .min(MAX_POSE_RETRIES);
+    let retries = pose_retries(opts, SKELETON_POSE_RETRIES);
     if !opts.optimize || retries == 0 || !wants(&best) {
         return Ok(best);
     }
-    let canonical = match first_pose {
-        Some(pose) if first_canonical => Some(pose),
-        _ => Pose::of_points(&input.positions),
-    };
-    let Some(canonical) = canonical else {
-        return Ok(best);
-    };
     let (best, _) = retry_in_turns(
         best,
-        canonical,
-        usize::from(first_canonical),
+        first_pose,
+        &input.positions,
+        first_turn,
         retries,
         observer,
         &wants,

@@ -4,7 +4,7 @@
 //! surface made again one subdivision level finer.
 
 use super::check::MAX_SUBDIVISION_LEVELS;
-use super::retry::{keep_either, retry_in_turns};
+use super::retry::{first_turn, keep_either, pose_retries, retry_in_turns};
 use super::{
     CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError, SURFACE_POSE_RETRIES,
     mesh_with_retries, pads_before_subdivision, pose,
@@ -99,10 +99,7 @@ fn mesh_surface_at_level(
     // A first run made as given that a pose retry may replace gets its padding retry only
     // if it is kept (horse.off under three rigid motions: 0.48–0.75 s for a run the canonical
     // pose then beat).
-    let retries = opts
-        .pose_retries
-        .unwrap_or(SURFACE_POSE_RETRIES)
-        .min(MAX_POSE_RETRIES);
+    let retries = pose_retries(opts, SURFACE_POSE_RETRIES);
     let deferred = first_pose.is_none() && retries > 0;
     let mut best = match &first_pose {
         Some(pose) => mesh_surface_in(surface, skeleton, opts, observer, pose)?,
@@ -118,30 +115,14 @@ fn mesh_surface_at_level(
     if best.report.surface_distance.is_none() {
         best.report.surface_distance = Some(boundary_distance(&best.mesh, surface));
     }
-    // The turns of the canonical pose the retries are made in: from the canonical pose itself
-    // unless the first run was made in it.
-    let first_turn = match first_pose {
-        Some(_) if opts.canonical_pose => {
-            for a in &mut best.report.attempts {
-                a.canonical_turn = Some(0);
-            }
-            1
-        }
-        _ => 0,
-    };
+    let first_turn = first_turn(&mut best, first_pose.as_ref(), opts);
     if retries == 0 || !wants_pose_retry(&best) {
         return padding_later(best);
     }
-    let canonical = match first_pose {
-        Some(pose) if first_turn == 1 => Some(pose),
-        _ => Pose::of_points(&surface.positions),
-    };
-    let Some(canonical) = canonical else {
-        return padding_later(best);
-    };
     let (best, retried) = retry_in_turns(
         best,
-        canonical,
+        first_pose,
+        &surface.positions,
         first_turn,
         retries,
         observer,
