@@ -582,8 +582,9 @@ fn assert_floors_hold(name: &str, s: &tubehex::Skeleton) {
     assert_valid_topology(&out.mesh, s.cycle_count(), s.component_count());
 }
 
-/// The thin trees: their floors under motions are measured (README, Status), and only their
-/// freedom from inverted hexes is asserted here (below).
+/// The thin trees: their floors under one motion each are asserted in
+/// [`thin_trees_keep_the_floors_under_rigid_motions`] (under more, measured: README,
+/// Status), their freedom from inverted hexes under two more motions below.
 const THIN_TREES: [&str; 13] = [
     "big_tree0",
     "tree0",
@@ -641,6 +642,28 @@ fn other_shared_skeletons_keep_the_floors_under_rigid_motions() {
         seen += 1;
     }
     assert!(seen >= 29, "only {seen} shared skeletons");
+}
+
+/// The thin trees keep the floors under a rigid motion with scaling too: each under one of
+/// the three [`motions`] in turn (by its place in [`THIN_TREES`]).
+#[test]
+fn thin_trees_keep_the_floors_under_rigid_motions() {
+    let Some(dir) = crate::util::shared_data("graphs") else {
+        return;
+    };
+    let opts = tubehex::skeleton::ReadOptions {
+        default_radius: Some(0.05),
+    };
+    for (i, name) in THIN_TREES.iter().enumerate() {
+        let (s, _) = read_skeleton(&dir.join(format!("{name}.cgr")), &opts).unwrap();
+        let k = i % motions().len();
+        let started = std::time::Instant::now();
+        assert_floors_hold(&format!("{name} motion {k}"), &moved(&s, motions()[k]));
+        println!(
+            "{name} motion {k}: {:.1} s",
+            started.elapsed().as_secs_f64()
+        );
+    }
 }
 
 /// dinopet.skel beats the paper's Table 1 (min .540, mean .919), inversion-free, under the
