@@ -37,7 +37,8 @@ use local_refinement::refine_branches;
 pub use local_refinement::{LocalRefinementOptions, LocalRefinementReport, named_branches};
 use retry::{mesh_with_retries, retry_in_canonical_poses};
 pub use surface_job::{
-    MAX_POSE_RETRIES, PADDING_RETRY_REACH, POSE_RETRY_BELOW, SURFACE_DISTANCE_BOUND, mesh_surface,
+    FINER_LEVEL_REACH, MAX_POSE_RETRIES, PADDING_RETRY_REACH, POSE_RETRY_BELOW,
+    SURFACE_DISTANCE_BOUND, mesh_surface,
 };
 
 /// Options of the whole pipeline.
@@ -193,9 +194,10 @@ pub struct MeshOptions {
     pub fit_between_levels: Option<bool>,
     /// A surface job whose mesh is farther from the surface than the distance bound
     /// ([`SURFACE_DISTANCE_BOUND`](surface_job::SURFACE_DISTANCE_BOUND): Hausdorff 1.5 % of
-    /// the surface's bounding-box diagonal) after its retries is made again with one more
-    /// subdivision level, when that mesh would have at most this many hexes (estimated from
-    /// the first one's hex and padding counts); the finer mesh is kept when it is nearer to the
+    /// the surface's bounding-box diagonal), but within twice it
+    /// ([`FINER_LEVEL_REACH`](surface_job::FINER_LEVEL_REACH)), after its retries is made
+    /// again with one more subdivision level, when that mesh would have at most this many
+    /// hexes (estimated from the first one's hex and padding counts); the finer mesh is kept when it is nearer to the
     /// surface, has no more inverted hexes nor boundary quads inside other hexes, is within
     /// the budget, and its minimum scaled Jacobian is at least the first one's or 0.5. Its time is the
     /// `level_retry` stage, its runs are in the report's attempts with their

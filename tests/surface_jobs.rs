@@ -7,8 +7,8 @@ use crate::util::{assert_valid_topology, shared_data};
 use glam::DVec3;
 use tubehex::fit::{SurfaceTarget, Target, boundary_trimesh};
 use tubehex::pipeline::{
-    MeshOptions, MeshOutput, PADDING_RETRY_REACH, POSE_RETRY_BELOW, SURFACE_DISTANCE_BOUND, Silent,
-    mesh_surface,
+    FINER_LEVEL_REACH, MeshOptions, MeshOutput, PADDING_RETRY_REACH, POSE_RETRY_BELOW,
+    SURFACE_DISTANCE_BOUND, Silent, mesh_surface,
 };
 use tubehex::skeleton::{ReadOptions, Warning, read_skeleton};
 use tubehex::surface::{TriangleSurface, read_surface};
@@ -239,6 +239,28 @@ fn surface_jobs_pad_first_and_beat_table_1_on_horse() {
             assert!(q.mean >= mean, "{name}: {q:?}");
         }
     }
+}
+
+/// fertility.off is farther from its surface at one level (5.73 %) than one more level has
+/// ever brought a mesh down from (a factor of at most 1.88): even with a budget above its
+/// estimate (43 008 hexes), no finer run is made.
+#[test]
+fn a_surface_job_far_beyond_the_bound_makes_no_finer_run() {
+    let Some(dir) = shared_data("surfaces") else {
+        return;
+    };
+    let name = "fertility.off";
+    let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
+    let out = mesh_changed(&surface, name, |o| o.finer_level_max_hexes = 100_000);
+    let r = &out.report;
+    assert!(
+        r.attempts.iter().all(|a| a.subdivision_levels == 1),
+        "{:?}",
+        r.attempts
+    );
+    assert!(!r.timings_ms.iter().any(|t| t.stage == "level_retry"));
+    let far = r.surface_distance.unwrap().hausdorff_relative;
+    assert!(far > FINER_LEVEL_REACH * SURFACE_DISTANCE_BOUND, "{far}");
 }
 
 /// santa.off misses the distance bound at one level (its belly bulges two radii from the

@@ -27,6 +27,14 @@ pub const SURFACE_DISTANCE_BOUND: f64 = 0.015;
 /// santa.off 2.63 %, fertility.off 5.02 %) the other missed it too.
 pub const PADDING_RETRY_REACH: f64 = 1.5;
 
+/// A surface job over [`SURFACE_DISTANCE_BOUND`] is made again one subdivision level finer
+/// only when its distance is within this many times the bound: one more level brought the
+/// distance down by a factor of 1.35–1.88 (santa.off 2.81 → 1.53 %, its two rigid motions
+/// 1.98 → 1.43 and 2.77 → 1.47 %, fertility.off's first 5.24 → 3.87 %), so a run farther
+/// than this cannot be expected to meet the bound, and its finer run costs more than the
+/// first (fertility.off's 11 s, its mesh not kept).
+pub const FINER_LEVEL_REACH: f64 = 2.0;
+
 impl MeshOptions {
     /// The options a surface job runs with: `self` with the surface's own defaults filled in
     /// (what the service's size checks must see too).
@@ -151,6 +159,7 @@ fn retry_finer(
             .map_or(f64::INFINITY, |d| d.hausdorff_relative)
     };
     if far(&first) <= SURFACE_DISTANCE_BOUND
+        || far(&first) > FINER_LEVEL_REACH * SURFACE_DISTANCE_BOUND
         || !opts.optimize
         || opts.subdivision_levels >= MAX_SUBDIVISION_LEVELS
         || finer_hex_count_of(&first, opts) > opts.finer_level_max_hexes as f64
