@@ -197,14 +197,15 @@ pub struct MeshOptions {
     /// the surface's bounding-box diagonal), but within twice it
     /// ([`FINER_LEVEL_REACH`](surface_job::FINER_LEVEL_REACH)), after its retries is made
     /// again with one more subdivision level, when that mesh would have at most this many
-    /// hexes (estimated from the first one's hex and padding counts); the finer mesh is kept when it is nearer to the
-    /// surface, has no more inverted hexes nor boundary quads inside other hexes, is within
-    /// the budget, and its minimum scaled Jacobian is at least the first one's or 0.5. Its time is the
-    /// `level_retry` stage, its runs are in the report's attempts with their
-    /// `subdivision_levels`. 0: never. Default value: 40 000. Thirty-third session: santa.off
-    /// (6 688 hexes, Hausdorff 2.81 %, min 0.536, mean 0.921) gets 33 920 hexes at 1.53 %,
-    /// 0.558 / 0.962, in 10 s instead of 1.3 s; the other shared surfaces meet the bound or
-    /// would be larger (fertility.off: 43 008 hexes estimated).
+    /// hexes (estimated from the first one's hex and padding counts); the finer mesh is kept
+    /// when it is nearer to the surface, has no more inverted hexes nor boundary quads inside
+    /// other hexes, is within the budget, and its minimum scaled Jacobian is at least the
+    /// first one's or 0.5. Its time is the `level_retry` stage, its runs are in the report's
+    /// attempts with their `subdivision_levels`. 0: never. Default value: 40 000.
+    /// Thirty-third session: santa.off (6 688 hexes, Hausdorff 2.81 %, min 0.536, mean 0.921)
+    /// gets 33 920 hexes at 1.53 %, 0.558 / 0.962, in 10 s instead of 1.3 s; the other shared
+    /// surfaces meet the bound or are more than twice as far (fertility.off: 5.26 %, its
+    /// finer run estimated at 37 504 hexes).
     pub finer_level_max_hexes: usize,
 }
 

@@ -61,9 +61,12 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
         assert_valid_topology(&out.mesh, genus, 1);
         assert_eq!(out.extracted.as_ref().map(|s| s.cycle_count()), Some(genus));
         // Only santa is made again one level finer: the others meet the distance bound at
-        // one level, or would be larger than the budget finer (fertility: 43 008 hexes).
+        // one level, or are more than twice as far (fertility: 5.26 %).
         let finer = r.attempts.iter().any(|a| a.subdivision_levels == 2);
         assert_eq!(finer, name == "santa.off", "{name}: {:?}", r.attempts);
+        // Only fertility's base slab has spurs towards a flat rim (measured: 5 pruned).
+        let rims = r.extraction.as_ref().map_or(0, |e| e.cleaning.pruned_rims);
+        assert_eq!(rims > 0, name == "fertility.off", "{name}: {rims}");
         // The extracted skeleton had the reader's repairs: a second one drops nothing.
         let extracted = out.extracted.as_ref().unwrap();
         let (_, again) = tubehex::skeleton::repair(extracted).unwrap();
@@ -241,9 +244,9 @@ fn surface_jobs_pad_first_and_beat_table_1_on_horse() {
     }
 }
 
-/// fertility.off is farther from its surface at one level (5.73 %) than one more level has
+/// fertility.off is farther from its surface at one level (5.26 %) than one more level has
 /// ever brought a mesh down from (a factor of at most 1.88): even with a budget above its
-/// estimate (43 008 hexes), no finer run is made.
+/// estimate (37 504 hexes), no finer run is made.
 #[test]
 fn a_surface_job_far_beyond_the_bound_makes_no_finer_run() {
     let Some(dir) = shared_data("surfaces") else {
@@ -490,7 +493,7 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 1.53 and 5.7 % of the diagonal on santa and fertility, \
+#[ignore = "not met yet: Hausdorff 1.53 and 5.3 % of the diagonal on santa and fertility, \
             santa's mean and fertility's min/mean SJ below the paper (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {

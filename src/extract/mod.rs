@@ -91,6 +91,13 @@ pub struct ExtractOptions {
     /// outside, and the shape half-way out is narrower than it is long (the rim of a flat or
     /// wide section is not). Default value: true.
     pub grow_protrusions: bool,
+    /// Prune the terminal branches, once extended to the surface, whose section three
+    /// quarters of the way out is wider than the branch is long (rays across): the
+    /// contraction of a flat part (fertility's base slab) leaves a curve with spurs towards
+    /// the part's rim, whose junctions crowd the slab; a limb narrows towards its tip.
+    /// Default value: true (thirty-fourth session: fertility.off 8 096 → 7 040 hexes, 0.130 /
+    /// 0.849 / 5.73 % → 0.272 / 0.880 / 5.26 %; the other shared surfaces' meshes the same).
+    pub prune_rims: bool,
 }
 
 impl ExtractOptions {
@@ -113,6 +120,7 @@ impl ExtractOptions {
         extend_extremities: true,
         recenter: true,
         grow_protrusions: true,
+        prune_rims: true,
     };
 
     /// Sets [`ExtractOptions::target_vertices`].
@@ -211,6 +219,10 @@ pub struct CleanCounts {
     /// Branches grown into protrusions the contraction had flattened away (a thin ear).
     #[serde(default)]
     pub grown_branches: usize,
+    /// Terminal branches pruned as spurs towards the rim of a flat part
+    /// ([`ExtractOptions::prune_rims`]).
+    #[serde(default)]
+    pub pruned_rims: usize,
 }
 
 /// What the extraction did.

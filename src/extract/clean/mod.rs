@@ -146,6 +146,9 @@ pub(crate) fn clean(
     if opts.extend_extremities {
         counts.extended_extremities += extend::extend(&mut g, query, 0);
     }
+    if opts.prune_rims {
+        counts.pruned_rims += prune_rims(&mut g, query);
+    }
     let first_grown = g.pos.len() as u32;
     let grown = if opts.grow_protrusions {
         protrude::grow(&mut g, query, medial, diag)
@@ -196,9 +199,15 @@ fn merge_tiny_edges(g: &mut Work, ratio: f64, counts: &mut CleanCounts) {
     }
 }
 
-/// Removes terminal branches shorter than `ratio` × the radius at their junction, at most one
-/// per junction and round (the shortest), so a junction never loses all its real limbs.
+/// Removes terminal branches shorter than `ratio` × the radius at their junction.
 fn prune(g: &mut Work, ratio: f64) -> usize {
+    prune_terminal(g, |g, _, j, len| len < ratio * g.radius[j as usize])
+}
+
+/// Removes the terminal branches that `spurious(g, leaf, junction, length)` picks, at most
+/// one per junction and round (the shortest), so a junction never loses all its real limbs.
+/// Returns how many.
+fn prune_terminal(g: &mut Work, spurious: impl Fn(&Work, u32, u32, f64) -> bool) -> usize {
     let mut removed = 0;
     loop {
         let mut best: Vec<Option<(f64, Vec<u32>)>> = vec![None; g.pos.len()];
@@ -208,7 +217,7 @@ fn prune(g: &mut Work, ratio: f64) -> usize {
             }
             let (path, len) = g.walk(l, g.adj[l as usize][0]);
             let j = *path.last().unwrap_or(&l);
-            if g.deg(j) < 3 || len >= ratio * g.radius[j as usize] {
+            if g.deg(j) < 3 || !spurious(g, l, j, len) {
                 continue;
             }
             let slot = &mut best[j as usize];
@@ -262,6 +271,32 @@ fn prune_crotch_stubs(g: &mut Work, query: &SurfaceQuery) -> usize {
         removed += 1;
     }
     removed
+}
+
+/// Removes the terminal branches whose section three quarters of the way from the junction
+/// to the tip is wider than that distance ([`protrude::half_width`] against
+/// [`protrude::WIDTH_PER_LENGTH`]; a section a ray leaves unmeasured is kept): the spurs the
+/// contraction of a flat part leaves towards its rim, where the section still spreads along
+/// the rim, while a limb narrows towards its tip. Only branches whose three-quarter point
+/// lies outside their junction's ball are judged: nearer, the section is the junction's body
+/// (horse's head, under two rigid motions, has stubs 1.26 radii out whose sections there are
+/// 1.5 times wider than they are long; pruned, those runs fell 0.627 → 0.430 and 0.557 →
+/// 0.248). Measured once the extremities reach the surface: before, a stub into a thin side
+/// vessel is as short as its junction's radius. On the five shared surfaces unmoved and
+/// under two rigid motions, the 19 branches pruned are all spurs of fertility's slab (1.0–3.7
+/// times wider than long); the other models' branches judged are at most 0.36.
+fn prune_rims(g: &mut Work, query: &SurfaceQuery) -> usize {
+    prune_terminal(g, |g, l, j, _| {
+        let (root, tip) = (g.pos[j as usize], g.pos[l as usize]);
+        let reach = root.distance(tip);
+        // `half_width` measures half-way along the length it is given, from the tip.
+        let width = protrude::half_width(query, root, tip, 0.5 * reach);
+        // Three quarters of the way out lies outside the junction's own ball: the section
+        // measured there is the branch's, not the junction's body.
+        0.75 * reach >= g.radius[j as usize]
+            && width.is_finite()
+            && width >= protrude::WIDTH_PER_LENGTH * reach
+    })
 }
 
 /// A stub's extremity lies nearer to its junction than this × the junction's radius.

@@ -32,7 +32,7 @@ const MAX_TRIES: usize = 32;
 /// A protrusion is a limb when its section, half-way out, is narrower than this × its
 /// length out of the tubes: the rim of a wide or flat section (a slab's edge, a bulging
 /// torso) reaches as far, but its section there spreads along the slab.
-const WIDTH_PER_LENGTH: f64 = 1.0;
+pub(super) const WIDTH_PER_LENGTH: f64 = 1.0;
 
 /// Nearest nodes tried as the root of a branch.
 const ROOT_CANDIDATES: usize = 6;
@@ -166,7 +166,7 @@ fn add_branch(g: &mut Work, query: &SurfaceQuery, root: u32, bend: Option<DVec3>
 
 /// The largest distance to the surface across the path from `root` to `tip` (eight rays),
 /// half-way along its last `length` (infinite where a ray meets nothing).
-fn half_width(query: &SurfaceQuery, root: DVec3, tip: DVec3, length: f64) -> f64 {
+pub(super) fn half_width(query: &SurfaceQuery, root: DVec3, tip: DVec3, length: f64) -> f64 {
     let Some(dir) = (tip - root).try_normalize() else {
         return f64::INFINITY;
     };
@@ -285,6 +285,37 @@ mod tests {
         assert!(root_for(&g, &query, &medial, tip).is_some());
         assert_eq!(grow(&mut g, &query, &medial, surface.bbox_diagonal()), 0);
         assert_eq!(g.pos.len(), nodes);
+    }
+
+    /// `g` with a branch from its node at x = 2 straight up to y = `tip`; returns its leaf.
+    fn with_spur(g: &mut Work, tip: f64) -> u32 {
+        let junction = g
+            .alive_vertices()
+            .find(|&v| (g.pos[v as usize].x - 2.0).abs() < 1e-9)
+            .unwrap();
+        let mut last = junction;
+        for y in [0.5, 1.0, tip] {
+            last = g.add(last, DVec3::new(2.0, y, 0.0), 0.1);
+        }
+        last
+    }
+
+    #[test]
+    fn a_spur_into_a_wide_rim_is_pruned_and_a_limb_kept() {
+        // The parent module's rim pruning: 1.5 up, three quarters of the way out the wide
+        // fin spreads 1.8 to either side, the narrow one 0.25.
+        for (width, pruned) in [(3.6, true), (0.5, false)] {
+            let (surface, mut g, _) = bar_with_fin(width);
+            let target = SurfaceTarget::new(&surface).unwrap();
+            let query = SurfaceQuery::new(&surface.positions, &target);
+            let leaf = with_spur(&mut g, 1.5);
+            let removed = super::super::prune_rims(&mut g, &query);
+            assert_eq!(removed, usize::from(pruned), "fin {width}");
+            assert_eq!(g.alive[leaf as usize], !pruned, "fin {width}");
+            // The bar's own ends stay: the junction lost its spur, or kept all three.
+            let leaves = g.alive_vertices().filter(|&v| g.deg(v) == 1).count();
+            assert_eq!(leaves, 2 + usize::from(!pruned), "fin {width}");
+        }
     }
 
     #[test]
