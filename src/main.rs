@@ -101,9 +101,9 @@ struct MeshArgs {
     /// below this, and keep the best (0: never) [default: 0.5 for skeletons, 0 for surfaces].
     #[arg(long, value_name = "MIN")]
     retry_below: Option<f64>,
-    /// Surfaces: a mesh farther from the surface than 1.5 % of its bounding-box diagonal is
-    /// made again one subdivision level finer when that mesh would have at most this many
-    /// hexes, and kept when nearer (0: never) [default: 40000].
+    /// Surfaces: a mesh farther from the surface than 1.5 % of its bounding-box diagonal (but
+    /// within 3 %) is made again one subdivision level finer when that mesh would have at most
+    /// this many hexes, and kept when nearer (0: never) [default: 40000].
     #[arg(long, value_name = "HEXES")]
     finer_level_max_hexes: Option<usize>,
     /// No padding layer.
