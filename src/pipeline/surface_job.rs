@@ -158,8 +158,9 @@ fn retry_finer(
             .surface_distance
             .map_or(f64::INFINITY, |d| d.hausdorff_relative)
     };
-    if far(&first) <= SURFACE_DISTANCE_BOUND
-        || far(&first) > FINER_LEVEL_REACH * SURFACE_DISTANCE_BOUND
+    let distance = far(&first);
+    if distance <= SURFACE_DISTANCE_BOUND
+        || distance > FINER_LEVEL_REACH * SURFACE_DISTANCE_BOUND
         || !opts.optimize
         || opts.subdivision_levels >= MAX_SUBDIVISION_LEVELS
         || finer_hex_count_of(&first, opts) > opts.finer_level_max_hexes as f64
@@ -183,7 +184,7 @@ fn retry_finer(
     let (f, g) = (faults(&finer), faults(&first));
     // Another pose's extraction may make more chunks than the first run's: the budget holds
     // for the mesh kept, not only for the estimate.
-    let keep_finer = far(&finer) < far(&first)
+    let keep_finer = far(&finer) < distance
         && finer.report.hex_count <= opts.finer_level_max_hexes
         && f.0 <= g.0
         && f.1 <= g.1

@@ -274,7 +274,7 @@ fn prune_crotch_stubs(g: &mut Work, query: &SurfaceQuery) -> usize {
 }
 
 /// Removes the terminal branches whose section three quarters of the way from the junction
-/// to the tip is wider than that distance ([`protrude::half_width`] against
+/// to the tip is wider than that distance ([`protrude::width_across`] against
 /// [`protrude::WIDTH_PER_LENGTH`]; a section a ray leaves unmeasured is kept): the spurs the
 /// contraction of a flat part leaves towards its rim, where the section still spreads along
 /// the rim, while a limb narrows towards its tip. Only branches whose three-quarter point
@@ -289,8 +289,7 @@ fn prune_rims(g: &mut Work, query: &SurfaceQuery) -> usize {
     prune_terminal(g, |g, l, j, _| {
         let (root, tip) = (g.pos[j as usize], g.pos[l as usize]);
         let reach = root.distance(tip);
-        // `half_width` measures half-way along the length it is given, from the tip.
-        let width = protrude::half_width(query, root, tip, 0.5 * reach);
+        let width = protrude::width_across(query, root, tip, 0.25 * reach);
         // Three quarters of the way out lies outside the junction's own ball: the section
         // measured there is the branch's, not the junction's body.
         0.75 * reach >= g.radius[j as usize]

@@ -70,13 +70,15 @@ pub(super) fn grow(g: &mut Work, query: &SurfaceQuery, medial: &[DVec3], diag: f
         // The path's last leg starts at the bend, or at the root.
         let limb = root_for(g, query, medial, tip)
             .map(|(root, bend)| (root, bend, bend.unwrap_or(g.pos[root as usize])))
-            .filter(|&(_, _, from)| half_width(query, from, tip, gap) < WIDTH_PER_LENGTH * gap);
+            .filter(|&(_, _, from)| {
+                width_across(query, from, tip, half_out(from, tip, gap)) < WIDTH_PER_LENGTH * gap
+            });
         let Some((root, bend, from)) = limb else {
             // Not a limb, or no node sees it from inside: its neighbours are left too.
             left.retain(|u| u.0.distance(tip) > gap);
             continue;
         };
-        let out = tip - (tip - from).normalize_or_zero() * (0.5 * gap.min(tip.distance(from)));
+        let out = tip - (tip - from).normalize_or_zero() * half_out(from, tip, gap);
         add_branch(g, query, root, bend, out);
         grown += 1;
         // The extension covers the limb's far half: its points are done with.
@@ -165,15 +167,22 @@ fn add_branch(g: &mut Work, query: &SurfaceQuery, root: u32, bend: Option<DVec3>
 }
 
 /// The largest distance to the surface across the path from `root` to `tip` (eight rays),
-/// half-way along its last `length` (infinite where a ray meets nothing).
-pub(super) fn half_width(query: &SurfaceQuery, root: DVec3, tip: DVec3, length: f64) -> f64 {
+/// at `back` from the tip (infinite where a ray meets nothing): the section's half-width
+/// there.
+pub(super) fn width_across(query: &SurfaceQuery, root: DVec3, tip: DVec3, back: f64) -> f64 {
     let Some(dir) = (tip - root).try_normalize() else {
         return f64::INFINITY;
     };
-    let mid = tip - dir * (0.5 * length.min(tip.distance(root)));
+    let at = tip - dir * back;
     ring(dir)
-        .map(|across| query.ray_hit(mid, across).unwrap_or(f64::INFINITY))
+        .map(|across| query.ray_hit(at, across).unwrap_or(f64::INFINITY))
         .fold(0.0, f64::max)
+}
+
+/// Half of `gap`, the length of a protrusion from `from` out to `tip`, but at most half-way
+/// from `from`: where its section is judged and its branch stops.
+fn half_out(from: DVec3, tip: DVec3, gap: f64) -> f64 {
+    0.5 * gap.min(tip.distance(from))
 }
 
 #[cfg(test)]
