@@ -6,14 +6,18 @@
 //! - `surface/target/project/<name>/<where>`: closest point + normal + sign for 10 000 points,
 //!   `near` (surface points moved ±1 % of the bbox diagonal along their normal, as the boundary
 //!   vertices of a mesh being fitted are) or `box` (uniform in the bbox), reported as queries
-//!   per second; `-within` passes the 1.1 % bound to `project_within`, `-rayon` runs in parallel; `<name>` is `horse` when present and always `icosphere6` (81 920 triangles).
+//!   per second; `-within` passes the 1.1 % bound to `project_within`, `-rayon` runs in parallel; `<name>` is `horse` when present and always `icosphere6` (81 920 triangles);
+//! - `surface/distance/horse`: the report's distances between horse.off's default mesh (made
+//!   once, before timing) and the surface ([`boundary_distance`]: the fixed samples and the
+//!   refinement of the maxima), when the surface is present.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::hint::black_box;
 use std::path::Path;
-use tubehex::fit::SurfaceTarget;
+use tubehex::fit::{SurfaceTarget, boundary_distance};
+use tubehex::pipeline::{MeshOptions, Silent, mesh_surface};
 use tubehex::surface::{SurfaceReadOptions, TriangleSurface, read_surface};
 
 fn surfaces_dir() -> Option<std::path::PathBuf> {
@@ -151,6 +155,20 @@ fn bench(c: &mut Criterion) {
         }
     }
     project.finish();
+
+    let mut distance = c.benchmark_group("surface/distance");
+    distance.sample_size(10);
+    for (name, s) in named.iter().filter(|(name, _)| name == "horse") {
+        let Ok(out) = mesh_surface(s, None, &MeshOptions::DEFAULT, &Silent) else {
+            eprintln!("skipped: {name} does not mesh");
+            continue;
+        };
+        distance.throughput(Throughput::Elements(out.mesh.boundary_quads.len() as u64));
+        distance.bench_function(BenchmarkId::from_parameter(name), |b| {
+            b.iter(|| boundary_distance(black_box(&out.mesh), s).hausdorff)
+        });
+    }
+    distance.finish();
 }
 
 criterion_group!(benches, bench);

@@ -716,6 +716,12 @@ pub fn optimize_until(
             let moved = sweep_changed(mesh, q, &changed, &freedom, finish, keep, remembered);
             changed = hexes_touching(mesh, &moved);
             stats.quality_sweeps += 1;
+            tracing::trace!(
+                moved = moved.len(),
+                min = minimum(q),
+                mean = mean(q),
+                "finish sweep"
+            );
             if moved.is_empty() {
                 break;
             }

@@ -253,7 +253,11 @@ pub struct Quality {
 
 /// Distances between the mesh boundary and the input surface, sampled on both (a two-sided
 /// Hausdorff distance and a mean distance), absolute and relative to the surface's
-/// bounding-box diagonal. Null values stand for infinities (an empty side).
+/// bounding-box diagonal, and where the farthest points are. The means are over fixed samples
+/// (each boundary quad's corners, centre and four points of its bilinear patch; the surface's
+/// vertices and triangle centroids); the maxima are refined from them, splitting the quads and
+/// triangles that could hold a farther point, to 0.5 % of the distance. Null values stand for
+/// infinities (an empty side).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SurfaceDistance {
     /// The larger of the two one-sided maxima.
@@ -270,6 +274,10 @@ pub struct SurfaceDistance {
     pub mesh_to_surface: Option<f64>,
     /// The largest distance from a surface sample to the mesh boundary.
     pub surface_to_mesh: Option<f64>,
+    /// Where on the mesh boundary `mesh_to_surface` was found, `[x, y, z]`.
+    pub mesh_to_surface_at: Option<[f64; 3]>,
+    /// Where on the surface `surface_to_mesh` was found, `[x, y, z]`.
+    pub surface_to_mesh_at: Option<[f64; 3]>,
 }
 
 impl SurfaceDistance {
@@ -282,6 +290,8 @@ impl SurfaceDistance {
             bbox_diagonal: finite(d.bbox_diagonal),
             mesh_to_surface: finite(d.mesh_to_surface),
             surface_to_mesh: finite(d.surface_to_mesh),
+            mesh_to_surface_at: d.mesh_to_surface_at,
+            surface_to_mesh_at: d.surface_to_mesh_at,
         }
     }
 }

@@ -415,6 +415,11 @@ async fn api_shared_surface_cactus() {
     let q = check_result(&s, &id, &doc).await;
     assert!(q["inverted_count"].is_u64(), "{q}");
     assert!(q["surface_distance"]["hausdorff_relative"].is_f64(), "{q}");
+    // Where the farthest points are: on the mesh boundary and on the surface.
+    for side in ["mesh_to_surface_at", "surface_to_mesh_at"] {
+        let at = q["surface_distance"][side].as_array().expect("a point");
+        assert!(at.len() == 3 && at.iter().all(|x| x.is_f64()), "{q}");
+    }
     eprintln!(
         "cactus: {} hexes, min SJ {}, {} inverted, surface distance {}, extraction {}",
         q["hex_count"],
