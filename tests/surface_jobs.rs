@@ -88,6 +88,25 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
             d.hausdorff >= d.mean && d.hausdorff_relative > 0.0,
             "{name}: {d:?}"
         );
+        // The three within the bound (thirty-fifth session, the maxima refined: cactus 1.32,
+        // horse 1.49, vessel 0.53 %), and where the farthest points are: on the mesh boundary
+        // and on the surface, at those distances.
+        if name != "fertility.off" && name != "santa.off" {
+            assert!(
+                d.hausdorff_relative <= SURFACE_DISTANCE_BOUND,
+                "{name}: {d:?}"
+            );
+        }
+        let dir = shared_data("surfaces").unwrap();
+        let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
+        let target = SurfaceTarget::new(&surface).unwrap();
+        let at = |p: Option<[f64; 3]>| target.distance(DVec3::from_array(p.unwrap()));
+        let tiny = 1e-9 * d.bbox_diagonal;
+        assert!(
+            (at(d.mesh_to_surface_at) - d.mesh_to_surface).abs() < tiny,
+            "{name}"
+        );
+        assert!(at(d.surface_to_mesh_at) < tiny, "{name}");
     }
 }
 
