@@ -53,12 +53,15 @@ fn face_counts(mesh: &HexMesh) -> HashMap<[u32; 4], (u32, [u32; 4])> {
     count
 }
 
-/// Faces used by exactly one hex, outward oriented, found from the hexes alone.
+/// Faces used by exactly one hex, outward oriented, found from the hexes alone, in the order
+/// of their hexes and of each hex's faces ([`HEX_FACES`]): the same mesh gives the same list
+/// (a hash map's own order changes with every map).
 pub fn boundary_faces(mesh: &HexMesh) -> Vec<[u32; 4]> {
-    face_counts(mesh)
-        .into_values()
-        .filter(|(n, _)| *n == 1)
-        .map(|(_, q)| q)
+    let counts = face_counts(mesh);
+    mesh.hexes
+        .iter()
+        .flat_map(|h| HEX_FACES.iter().map(move |f| f.map(|i| h[i])))
+        .filter(|&q| counts.get(&face_key(q)).is_some_and(|e| e.0 == 1))
         .collect()
 }
 
@@ -190,4 +193,58 @@ pub fn check_topology(mesh: &HexMesh) -> TopologyReport {
 
 fn same_cycle(a: [u32; 4], b: [u32; 4]) -> bool {
     (0..4).any(|s| (0..4).all(|k| a[k] == b[(k + s) % 4]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+
+    /// Two unit cubes side by side along x, sharing the face x = 1.
+    fn two_cubes() -> HexMesh {
+        let mut positions = Vec::new();
+        for z in 0..2 {
+            for y in 0..2 {
+                for x in 0..3 {
+                    positions.push(DVec3::new(x as f64, y as f64, z as f64));
+                }
+            }
+        }
+        let id = |x: u32, y: u32, z: u32| x + 3 * (y + 2 * z);
+        let hex = |x: u32| {
+            [
+                id(x, 0, 0),
+                id(x + 1, 0, 0),
+                id(x + 1, 1, 0),
+                id(x, 1, 0),
+                id(x, 0, 1),
+                id(x + 1, 0, 1),
+                id(x + 1, 1, 1),
+                id(x, 1, 1),
+            ]
+        };
+        HexMesh {
+            positions,
+            hexes: vec![hex(0), hex(1)],
+            ..HexMesh::default()
+        }
+    }
+
+    #[test]
+    fn boundary_faces_come_in_the_hexes_order_every_time() {
+        let mesh = two_cubes();
+        let faces = boundary_faces(&mesh);
+        assert_eq!(faces.len(), 10);
+        // Each call builds a new hash map (with new random keys): the list stays the same.
+        for _ in 0..8 {
+            assert_eq!(boundary_faces(&mesh), faces);
+        }
+        // The first hex's faces but the shared one (x = 1, its face 3), then the second's but
+        // its face 5 (x = 1 again).
+        let expected: Vec<[u32; 4]> = [(0, [0, 1, 2, 4, 5]), (1, [0, 1, 2, 3, 4])]
+            .iter()
+            .flat_map(|&(h, fs)| fs.map(|f| HEX_FACES[f].map(|i| mesh.hexes[h][i])))
+            .collect();
+        assert_eq!(faces, expected);
+    }
 }
