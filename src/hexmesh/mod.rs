@@ -71,3 +71,36 @@ impl HexMesh {
         self.hexes[h].map(|v| self.positions[v as usize])
     }
 }
+
+/// Two unit cubes side by side along x, sharing the face x = 1 (face 3 of the first hex,
+/// face 5 of the second): vertex `x + 3 (y + 2 z)` at (x, y, z), no boundary quads. A test
+/// fixture.
+#[cfg(test)]
+pub(crate) fn two_cubes() -> HexMesh {
+    let mut positions = Vec::new();
+    for z in 0..2 {
+        for y in 0..2 {
+            for x in 0..3 {
+                positions.push(glam::DVec3::new(x as f64, y as f64, z as f64));
+            }
+        }
+    }
+    let id = |x: u32, y: u32, z: u32| x + 3 * (y + 2 * z);
+    let hex = |x: u32| {
+        [
+            id(x, 0, 0),
+            id(x + 1, 0, 0),
+            id(x + 1, 1, 0),
+            id(x, 1, 0),
+            id(x, 0, 1),
+            id(x + 1, 0, 1),
+            id(x + 1, 1, 1),
+            id(x, 1, 1),
+        ]
+    };
+    HexMesh {
+        positions,
+        hexes: vec![hex(0), hex(1)],
+        ..HexMesh::default()
+    }
+}

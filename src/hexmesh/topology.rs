@@ -198,37 +198,7 @@ fn same_cycle(a: [u32; 4], b: [u32; 4]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DVec3;
-
-    /// Two unit cubes side by side along x, sharing the face x = 1.
-    fn two_cubes() -> HexMesh {
-        let mut positions = Vec::new();
-        for z in 0..2 {
-            for y in 0..2 {
-                for x in 0..3 {
-                    positions.push(DVec3::new(x as f64, y as f64, z as f64));
-                }
-            }
-        }
-        let id = |x: u32, y: u32, z: u32| x + 3 * (y + 2 * z);
-        let hex = |x: u32| {
-            [
-                id(x, 0, 0),
-                id(x + 1, 0, 0),
-                id(x + 1, 1, 0),
-                id(x, 1, 0),
-                id(x, 0, 1),
-                id(x + 1, 0, 1),
-                id(x + 1, 1, 1),
-                id(x, 1, 1),
-            ]
-        };
-        HexMesh {
-            positions,
-            hexes: vec![hex(0), hex(1)],
-            ..HexMesh::default()
-        }
-    }
+    use crate::hexmesh::two_cubes;
 
     #[test]
     fn boundary_faces_come_in_the_hexes_order_every_time() {

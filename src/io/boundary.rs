@@ -145,35 +145,13 @@ pub(super) fn locate_boundary_faces(mesh: &HexMesh) -> BoundaryFaces {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DVec3;
 
-    /// Two unit cubes side by side along x, with their 10 boundary quads.
+    /// Two unit cubes side by side along x ([`crate::hexmesh::two_cubes`]), with their 10
+    /// boundary quads.
     fn two_cubes() -> HexMesh {
-        let mut positions = Vec::new();
-        for z in 0..2 {
-            for y in 0..2 {
-                for x in 0..3 {
-                    positions.push(DVec3::new(x as f64, y as f64, z as f64));
-                }
-            }
-        }
-        let v = |x: u32, y: u32, z: u32| x + 3 * y + 6 * z;
-        let hexes: Vec<[u32; 8]> = (0..2)
-            .map(|x| {
-                [
-                    v(x, 0, 0),
-                    v(x + 1, 0, 0),
-                    v(x + 1, 1, 0),
-                    v(x, 1, 0),
-                    v(x, 0, 1),
-                    v(x + 1, 0, 1),
-                    v(x + 1, 1, 1),
-                    v(x, 1, 1),
-                ]
-            })
-            .collect();
+        let mesh = crate::hexmesh::two_cubes();
         let mut boundary_quads = Vec::new();
-        for (h, hex) in hexes.iter().enumerate() {
+        for (h, hex) in mesh.hexes.iter().enumerate() {
             for (f, face) in HEX_FACES.iter().enumerate() {
                 let shared = (h == 0 && f == 3) || (h == 1 && f == 5);
                 if !shared {
@@ -183,11 +161,9 @@ mod tests {
         }
         let boundary_tags = vec![BoundaryTag::Wall; boundary_quads.len()];
         HexMesh {
-            positions,
-            hexes,
             boundary_quads,
             boundary_tags,
-            caps: Vec::new(),
+            ..mesh
         }
     }
 

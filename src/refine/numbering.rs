@@ -246,24 +246,9 @@ impl FaceIndex {
 mod tests {
     use super::*;
 
-    /// Two unit cubes sharing the face x = 1.
+    /// Two unit cubes sharing the face x = 1 ([`crate::hexmesh::two_cubes`]).
     fn two_cubes() -> Vec<[u32; 8]> {
-        // Vertices: x in 0..3, y in 0..2, z in 0..2; id = x + 3 (y + 2 z).
-        let id = |x: u32, y: u32, z: u32| x + 3 * (y + 2 * z);
-        (0..2)
-            .map(|x| {
-                [
-                    id(x, 0, 0),
-                    id(x + 1, 0, 0),
-                    id(x + 1, 1, 0),
-                    id(x, 1, 0),
-                    id(x, 0, 1),
-                    id(x + 1, 0, 1),
-                    id(x + 1, 1, 1),
-                    id(x, 1, 1),
-                ]
-            })
-            .collect()
+        crate::hexmesh::two_cubes().hexes
     }
 
     #[test]
