@@ -18,7 +18,7 @@ mod farthest;
 use super::SurfaceTarget;
 use crate::hexmesh::{HexMesh, boundary_faces};
 use crate::surface::TriangleSurface;
-use farthest::{ABSOLUTE_TOLERANCE, Piece, farthest};
+use farthest::{ABSOLUTE_TOLERANCE, EXTRA_EVALUATIONS, Piece, farthest};
 use glam::DVec3;
 use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::TriMesh;
@@ -95,9 +95,6 @@ fn reduce(
     let mean = distances.iter().sum::<f64>() / distances.len().max(1) as f64;
     (distances, max, mean)
 }
-
-/// Evaluations of the refinement of each one-sided maximum beyond as many as its first samples.
-const REFINE_BUDGET: usize = 100_000;
 
 /// The distances between the boundary of `mesh` and `surface` (see the module documentation).
 pub fn boundary_distance(mesh: &HexMesh, surface: &TriangleSurface) -> SurfaceDistance {
@@ -204,7 +201,7 @@ pub fn boundary_distance_to(
         })
         .collect();
     let absolute = ABSOLUTE_TOLERANCE * bbox_diagonal;
-    let budget = |first: usize| first + REFINE_BUDGET;
+    let budget = |first: usize| first + EXTRA_EVALUATIONS;
     let (max_ms, ms_at) = farthest(
         mesh_pieces,
         first_ms,

@@ -28,6 +28,8 @@ pub(super) struct Piece {
 const RELATIVE_TOLERANCE: f64 = 0.005;
 /// See [`RELATIVE_TOLERANCE`]; a fraction of the surface's bounding-box diagonal.
 pub(super) const ABSOLUTE_TOLERANCE: f64 = 1e-4;
+/// The evaluations a caller allows one search beyond as many as its first samples.
+pub(super) const EXTRA_EVALUATIONS: usize = 100_000;
 /// Pieces split per round (in parallel).
 const BATCH: usize = 512;
 /// Splits of one piece at most: its sides 2⁻¹² of the first.
