@@ -808,6 +808,8 @@ fn mesh_with_target(
         refinish_sweeps: 0,
         remember_steps: false,
         quality_sweeps: INTERMEDIATE_QUALITY_SWEEPS,
+        // The wall's quads are split again after these: the last mesh's are the ones to fit.
+        fit_farthest: Some(false),
         ..opts.optimization
     };
     if let Some(target) = target {

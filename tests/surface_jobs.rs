@@ -88,10 +88,10 @@ fn shared_surfaces_give_valid_inversion_free_meshes_near_the_surface() {
             d.hausdorff >= d.mean && d.hausdorff_relative > 0.0,
             "{name}: {d:?}"
         );
-        // The three within the bound (thirty-fifth session, the maxima refined: cactus 1.32,
-        // horse 1.49, vessel 0.53 %), and where the farthest points are: on the mesh boundary
-        // and on the surface, at those distances.
-        if name != "fertility.off" && name != "santa.off" {
+        // The four within the bound (thirty-sixth session, the farthest quads slid nearer:
+        // cactus 1.38, horse 1.21, santa 1.26, vessel 0.52 %), and where the farthest points
+        // are: on the mesh boundary and on the surface, at those distances.
+        if name != "fertility.off" {
             assert!(
                 d.hausdorff_relative <= SURFACE_DISTANCE_BOUND,
                 "{name}: {d:?}"
@@ -206,7 +206,9 @@ fn closing_the_gaps_brings_the_wall_nearer_to_the_surface() {
 /// wall vertices off the first level's chords across santa's bulges (measured: Hausdorff
 /// 2.95 → 1.84 % of the diagonal, twenty-sixth session; 4.54 → 1.89 % before the frames
 /// followed the sections), with the padding after the subdivision: laid first, it is laid,
-/// fitted and optimized between the levels anyway.
+/// fitted and optimized between the levels anyway. Asserted without the last mesh's
+/// fidelity polish, which slides the wall off chords too, and with it (measured 1.98 →
+/// 1.50 %, thirty-sixth session).
 #[test]
 fn fitting_between_levels_follows_the_bulges() {
     let Some(dir) = shared_data("surfaces") else {
@@ -214,24 +216,27 @@ fn fitting_between_levels_follows_the_bulges() {
     };
     let name = "santa.off";
     let (surface, _) = read_surface(&dir.join(name), &Default::default()).unwrap();
-    let run = |between: Option<bool>| {
+    let run = |between: Option<bool>, polish: Option<bool>| {
         mesh_changed(&surface, name, |o| {
             o.subdivision_levels = 2;
             o.fit_between_levels = between;
             o.padding.before_subdivision = Some(false);
+            o.optimization.fit_farthest = polish;
             // The same extraction for both.
             o.pose_retries = Some(0);
         })
     };
-    let (fitted, chords) = (run(None), run(Some(false)));
     let distance = |out: &MeshOutput| out.report.surface_distance.unwrap();
-    eprintln!(
-        "{name}: fitted between levels {:?}, not {:?}",
-        distance(&fitted),
-        distance(&chords)
-    );
-    assert_eq!(fitted.report.hex_count, chords.report.hex_count);
-    assert!(distance(&fitted).hausdorff < 0.7 * distance(&chords).hausdorff);
+    for (polish, nearer) in [(Some(false), 0.7), (None, 1.0)] {
+        let (fitted, chords) = (run(None, polish), run(Some(false), polish));
+        eprintln!(
+            "{name}, fidelity polish {polish:?}: fitted between levels {:?}, not {:?}",
+            distance(&fitted),
+            distance(&chords)
+        );
+        assert_eq!(fitted.report.hex_count, chords.report.hex_count);
+        assert!(distance(&fitted).hausdorff < nearer * distance(&chords).hausdorff);
+    }
 }
 
 /// Surface jobs lay the padding before the subdivision unless their options say otherwise: the
@@ -295,8 +300,9 @@ fn a_surface_job_far_beyond_the_bound_makes_no_finer_run() {
 /// skeleton, and the wall's chords cut across it): the job is made again one level finer,
 /// as its estimate (35 456 hexes) is within the budget, and that mesh is kept, nearer to
 /// the surface and above Table 1's minimum at less than twice the paper's hexes (measured
-/// 2.81 → 1.53 %, 0.536 / 0.921 → 0.558 / 0.962, 6 688 → 33 920 hexes). A budget one hex
-/// short of the estimate makes no finer run.
+/// 2.81 → 1.53 %, 0.536 / 0.921 → 0.558 / 0.962, 6 688 → 33 920 hexes; with the farthest
+/// quads slid nearer, thirty-sixth session, 2.39 → 1.26 % and 0.558 / 0.9614). A budget one
+/// hex short of the estimate makes no finer run.
 #[test]
 fn santa_too_far_from_its_surface_is_made_one_level_finer() {
     let Some(dir) = shared_data("surfaces") else {
@@ -459,11 +465,21 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     let out = mesh_changed(&surface, "cactus.obj", |_| {});
     // The paper's Table 1 gives cactus 0.635 / 0.930 at 2 400 hexes (from its skeleton).
     assert!(out.report.quality.min >= 0.635, "{:?}", out.report.quality);
-    // Measured 1.32 %; 1.44 and 1.47 % under two rigid motions (padded first).
+    // Measured 1.38 %, padded first (thirty-sixth session: 1.76 % before the farthest quads
+    // were slid nearer, and the padding retry below kept the other padding's 1.32 %).
     assert_near_the_surface_within_budget("cactus.obj", &out, 2400);
-    // The padding laid first rounds the flat base's sharp rim across the thicker layer,
-    // just over the bound (measured 1.76 %): the job is made again with the padding after the
-    // subdivision, which meets it, and that mesh is kept.
+    let attempts = &out.report.attempts;
+    assert_eq!(attempts.len(), 1, "{attempts:?}");
+    assert!(attempts[0].padded_before_subdivision && attempts[0].chosen);
+    assert!(out.report.optimization.as_ref().unwrap().fidelity_moves > 0);
+    // Without that polish, the padding laid first rounds the flat base's sharp rim across
+    // the thicker layer, just over the bound: the job is made again with the padding after
+    // the subdivision, which meets it, and that mesh is kept.
+    let out = mesh_changed(&surface, "cactus.obj", |o| {
+        o.optimization.fit_farthest = Some(false)
+    });
+    assert!(out.report.quality.min >= 0.635, "{:?}", out.report.quality);
+    assert_near_the_surface_within_budget("cactus.obj", &out, 2400);
     let attempts = &out.report.attempts;
     assert_eq!(attempts.len(), 2, "{attempts:?}");
     let (first, second) = (&attempts[0], &attempts[1]);
@@ -488,6 +504,7 @@ fn cactus_surface_beats_the_paper_minimum_near_its_surface() {
     let asked = mesh_changed(&surface, "cactus.obj", |o| {
         o.padding.before_subdivision = Some(true);
         o.finer_level_max_hexes = 0;
+        o.optimization.fit_farthest = Some(false);
     });
     let r = &asked.report;
     assert_eq!(r.attempts.len(), 1, "{:?}", r.attempts);

@@ -694,6 +694,10 @@ pub fn optimize_until(
     // Finish: raise the mean with `finish_measure` (the polish traded some of it for the
     // minimum) without letting any hex fall below the minimum reached.
     let floor = minimum(&q);
+    // The fidelity polish lets the vertices the finish holds on creases move too: they are
+    // held so that the finish's measure, blind to the surface, does not round a sharp rim,
+    // and the polish only brings the wall nearer to it.
+    let sliding = freedom.clone();
     let freedom = match target {
         Some(t) if opts.hold_creases => hold_creases(mesh, t, &freedom),
         _ => freedom,
@@ -753,6 +757,22 @@ pub fn optimize_until(
             &mut stats,
         );
         trace_phase("second finish", stats.quality_sweeps, &q);
+    }
+    if let Some(target) = target
+        && opts.fit_farthest == Some(true)
+        && !stats.stopped
+    {
+        stats.fidelity_moves = fidelity::fit_farthest(
+            mesh,
+            &adj,
+            &mut q,
+            &classes,
+            &sliding,
+            target,
+            opts.max_stretch,
+            stop,
+        );
+        trace_phase("fidelity", stats.quality_sweeps, &q);
     }
     stats.min_after = minimum(&q);
     stats
@@ -1017,6 +1037,7 @@ fn polish_vertex(
 }
 
 mod energy;
+mod fidelity;
 mod fit;
 mod options;
 #[cfg(test)]

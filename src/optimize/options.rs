@@ -84,6 +84,14 @@ pub struct OptimizeOptions {
     /// for skeleton jobs (on the skeletons' own tubes it changed nothing on the floors and
     /// lowered tree1.cgr's mean, 0.894 → 0.873).
     pub close_gaps: Option<bool>,
+    /// After the finish, slide the wall vertices of the quads farthest from the target to
+    /// bring them nearer, as long as their hexes stay above min(their old minimum, the mesh's
+    /// minimum or 0.5) — a pattern search on the largest one-sided distance around each
+    /// vertex, both ways (see `optimize::fidelity`). The finish's measure sees angles only and
+    /// leaves quads long across a bulge. Default value: `None`, which the pipeline makes
+    /// `true` for the last mesh of surface jobs and `false` otherwise (thirty-sixth session:
+    /// santa.off 1.56 → 1.45 % of its diagonal, horse.off 1.49 → 1.33 %).
+    pub fit_farthest: Option<bool>,
 }
 
 /// The corner measure an optimization phase minimizes (summed over hex corners, to a power).
@@ -119,6 +127,7 @@ impl OptimizeOptions {
         cover_target: true,
         max_stretch: 10.0,
         close_gaps: None,
+        fit_farthest: None,
     };
 }
 
@@ -139,6 +148,8 @@ pub struct OptimizeStats {
     pub polish_sweeps: usize,
     /// Moves of wall vertices towards the target by `close_gaps`.
     pub gap_moves: usize,
+    /// Moves of wall vertices by the fidelity polish ([`OptimizeOptions::fit_farthest`]).
+    pub fidelity_moves: usize,
     /// Whether the mesh ended with no inverted hex.
     pub untangled: bool,
     /// Whether the quality phase stopped because it stopped improving.

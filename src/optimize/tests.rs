@@ -774,3 +774,139 @@ fn the_finish_straightens_hexes_above_the_quality_threshold() {
     assert!(min_default >= minimum(&start), "{min_default}");
     assert!(min_low >= minimum(&start), "{min_low}");
 }
+
+/// A sphere as a target, with coverage samples spread over it (a Fibonacci lattice).
+struct Sphere {
+    centre: DVec3,
+    radius: f64,
+    samples: Vec<(DVec3, f64)>,
+}
+
+impl Sphere {
+    fn new(centre: DVec3, radius: f64, n: usize) -> Sphere {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        let samples = (0..n)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+                let r = (1.0 - z * z).sqrt();
+                let a = golden * i as f64;
+                let dir = DVec3::new(r * a.cos(), r * a.sin(), z);
+                (centre + dir * radius, 1.0)
+            })
+            .collect();
+        Sphere {
+            centre,
+            radius,
+            samples,
+        }
+    }
+
+    fn distance(&self, p: DVec3) -> f64 {
+        ((p - self.centre).length() - self.radius).abs()
+    }
+}
+
+impl Target for Sphere {
+    fn closest(&self, p: DVec3) -> (DVec3, DVec3) {
+        let n = (p - self.centre).normalize_or(DVec3::Z);
+        (self.centre + n * self.radius, n)
+    }
+
+    fn coverage_samples(&self) -> &[(DVec3, f64)] {
+        &self.samples
+    }
+}
+
+/// The farthest a 21 × 21 grid of bilinear points of the wall quads lies from the sphere,
+/// and the farthest a sample of the sphere lies from the wall (its quads split in two).
+fn sphere_distances(m: &HexMesh, sphere: &Sphere) -> (f64, f64) {
+    let mut wall = 0.0f64;
+    for quad in &m.boundary_quads {
+        let p = quad.map(|v| m.positions[v as usize]);
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (u, v) = (i as f64 / 20.0, j as f64 / 20.0);
+                let x = p[0] * ((1.0 - u) * (1.0 - v))
+                    + p[1] * (u * (1.0 - v))
+                    + p[2] * (u * v)
+                    + p[3] * ((1.0 - u) * v);
+                wall = wall.max(sphere.distance(x));
+            }
+        }
+    }
+    let boundary = crate::fit::SurfaceTarget::new(&crate::fit::boundary_trimesh(m)).unwrap();
+    let surface = sphere
+        .samples
+        .iter()
+        .map(|&(s, _)| boundary.distance(s))
+        .fold(0.0, f64::max);
+    (wall, surface)
+}
+
+/// A 2 × 2 × 2 block whose wall lies on its circumscribed sphere, one face's middle vertex
+/// slid on the sphere towards a corner: that face's quads on the far side cut deep under the
+/// sphere. The polish slides the wall back towards the even spread, nearer both ways, with
+/// every hex above min(its minimum before, 0.5), the wall still on the sphere and the live
+/// qualities following the moves.
+#[test]
+fn the_fidelity_polish_brings_the_farthest_quads_nearer() {
+    let mut m = block(2);
+    let centre = DVec3::splat(1.0);
+    let sphere = Sphere::new(centre, 3f64.sqrt(), 4000);
+    let wall: Vec<bool> = {
+        let mut on = vec![false; m.positions.len()];
+        for q in &m.boundary_quads {
+            for &v in q {
+                on[v as usize] = true;
+            }
+        }
+        on
+    };
+    for (v, p) in m.positions.iter_mut().enumerate() {
+        if wall[v] {
+            *p = sphere.closest_point(*p);
+        }
+    }
+    // The top face's middle vertex, (1, 1, 2) before the projection.
+    let middle = 1 + 3 * (1 + 3 * 2);
+    m.positions[middle] = sphere.closest_point(m.positions[middle] + DVec3::new(0.35, 0.35, 0.0));
+    let (adj, freedom, classes, mut q) = gap_setup(&m, &sphere);
+    let before_min = minimum(&q);
+    let (wall_before, surface_before) = sphere_distances(&m, &sphere);
+    let moves = fidelity::fit_farthest(
+        &mut m,
+        &adj,
+        &mut q,
+        &classes,
+        &freedom,
+        &sphere,
+        10.0,
+        &|| false,
+    );
+    let (wall_after, surface_after) = sphere_distances(&m, &sphere);
+    eprintln!(
+        "{moves} moves: wall {wall_before} → {wall_after}, surface {surface_before} → \
+         {surface_after}, min {before_min} → {}",
+        minimum(&q)
+    );
+    assert!(moves > 0);
+    assert!(
+        wall_after < 0.9 * wall_before,
+        "{wall_before} → {wall_after}"
+    );
+    assert!(
+        surface_after < 0.9 * surface_before,
+        "{surface_before} → {surface_after}"
+    );
+    assert!(
+        minimum(&q) >= before_min.min(0.5) - 1e-12,
+        "{before_min} → {}",
+        minimum(&q)
+    );
+    assert_eq!(q, adj.qualities(&m));
+    for (v, p) in m.positions.iter().enumerate() {
+        if wall[v] {
+            assert!(sphere.distance(*p) < 1e-9, "vertex {v} left the sphere");
+        }
+    }
+}

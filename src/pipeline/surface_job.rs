@@ -55,6 +55,9 @@ impl MeshOptions {
         // (15 runs: summed Hausdorff distance 45.1 → 37.1 % of the diagonals).
         opts.optimization.carry_interior.get_or_insert(true);
         opts.optimization.close_gaps.get_or_insert(true);
+        // And after the finish, the wall round its farthest quads is slid nearer to the
+        // surface (15 runs: summed Hausdorff 30.75 → 29.53 %; santa.off within the bound).
+        opts.optimization.fit_farthest.get_or_insert(true);
         opts.retry_below.get_or_insert(0.0);
         opts.fit_between_levels.get_or_insert(true);
         // The padding laid before the subdivision (15 runs: summed minima 6.740 → 7.822,
@@ -443,6 +446,7 @@ mod tests {
         assert!(o.padding.pad_caps && o.optimization.fit_caps && o.optimization.hold_creases);
         assert_eq!(o.optimization.carry_interior, Some(true));
         assert_eq!(o.optimization.close_gaps, Some(true));
+        assert_eq!(o.optimization.fit_farthest, Some(true));
         assert_eq!(
             (o.retry_below, o.fit_between_levels),
             (Some(0.0), Some(true))
@@ -451,10 +455,12 @@ mod tests {
         set.padding.before_subdivision = Some(false);
         set.retry_below = Some(0.5);
         set.optimization.close_gaps = Some(false);
+        set.optimization.fit_farthest = Some(false);
         let o = set.for_surface_job();
         assert_eq!(o.padding.before_subdivision, Some(false));
         assert_eq!(o.retry_below, Some(0.5));
         assert_eq!(o.optimization.close_gaps, Some(false));
+        assert_eq!(o.optimization.fit_farthest, Some(false));
         // The size estimate counts the layer laid first (× 3 instead of × 2).
         let surface = hex_count_estimate(100.0, 0.0, &MeshOptions::DEFAULT.for_surface_job());
         let skeleton = hex_count_estimate(100.0, 0.0, &MeshOptions::DEFAULT);

@@ -1,0 +1,310 @@
+//! The fidelity polish ([`OptimizeOptions::fit_farthest`](super::OptimizeOptions)): after the
+//! finish, the wall vertices of the quads farthest from the target slide on it to bring
+//! those quads nearer — a pattern search on the largest distance around each vertex, under
+//! a quality floor.
+//!
+//! The finish judges hexes by their angles only, so it leaves the wall's vertices wherever
+//! their hexes are best shaped; where a surface bulges over quads much longer than its radius
+//! of curvature (santa.off's belly), their middles cut under it. A quad's distance here is
+//! the larger of two one-sided ones: the farthest of its nine inner bilinear points
+//! (u, v ∈ {¼, ½, ¾}) from the target, and the farthest of the target's coverage samples
+//! whose nearest wall quad it is, from the quad (its four triangles round the bilinear
+//! centre) — so that a move which brings the wall nearer does not leave the surface
+//! uncovered beside it.
+
+use super::{
+    Adjacency, Freedom, Move, apply, keeps_shape, live_min, mean_edge, qualities_at, tangent,
+};
+use crate::fit::{SurfaceTarget, Target, boundary_trimesh};
+use crate::hexmesh::HexMesh;
+use glam::DVec3;
+use parry3d_f64::query::PointQuery;
+use parry3d_f64::shape::Triangle;
+use rayon::prelude::*;
+
+/// Rounds of the polish: each measures every wall quad and tries the vertices of those within
+/// [`FARTHEST_SHARE`] of the farthest; it stops early when no vertex moved.
+pub(super) const FIDELITY_ROUNDS: usize = 20;
+
+/// The quads a round works on: those at least this share of the farthest quad's distance.
+const FARTHEST_SHARE: f64 = 0.7;
+
+/// A move may lower a hex around the vertex to this scaled Jacobian (or to the mesh's
+/// minimum, when that is higher), never below: santa.off's farthest quads need their
+/// vertices to give up some shape (0.7 kept it at 1.55 % of its diagonal, 0.5 brought it to
+/// 1.45 %, thirty-sixth session).
+const FIDELITY_FLOOR: f64 = 0.5;
+
+/// Trial steps in mean edge lengths, longest first; the first length at which some axis
+/// direction (in the target's tangent plane) lowers the local distance wins.
+const STEPS: [f64; 3] = [0.3, 0.1, 0.03];
+
+/// The bilinear inner points of a quad that the wall side measures.
+const UV: [f64; 3] = [0.25, 0.5, 0.75];
+
+fn bilinear(p: &[DVec3; 4], u: f64, v: f64) -> DVec3 {
+    p[0] * ((1.0 - u) * (1.0 - v))
+        + p[1] * (u * (1.0 - v))
+        + p[2] * (u * v)
+        + p[3] * ((1.0 - u) * v)
+}
+
+/// The wall quads (all four vertices sliding), which quads each vertex has, and the target's
+/// samples each quad is the nearest wall quad of.
+struct Wall {
+    quads: Vec<[u32; 4]>,
+    /// Per vertex, its entries in `quads` (CSR).
+    offsets: Vec<u32>,
+    entries: Vec<u32>,
+    /// Per wall quad, the coverage samples it is nearest to (CSR).
+    sample_offsets: Vec<u32>,
+    samples: Vec<DVec3>,
+}
+
+impl Wall {
+    fn new(mesh: &HexMesh, freedom: &[Freedom], target: &dyn Target) -> Wall {
+        let slides = |q: &[u32; 4]| q.iter().all(|&v| freedom[v as usize] == Freedom::Slide);
+        // The wall's index in `quads` of each boundary quad, if it is one.
+        let mut wall_index = vec![u32::MAX; mesh.boundary_quads.len()];
+        let mut quads = Vec::new();
+        for (i, q) in mesh.boundary_quads.iter().enumerate() {
+            if slides(q) {
+                wall_index[i] = quads.len() as u32;
+                quads.push(*q);
+            }
+        }
+        let (offsets, entries) = csr(
+            mesh.positions.len(),
+            quads
+                .iter()
+                .enumerate()
+                .flat_map(|(i, q)| q.iter().map(move |&v| (v as usize, i as u32))),
+        );
+        // The boundary as triangles, two per boundary quad in its order.
+        let nearest: Vec<Option<(usize, DVec3)>> = match SurfaceTarget::new(&boundary_trimesh(mesh))
+        {
+            Ok(boundary) if !quads.is_empty() => target
+                .coverage_samples()
+                .par_iter()
+                .map(|&(p, _)| {
+                    let quad = boundary.project(p).triangle as usize / 2;
+                    let w = *wall_index.get(quad)?;
+                    (w != u32::MAX).then_some((w as usize, p))
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        let (sample_offsets, samples) = csr(quads.len(), nearest.into_iter().flatten());
+        Wall {
+            quads,
+            offsets,
+            entries,
+            sample_offsets,
+            samples,
+        }
+    }
+
+    fn of(&self, v: usize) -> &[u32] {
+        &self.entries[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+
+    fn samples_of(&self, quad: usize) -> &[DVec3] {
+        &self.samples[self.sample_offsets[quad] as usize..self.sample_offsets[quad + 1] as usize]
+    }
+
+    /// The distance of wall quad `i` with its corners at `p` (see the module documentation).
+    fn distance(&self, i: usize, p: &[DVec3; 4], target: &dyn Target) -> f64 {
+        let mut far = 0.0f64;
+        for &u in &UV {
+            for &v in &UV {
+                let x = bilinear(p, u, v);
+                far = far.max((target.closest_point(x) - x).length());
+            }
+        }
+        let samples = self.samples_of(i);
+        if !samples.is_empty() {
+            let centre = bilinear(p, 0.5, 0.5);
+            let fan: [Triangle; 4] =
+                std::array::from_fn(|k| Triangle::new(p[k], p[(k + 1) % 4], centre));
+            for &s in samples {
+                let d = fan
+                    .iter()
+                    .map(|t| t.distance_to_local_point(s, true))
+                    .fold(f64::INFINITY, f64::min);
+                far = far.max(d);
+            }
+        }
+        far
+    }
+
+    /// The distances of the quads around vertex `v` with it at `y`; their largest.
+    fn around(&self, mesh: &HexMesh, v: usize, y: DVec3, target: &dyn Target) -> f64 {
+        self.of(v)
+            .iter()
+            .map(|&i| {
+                let p = self.quads[i as usize].map(|w| {
+                    if w as usize == v {
+                        y
+                    } else {
+                        mesh.positions[w as usize]
+                    }
+                });
+                self.distance(i as usize, &p, target)
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Compressed rows: for `rows` rows, the values of the `(row, value)` pairs in row order.
+fn csr<T: Copy + Default>(
+    rows: usize,
+    pairs: impl Iterator<Item = (usize, T)> + Clone,
+) -> (Vec<u32>, Vec<T>) {
+    let mut offsets = vec![0u32; rows + 1];
+    for (r, _) in pairs.clone() {
+        offsets[r + 1] += 1;
+    }
+    for r in 0..rows {
+        offsets[r + 1] += offsets[r];
+    }
+    let mut next = offsets.clone();
+    let mut values = vec![T::default(); offsets[rows] as usize];
+    for (r, value) in pairs {
+        values[next[r] as usize] = value;
+        next[r] += 1;
+    }
+    (offsets, values)
+}
+
+/// The polish (module documentation) on the sliding vertices of `freedom`, with the live
+/// qualities `q` following every move. Returns the number of moves.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn fit_farthest(
+    mesh: &mut HexMesh,
+    adj: &Adjacency,
+    q: &mut [f64],
+    classes: &[Vec<u32>],
+    freedom: &[Freedom],
+    target: &dyn Target,
+    max_stretch: f64,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> usize {
+    let wall = Wall::new(mesh, freedom, target);
+    if wall.quads.is_empty() {
+        return 0;
+    }
+    let floor = q
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+        .max(FIDELITY_FLOOR);
+    let mut moves = 0;
+    for round in 0..FIDELITY_ROUNDS {
+        if stop() {
+            break;
+        }
+        let distances: Vec<f64> = (0..wall.quads.len())
+            .into_par_iter()
+            .map(|i| {
+                let p = wall.quads[i].map(|v| mesh.positions[v as usize]);
+                wall.distance(i, &p, target)
+            })
+            .collect();
+        let farthest = distances.iter().copied().fold(0.0, f64::max);
+        let from = FARTHEST_SHARE * farthest;
+        let mut moved = 0;
+        for class in classes {
+            let live: &[f64] = q;
+            let mesh_now: &HexMesh = mesh;
+            let updates: Vec<(u32, Move)> = class
+                .par_iter()
+                .filter(|&&v| {
+                    freedom[v as usize] == Freedom::Slide
+                        && wall
+                            .of(v as usize)
+                            .iter()
+                            .any(|&i| distances[i as usize] >= from)
+                })
+                .filter_map(|&v| {
+                    nearer(
+                        mesh_now,
+                        adj,
+                        live,
+                        &wall,
+                        v as usize,
+                        target,
+                        floor,
+                        max_stretch,
+                    )
+                    .map(|to| (v, to))
+                })
+                .collect();
+            moved += updates.len();
+            for (v, to) in updates {
+                apply(mesh, adj, q, v, to);
+            }
+        }
+        tracing::trace!(round, farthest, moved, "fidelity round");
+        moves += moved;
+        if moved == 0 {
+            break;
+        }
+    }
+    moves
+}
+
+/// The best trial move of vertex `v` at the first step length that lowers the largest
+/// distance of its quads, keeping its hexes at min(their vertex's old minimum, `floor`) and
+/// within the stretch guard.
+#[allow(clippy::too_many_arguments)]
+fn nearer(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    q: &[f64],
+    wall: &Wall,
+    v: usize,
+    target: &dyn Target,
+    floor: f64,
+    max_stretch: f64,
+) -> Option<Move> {
+    let x = mesh.positions[v];
+    let keep = live_min(adj, v, q).min(floor);
+    let len = mean_edge(mesh, adj, v);
+    let normal = Some(target.normal(x));
+    let mut best = (wall.around(mesh, v, x, target), x);
+    let (mut best_qualities, mut after) = (Vec::new(), Vec::with_capacity(adj.of(v).len()));
+    for h in STEPS {
+        let step = h * len;
+        for d in [
+            DVec3::X,
+            -DVec3::X,
+            DVec3::Y,
+            -DVec3::Y,
+            DVec3::Z,
+            -DVec3::Z,
+        ] {
+            let d = tangent(d, normal);
+            if d.length_squared() < 1e-12 {
+                continue;
+            }
+            let y = Freedom::Slide.place(Some(target), x + d.normalize() * step, step);
+            let far = wall.around(mesh, v, y, target);
+            if far >= best.0 {
+                continue;
+            }
+            if qualities_at(mesh, adj, v, y, &mut after) >= keep
+                && keeps_shape(mesh, adj, v, x, y, max_stretch)
+            {
+                best = (far, y);
+                std::mem::swap(&mut best_qualities, &mut after);
+            }
+        }
+        if best.1 != x {
+            break;
+        }
+    }
+    (best.1 != x).then_some(Move {
+        to: best.1,
+        qualities: best_qualities,
+    })
+}
