@@ -22,17 +22,17 @@ use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::Triangle;
 use rayon::prelude::*;
 
-/// Rounds of the polish: each measures every wall quad and tries the vertices of those within
-/// [`FARTHEST_SHARE`] of the farthest; it stops early when no vertex moved.
-pub(super) const FIDELITY_ROUNDS: usize = 20;
+/// Rounds of the polish: each tries the vertices of the quads within [`FARTHEST_SHARE`] of the
+/// farthest, and measures again the quads whose vertices moved; it stops early when none did.
+const FIDELITY_ROUNDS: usize = 20;
 
 /// The quads a round works on: those at least this share of the farthest quad's distance.
 const FARTHEST_SHARE: f64 = 0.7;
 
 /// A move may lower a hex around the vertex to this scaled Jacobian (or to the mesh's
 /// minimum, when that is higher), never below: santa.off's farthest quads need their
-/// vertices to give up some shape (0.7 kept it at 1.55 % of its diagonal, 0.5 brought it to
-/// 1.45 %, thirty-sixth session).
+/// vertices to give up some shape (thirty-sixth session, the wall's side alone: 0.7 kept it
+/// at 1.55 % of its diagonal, 0.5 brought it to 1.45 %).
 const FIDELITY_FLOOR: f64 = 0.5;
 
 /// Trial steps in mean edge lengths, longest first; the first length at which some axis
@@ -112,13 +112,22 @@ impl Wall {
         &self.samples[self.sample_offsets[quad] as usize..self.sample_offsets[quad + 1] as usize]
     }
 
-    /// The distance of wall quad `i` with its corners at `p` (see the module documentation).
-    fn distance(&self, i: usize, p: &[DVec3; 4], target: &dyn Target) -> f64 {
+    /// The distance of wall quad `i` with its corners at `p` (see the module documentation),
+    /// or some distance at least `bound` once it is known to reach that far.
+    fn distance(&self, i: usize, p: &[DVec3; 4], target: &dyn Target, bound: f64) -> f64 {
+        // The corners lie on the target (or near it), so every inner point has it within
+        // the quad's longest side: the search is pruned there.
+        let reach = (0..4)
+            .map(|k| p[k].distance(p[(k + 1) % 4]))
+            .fold(0.0, f64::max);
         let mut far = 0.0f64;
         for &u in &UV {
             for &v in &UV {
                 let x = bilinear(p, u, v);
-                far = far.max((target.closest_point(x) - x).length());
+                far = far.max((target.closest_point_near(x, reach) - x).length());
+            }
+            if far >= bound {
+                return far;
             }
         }
         let samples = self.samples_of(i);
@@ -132,26 +141,32 @@ impl Wall {
                     .map(|t| t.distance_to_local_point(s, true))
                     .fold(f64::INFINITY, f64::min);
                 far = far.max(d);
+                if far >= bound {
+                    return far;
+                }
             }
         }
         far
     }
 
-    /// The distances of the quads around vertex `v` with it at `y`; their largest.
-    fn around(&self, mesh: &HexMesh, v: usize, y: DVec3, target: &dyn Target) -> f64 {
-        self.of(v)
-            .iter()
-            .map(|&i| {
-                let p = self.quads[i as usize].map(|w| {
-                    if w as usize == v {
-                        y
-                    } else {
-                        mesh.positions[w as usize]
-                    }
-                });
-                self.distance(i as usize, &p, target)
-            })
-            .fold(0.0, f64::max)
+    /// The largest distance of the quads around vertex `v` with it at `y`, or some distance
+    /// at least `bound` once one reaches that far.
+    fn around(&self, mesh: &HexMesh, v: usize, y: DVec3, target: &dyn Target, bound: f64) -> f64 {
+        let mut far = 0.0f64;
+        for &i in self.of(v) {
+            let p = self.quads[i as usize].map(|w| {
+                if w as usize == v {
+                    y
+                } else {
+                    mesh.positions[w as usize]
+                }
+            });
+            far = far.max(self.distance(i as usize, &p, target, bound));
+            if far >= bound {
+                break;
+            }
+        }
+        far
     }
 }
 
@@ -198,35 +213,38 @@ pub(super) fn fit_farthest(
         .copied()
         .fold(f64::INFINITY, f64::min)
         .max(FIDELITY_FLOOR);
+    let measure = |mesh: &HexMesh, i: usize| {
+        let p = wall.quads[i].map(|v| mesh.positions[v as usize]);
+        wall.distance(i, &p, target, f64::INFINITY)
+    };
+    let mut distances: Vec<f64> = (0..wall.quads.len())
+        .into_par_iter()
+        .map(|i| measure(mesh, i))
+        .collect();
+    // A vertex whose try failed is not tried again until a vertex of its hexes moves: its
+    // trials would see the same quads and hexes.
+    let mut settled = vec![false; mesh.positions.len()];
     let mut moves = 0;
     for round in 0..FIDELITY_ROUNDS {
         if stop() {
             break;
         }
-        let distances: Vec<f64> = (0..wall.quads.len())
-            .into_par_iter()
-            .map(|i| {
-                let p = wall.quads[i].map(|v| mesh.positions[v as usize]);
-                wall.distance(i, &p, target)
-            })
-            .collect();
         let farthest = distances.iter().copied().fold(0.0, f64::max);
         let from = FARTHEST_SHARE * farthest;
-        let mut moved = 0;
+        let mut moved = Vec::new();
         for class in classes {
             let live: &[f64] = q;
             let mesh_now: &HexMesh = mesh;
-            let updates: Vec<(u32, Move)> = class
+            let tried: Vec<(u32, Option<Move>)> = class
                 .par_iter()
                 .filter(|&&v| {
-                    freedom[v as usize] == Freedom::Slide
-                        && wall
-                            .of(v as usize)
-                            .iter()
-                            .any(|&i| distances[i as usize] >= from)
+                    let v = v as usize;
+                    freedom[v] == Freedom::Slide
+                        && !settled[v]
+                        && wall.of(v).iter().any(|&i| distances[i as usize] >= from)
                 })
-                .filter_map(|&v| {
-                    nearer(
+                .map(|&v| {
+                    let to = nearer(
                         mesh_now,
                         adj,
                         live,
@@ -235,20 +253,43 @@ pub(super) fn fit_farthest(
                         target,
                         floor,
                         max_stretch,
-                    )
-                    .map(|to| (v, to))
+                    );
+                    (v, to)
                 })
                 .collect();
-            moved += updates.len();
-            for (v, to) in updates {
-                apply(mesh, adj, q, v, to);
+            for (v, to) in tried {
+                match to {
+                    Some(to) => {
+                        apply(mesh, adj, q, v, to);
+                        moved.push(v);
+                    }
+                    None => settled[v as usize] = true,
+                }
             }
         }
-        tracing::trace!(round, farthest, moved, "fidelity round");
-        moves += moved;
-        if moved == 0 {
+        tracing::trace!(round, farthest, moved = moved.len(), "fidelity round");
+        if moved.is_empty() {
             break;
         }
+        moves += moved.len();
+        let mut touched = vec![false; wall.quads.len()];
+        for &v in &moved {
+            for &i in wall.of(v as usize) {
+                touched[i as usize] = true;
+            }
+            for &(h, _) in adj.of(v as usize) {
+                for &w in &mesh.hexes[h as usize] {
+                    settled[w as usize] = false;
+                }
+            }
+        }
+        let mesh_now: &HexMesh = mesh;
+        distances
+            .par_iter_mut()
+            .zip(&touched)
+            .enumerate()
+            .filter(|(_, (_, t))| **t)
+            .for_each(|(i, (d, _))| *d = measure(mesh_now, i));
     }
     moves
 }
@@ -271,7 +312,7 @@ fn nearer(
     let keep = live_min(adj, v, q).min(floor);
     let len = mean_edge(mesh, adj, v);
     let normal = Some(target.normal(x));
-    let mut best = (wall.around(mesh, v, x, target), x);
+    let mut best = (wall.around(mesh, v, x, target, f64::INFINITY), x);
     let (mut best_qualities, mut after) = (Vec::new(), Vec::with_capacity(adj.of(v).len()));
     for h in STEPS {
         let step = h * len;
@@ -288,7 +329,7 @@ fn nearer(
                 continue;
             }
             let y = Freedom::Slide.place(Some(target), x + d.normalize() * step, step);
-            let far = wall.around(mesh, v, y, target);
+            let far = wall.around(mesh, v, y, target, best.0);
             if far >= best.0 {
                 continue;
             }
