@@ -535,8 +535,8 @@ fn vessel_surface_is_covered_to_its_thinnest_tips() {
 }
 
 #[test]
-#[ignore = "not met yet: Hausdorff 1.56 and 5.3 % of the diagonal on santa and fertility, \
-            santa's mean and fertility's min/mean SJ below the paper (README, Status)"]
+#[ignore = "not met yet: Hausdorff 5.2 % of the diagonal on fertility, santa's mean and \
+            fertility's min/mean SJ below the paper (README, Status)"]
 fn shared_surfaces_beat_table_1() {
     for (name, _, min, mean, paper_hexes) in TABLE_1 {
         let Some(out) = mesh(name) else { return };
