@@ -13,7 +13,7 @@
 //! uncovered beside it.
 
 use super::{
-    Adjacency, Freedom, Move, apply, keeps_shape, live_min, mean_edge, qualities_at, tangent,
+    AXES, Adjacency, Freedom, Move, apply, keeps_shape, live_min, pattern_search, qualities_at,
 };
 use crate::fit::{SurfaceTarget, Target, boundary_trimesh};
 use crate::hexmesh::HexMesh;
@@ -310,42 +310,23 @@ fn nearer(
 ) -> Option<Move> {
     let x = mesh.positions[v];
     let keep = live_min(adj, v, q).min(floor);
-    let len = mean_edge(mesh, adj, v);
-    let normal = Some(target.normal(x));
-    let mut best = (wall.around(mesh, v, x, target, f64::INFINITY), x);
-    let (mut best_qualities, mut after) = (Vec::new(), Vec::with_capacity(adj.of(v).len()));
-    for h in STEPS {
-        let step = h * len;
-        for d in [
-            DVec3::X,
-            -DVec3::X,
-            DVec3::Y,
-            -DVec3::Y,
-            DVec3::Z,
-            -DVec3::Z,
-        ] {
-            let d = tangent(d, normal);
-            if d.length_squared() < 1e-12 {
-                continue;
-            }
-            let y = Freedom::Slide.place(Some(target), x + d.normalize() * step, step);
-            let far = wall.around(mesh, v, y, target, best.0);
-            if far >= best.0 {
-                continue;
-            }
-            if qualities_at(mesh, adj, v, y, &mut after) >= keep
-                && keeps_shape(mesh, adj, v, x, y, max_stretch)
-            {
-                best = (far, y);
-                std::mem::swap(&mut best_qualities, &mut after);
-            }
-        }
-        if best.1 != x {
-            break;
-        }
-    }
-    (best.1 != x).then_some(Move {
-        to: best.1,
-        qualities: best_qualities,
-    })
+    let start = wall.around(mesh, v, x, target, f64::INFINITY);
+    pattern_search(
+        mesh,
+        adj,
+        v,
+        Freedom::Slide,
+        Some(target),
+        &AXES,
+        &STEPS,
+        start,
+        |y, best, after| {
+            // The distance first: most trials do not come nearer, and it stops at `best`.
+            let far = wall.around(mesh, v, y, target, best);
+            (far < best
+                && qualities_at(mesh, adj, v, y, after) >= keep
+                && keeps_shape(mesh, adj, v, x, y, max_stretch))
+            .then_some(far)
+        },
+    )
 }

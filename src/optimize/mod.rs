@@ -988,41 +988,79 @@ fn polish_vertex(
     }
     let x = mesh.positions[v];
     let current = live_min(adj, v, q);
-    let len = mean_edge(mesh, adj, v);
-    let normal = freedom.normal(target, x, LAST_STEP * len);
     // The axes, and the descent direction of a high power of the energy (close to max-min).
     let max_min = Energy {
         power: 8,
         ..Energy::quality(CornerMeasure::MeanRatio)
     };
     let (_, g) = vertex_energy(mesh, adj, v, x, max_min);
-    let dirs = [
-        DVec3::X,
-        -DVec3::X,
-        DVec3::Y,
-        -DVec3::Y,
-        DVec3::Z,
-        -DVec3::Z,
-        (-g).normalize_or_zero(),
-    ];
-    let mut best = (current, x);
-    let (mut best_qualities, mut after) = (Vec::new(), Vec::with_capacity(adj.of(v).len()));
+    let mut dirs = AXES.to_vec();
+    dirs.push((-g).normalize_or_zero());
     // Steps in edge lengths, the first that raises the local minimum wins; the long one
     // comes last, for a vertex the short ones cannot free (a wall quad stuck as a dart
     // between its hexes' minima: dinopet.skel under a rigid motion, 0.412 without it).
-    for h in [0.1, 0.03, 0.01, 0.3] {
-        for d in dirs {
+    // The search minimizes: the score is the minimum's negative.
+    pattern_search(
+        mesh,
+        adj,
+        v,
+        freedom,
+        target,
+        &dirs,
+        &[0.1, 0.03, 0.01, 0.3],
+        -current,
+        |y, best, after| {
+            let m = qualities_at(mesh, adj, v, y, after);
+            (-m < best - 1e-6
+                && (current > 0.0 || keeps_valid(adj, v, q, after))
+                && keeps_shape(mesh, adj, v, x, y, stretch))
+            .then_some(-m)
+        },
+    )
+}
+
+/// The pattern searches' trial directions (with a descent direction where there is one).
+const AXES: [DVec3; 6] = [
+    DVec3::X,
+    DVec3::NEG_X,
+    DVec3::Y,
+    DVec3::NEG_Y,
+    DVec3::Z,
+    DVec3::NEG_Z,
+];
+
+/// A pattern search for vertex `v`: at each of the `steps` (in its mean edge lengths) in
+/// turn, every direction of `dirs` brought into the plane the vertex moves in is tried, the
+/// trial point placed as its freedom says; `score(y, best, after)` scores a trial against the
+/// best score so far (lower is better), leaving the qualities of the hexes around `v` at `y`
+/// in `after`, or refuses it. The best trial at the first step where one is taken wins over
+/// `start`, the current position's score.
+#[allow(clippy::too_many_arguments)]
+fn pattern_search(
+    mesh: &HexMesh,
+    adj: &Adjacency,
+    v: usize,
+    freedom: Freedom,
+    target: Option<&dyn Target>,
+    dirs: &[DVec3],
+    steps: &[f64],
+    start: f64,
+    mut score: impl FnMut(DVec3, f64, &mut Vec<f64>) -> Option<f64>,
+) -> Option<Move> {
+    let x = mesh.positions[v];
+    let len = mean_edge(mesh, adj, v);
+    let normal = freedom.normal(target, x, LAST_STEP * len);
+    let mut best = (start, x);
+    let (mut best_qualities, mut after) = (Vec::new(), Vec::with_capacity(adj.of(v).len()));
+    for &h in steps {
+        for &d in dirs {
             let d = tangent(d, normal);
             if d.length_squared() < 1e-12 {
                 continue;
             }
             let y = freedom.place(target, x + d.normalize() * (h * len), h * len);
-            let m = qualities_at(mesh, adj, v, y, &mut after);
-            if m > best.0 + 1e-6
-                && (current > 0.0 || keeps_valid(adj, v, q, &after))
-                && keeps_shape(mesh, adj, v, x, y, stretch)
-            {
-                best = (m, y);
+            if let Some(s) = score(y, best.0, &mut after) {
+                best = (s, y);
                 std::mem::swap(&mut best_qualities, &mut after);
             }
         }
