@@ -994,8 +994,8 @@ fn polish_vertex(
         ..Energy::quality(CornerMeasure::MeanRatio)
     };
     let (_, g) = vertex_energy(mesh, adj, v, x, max_min);
-    let mut dirs = AXES.to_vec();
-    dirs.push((-g).normalize_or_zero());
+    let descent = (-g).normalize_or_zero();
+    let dirs: [DVec3; 7] = std::array::from_fn(|k| AXES.get(k).copied().unwrap_or(descent));
     // Steps in edge lengths, the first that raises the local minimum wins; the long one
     // comes last, for a vertex the short ones cannot free (a wall quad stuck as a dart
     // between its hexes' minima: dinopet.skel under a rigid motion, 0.412 without it).
