@@ -62,7 +62,8 @@ struct Wall {
 }
 
 impl Wall {
-    fn new(mesh: &HexMesh, freedom: &[Freedom], target: &dyn Target) -> Wall {
+    /// The wall of `mesh`, or `None` when no boundary quad slides.
+    fn new(mesh: &HexMesh, freedom: &[Freedom], target: &dyn Target) -> Option<Wall> {
         let slides = |q: &[u32; 4]| q.iter().all(|&v| freedom[v as usize] == Freedom::Slide);
         // The wall's index in `quads` of each boundary quad, if it is one.
         let mut wall_index = vec![u32::MAX; mesh.boundary_quads.len()];
@@ -72,6 +73,9 @@ impl Wall {
                 wall_index[i] = quads.len() as u32;
                 quads.push(*q);
             }
+        }
+        if quads.is_empty() {
+            return None;
         }
         let (offsets, entries) = csr(
             mesh.positions.len(),
@@ -83,7 +87,7 @@ impl Wall {
         // The boundary as triangles, two per boundary quad in its order.
         let nearest: Vec<Option<(usize, DVec3)>> = match SurfaceTarget::new(&boundary_trimesh(mesh))
         {
-            Ok(boundary) if !quads.is_empty() => target
+            Ok(boundary) => target
                 .coverage_samples()
                 .par_iter()
                 .map(|&(p, _)| {
@@ -95,13 +99,13 @@ impl Wall {
             _ => Vec::new(),
         };
         let (sample_offsets, samples) = csr(quads.len(), nearest.into_iter().flatten());
-        Wall {
+        Some(Wall {
             quads,
             offsets,
             entries,
             sample_offsets,
             samples,
-        }
+        })
     }
 
     fn of(&self, v: usize) -> &[u32] {
@@ -204,10 +208,9 @@ pub(super) fn fit_farthest(
     max_stretch: f64,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> usize {
-    let wall = Wall::new(mesh, freedom, target);
-    if wall.quads.is_empty() {
+    let Some(wall) = Wall::new(mesh, freedom, target) else {
         return 0;
-    }
+    };
     let floor = q
         .iter()
         .copied()

@@ -90,7 +90,7 @@ pub struct OptimizeOptions {
     /// vertex, both ways (see `optimize::fidelity`). The finish's measure sees angles only and
     /// leaves quads long across a bulge. Default value: `None`, which the pipeline makes
     /// `true` for the last mesh of surface jobs and `false` otherwise (thirty-sixth session:
-    /// santa.off 1.56 → 1.45 % of its diagonal, horse.off 1.49 → 1.33 %).
+    /// santa.off 1.56 → 1.26 % of its diagonal, horse.off 1.49 → 1.20 %).
     pub fit_farthest: Option<bool>,
 }
 

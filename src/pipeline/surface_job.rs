@@ -56,7 +56,7 @@ impl MeshOptions {
         opts.optimization.carry_interior.get_or_insert(true);
         opts.optimization.close_gaps.get_or_insert(true);
         // And after the finish, the wall round its farthest quads is slid nearer to the
-        // surface (15 runs: summed Hausdorff 30.75 → 29.53 %; santa.off within the bound).
+        // surface (15 runs: summed Hausdorff 30.75 → 27.42 %; santa.off within the bound).
         opts.optimization.fit_farthest.get_or_insert(true);
         opts.retry_below.get_or_insert(0.0);
         opts.fit_between_levels.get_or_insert(true);
