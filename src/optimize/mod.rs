@@ -374,19 +374,21 @@ fn try_move(
     keep: f64,
     stretch: f64,
     start: f64,
-) -> Option<(Move, f64)> {
+) -> Trial {
+    let mut floored = false;
+    let failed = |floored| Trial::Failed { floored };
     if freedom == Freedom::Fixed {
-        return None;
+        return failed(floored);
     }
     let x = mesh.positions[v];
     let (e0, g) = vertex_energy(mesh, adj, v, x, energy);
     let len = mean_edge(mesh, adj, v);
     if !g.is_finite() || g.length_squared() == 0.0 || len == 0.0 {
-        return None;
+        return failed(floored);
     }
     let dir = tangent(-g, freedom.normal(target, x, LAST_STEP * len)).normalize_or_zero();
     if dir == DVec3::ZERO {
-        return None;
+        return failed(floored);
     }
     let old_min = if untangling.is_some() {
         f64::NEG_INFINITY
@@ -411,7 +413,9 @@ fn try_move(
             let accepted = if untangling.is_some() {
                 keeps_valid(adj, v, q, &after)
             } else {
-                least >= old_min.min(keep)
+                let above_floor = least >= old_min.min(keep);
+                floored |= !above_floor;
+                above_floor
                     && (old_min > 0.0 || keeps_valid(adj, v, q, &after))
                     && keeps_shape(mesh, adj, v, x, y, stretch)
             };
@@ -420,12 +424,21 @@ fn try_move(
                     to: y,
                     qualities: after,
                 };
-                return Some((to, fraction));
+                return Trial::Moved(to, fraction);
             }
         }
         fraction *= 0.5;
     }
-    None
+    failed(floored)
+}
+
+/// What [`try_move`] did with a vertex.
+enum Trial {
+    /// Accepted: the move, and the step it took (in mean edges).
+    Moved(Move, f64),
+    /// Turned down; `floored` when a trial was refused only because it went below the floor
+    /// (`keep`), so that a phase with another floor may accept it.
+    Failed { floored: bool },
 }
 
 fn freedoms(mesh: &HexMesh, target: Option<&dyn Target>, opts: &OptimizeOptions) -> Vec<Freedom> {
@@ -574,6 +587,7 @@ pub fn optimize_until(
             opts.keep_threshold,
             0.0,
             None,
+            None,
         );
         eps_rel = (eps_rel * 0.7).max(1e-4);
         stats.untangle_sweeps += 1;
@@ -582,14 +596,15 @@ pub fn optimize_until(
     trace_phase("untangle", stats.untangle_sweeps, &q);
     // A sweep of the quality phase and of the finish: a vertex is tried again only if a hex
     // around it changed in the previous sweep and is below `active_below` (in the finish with
-    // the inverse scaled Jacobian, `finish_active_below`).
+    // the inverse scaled Jacobian, `finish_active_below`), and it is not `settled`.
     let sweep_changed = |mesh: &mut HexMesh,
                          q: &mut [f64],
                          changed: &[bool],
                          freedom: &[Freedom],
                          energy: Energy,
                          keep: f64,
-                         steps: Option<&mut [f64]>| {
+                         steps: Option<&mut [f64]>,
+                         settled: &mut Settled| {
         // The mean ratio sees edge lengths; the finish's measure needs the guard, and it
         // straightens hexes the mean ratio leaves alone.
         let (below, stretch) = if energy.measure == CornerMeasure::MeanRatio {
@@ -599,23 +614,38 @@ pub fn optimize_until(
         };
         let active = active_changed(mesh, &adj, q, changed, below);
         sweep(
-            mesh, &adj, q, &classes, &active, freedom, target, energy, None, keep, stretch, steps,
+            mesh,
+            &adj,
+            q,
+            &classes,
+            &active,
+            freedom,
+            target,
+            energy,
+            None,
+            keep,
+            stretch,
+            steps,
+            Some(settled),
         )
     };
     // Quality: the acceptance test never lets a vertex's worst hex get worse below
     // `keep_threshold`, so it runs on partly tangled meshes too.
-    let quality_sweep = |mesh: &mut HexMesh, q: &mut [f64], changed: &[bool]| {
-        let energy = Energy::quality(CornerMeasure::MeanRatio);
-        sweep_changed(
-            mesh,
-            q,
-            changed,
-            &freedom,
-            energy,
-            opts.keep_threshold,
-            None,
-        )
-    };
+    let quality_sweep =
+        |mesh: &mut HexMesh, q: &mut [f64], changed: &[bool], settled: &mut Settled| {
+            let energy = Energy::quality(CornerMeasure::MeanRatio);
+            sweep_changed(
+                mesh,
+                q,
+                changed,
+                &freedom,
+                energy,
+                opts.keep_threshold,
+                None,
+                settled,
+            )
+        };
+    let mut quality_settled = Settled::new(mesh.positions.len());
     let mut last = (minimum(&q), mean(&q));
     let mut changed = vec![true; mesh.hexes.len()];
     while stats.quality_sweeps < opts.quality_sweeps && !stats.stopped {
@@ -623,7 +653,7 @@ pub fn optimize_until(
             stats.stopped = true;
             break;
         }
-        let moved = quality_sweep(mesh, &mut q, &changed);
+        let moved = quality_sweep(mesh, &mut q, &changed, &mut quality_settled);
         changed = hexes_touching(mesh, &moved);
         stats.quality_sweeps += 1;
         let now = (minimum(&q), mean(&q));
@@ -652,9 +682,12 @@ pub fn optimize_until(
                 opts.max_stretch,
             );
             stats.gap_moves += moved.len();
+            for &v in &moved {
+                quality_settled.unsettle_around(mesh, &adj, v);
+            }
             let mut changed = hexes_touching(mesh, &moved);
             for _ in 0..GAP_QUALITY_SWEEPS {
-                let moved = quality_sweep(mesh, &mut q, &changed);
+                let moved = quality_sweep(mesh, &mut q, &changed, &mut quality_settled);
                 stats.quality_sweeps += 1;
                 changed = hexes_touching(mesh, &moved);
             }
@@ -709,6 +742,7 @@ pub fn optimize_until(
                         keep: f64,
                         sweeps: usize,
                         steps: &mut [f64],
+                        settled: &mut Settled,
                         stats: &mut OptimizeStats| {
         let mut changed = vec![true; mesh.hexes.len()];
         for _ in 0..sweeps {
@@ -717,7 +751,9 @@ pub fn optimize_until(
                 break;
             }
             let remembered = opts.remember_steps.then_some(&mut *steps);
-            let moved = sweep_changed(mesh, q, &changed, &freedom, finish, keep, remembered);
+            let moved = sweep_changed(
+                mesh, q, &changed, &freedom, finish, keep, remembered, settled,
+            );
             changed = hexes_touching(mesh, &moved);
             stats.quality_sweeps += 1;
             tracing::trace!(
@@ -732,28 +768,37 @@ pub fn optimize_until(
         }
     };
     let mut finish_steps = vec![FIRST_STEP; mesh.positions.len()];
+    let mut finish_settled = Settled::new(mesh.positions.len());
     finish_phase(
         mesh,
         &mut q,
         keep,
         opts.finish_sweeps,
         &mut finish_steps,
+        &mut finish_settled,
         &mut stats,
     );
     trace_phase("finish", stats.quality_sweeps, &q);
     // A second round: the finish's hexes polished again (from there the pattern search climbs
     // higher than it did before the finish), then a short finish at the raised floor to win
-    // back the mean.
+    // back the mean. The same energy, freedoms and steps: what the first round settled and
+    // the polish did not touch stays settled.
     if opts.refinish_sweeps > 0 && !stats.stopped {
+        let before = mesh.positions.clone();
         polish_phase(mesh, &mut q, &freedom, &mut stats);
         trace_phase("second polish", stats.polish_sweeps, &q);
+        finish_settled.unsettle_moved(mesh, &adj, &before);
         let floor = minimum(&q);
+        if floor != keep {
+            finish_settled.new_floor();
+        }
         finish_phase(
             mesh,
             &mut q,
             floor,
             opts.refinish_sweeps,
             &mut finish_steps,
+            &mut finish_settled,
             &mut stats,
         );
         trace_phase("second finish", stats.quality_sweeps, &q);
@@ -865,13 +910,15 @@ fn sweep(
     keep: f64,
     stretch: f64,
     mut steps: Option<&mut [f64]>,
+    mut settled: Option<&mut Settled>,
 ) -> Vec<u32> {
     let mut moved = Vec::new();
     for class in classes {
         let live: &[f64] = q;
-        let tried: Vec<(u32, Option<(Move, f64)>)> = class
+        let known = settled.as_deref();
+        let tried: Vec<(u32, Trial)> = class
             .par_iter()
-            .filter(|&&v| active[v as usize])
+            .filter(|&&v| active[v as usize] && !known.is_some_and(|s| s.is_settled(v)))
             .map(|&v| {
                 let f = freedom[v as usize];
                 let start = steps.as_deref().map_or(FIRST_STEP, |s| s[v as usize]);
@@ -884,12 +931,20 @@ fn sweep(
             .collect();
         for (v, result) in tried {
             let next = match result {
-                Some((to, step)) => {
+                Trial::Moved(to, step) => {
                     apply(mesh, adj, q, v, to);
                     moved.push(v);
+                    if let Some(s) = settled.as_deref_mut() {
+                        s.unsettle_around(mesh, adj, v);
+                    }
                     (2.0 * step).min(FIRST_STEP)
                 }
-                None => FIRST_STEP,
+                Trial::Failed { floored } => {
+                    if let Some(s) = settled.as_deref_mut() {
+                        s.settle(v, floored);
+                    }
+                    FIRST_STEP
+                }
             };
             if let Some(s) = steps.as_deref_mut() {
                 s[v as usize] = next;
@@ -897,6 +952,67 @@ fn sweep(
         }
     }
     moved
+}
+
+/// The vertices whose last trial in a phase was turned down and around which nothing moved
+/// since: trying one again with the same energy, freedoms, floor and first step would
+/// compute the same refusal, so a sweep skips it. (The sweeps' own rule, a vertex is tried
+/// when a hex of it changed in the previous sweep, also tries those whose neighbours moved
+/// before their own trial, in an earlier colour, and every vertex at the start of the second
+/// finish.) A phase with another floor tries again those refused by the floor
+/// ([`Settled::new_floor`]).
+struct Settled {
+    settled: Vec<bool>,
+    /// Settled, and some trial of it was refused only by the floor.
+    floored: Vec<bool>,
+}
+
+impl Settled {
+    fn new(vertices: usize) -> Settled {
+        Settled {
+            settled: vec![false; vertices],
+            floored: vec![false; vertices],
+        }
+    }
+
+    fn is_settled(&self, v: u32) -> bool {
+        self.settled[v as usize]
+    }
+
+    fn settle(&mut self, v: u32, floored: bool) {
+        self.settled[v as usize] = true;
+        self.floored[v as usize] = floored;
+    }
+
+    /// The vertices of the hexes around `v`, which moved, are to be tried again.
+    fn unsettle_around(&mut self, mesh: &HexMesh, adj: &Adjacency, v: u32) {
+        for &(h, _) in adj.of(v as usize) {
+            for &w in &mesh.hexes[h as usize] {
+                self.settled[w as usize] = false;
+                self.floored[w as usize] = false;
+            }
+        }
+    }
+
+    /// After moves made outside the sweeps (`before` the positions then): the vertices
+    /// around each vertex that moved are to be tried again.
+    fn unsettle_moved(&mut self, mesh: &HexMesh, adj: &Adjacency, before: &[DVec3]) {
+        for (v, (a, b)) in before.iter().zip(&mesh.positions).enumerate() {
+            if a != b {
+                self.unsettle_around(mesh, adj, v as u32);
+            }
+        }
+    }
+
+    /// The floor changes: the vertices it refused are to be tried again.
+    fn new_floor(&mut self) {
+        for (s, f) in self.settled.iter_mut().zip(&mut self.floored) {
+            if *f {
+                *s = false;
+                *f = false;
+            }
+        }
+    }
 }
 
 /// Moves vertex `v` and its hexes' live qualities. The vertices of a colour share no hex,

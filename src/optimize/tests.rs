@@ -679,6 +679,7 @@ fn untangling_keeps_every_vertex_on_its_leash() {
                 0.7,
                 0.0,
                 None,
+                None,
             )
             .len();
         }
@@ -729,7 +730,7 @@ fn live_qualities_follow_every_move_bit_for_bit() {
             let steps = remember.map(|()| &mut steps[..]);
             let moved = sweep(
                 &mut m, &adj, &mut q, &classes, &all, &freedom, None, energy, untangling, 0.7, 0.0,
-                steps,
+                steps, None,
             );
             moves += moved.len();
             assert_eq!(q, adj.qualities(&m));
@@ -909,4 +910,123 @@ fn the_fidelity_polish_brings_the_farthest_quads_nearer() {
             assert!(sphere.distance(*p) < 1e-9, "vertex {v} left the sphere");
         }
     }
+}
+
+/// Sweeps of the mean ratio over `m` at floor `keep` as the optimizer runs them (a vertex
+/// tried when a hex of it changed in the previous sweep, every hex below 1 counting), with
+/// or without [`Settled`]; returns how many of the vertices to try were settled at the
+/// start of their sweep.
+#[allow(clippy::too_many_arguments)]
+fn settled_sweeps(
+    m: &mut HexMesh,
+    adj: &Adjacency,
+    q: &mut [f64],
+    freedom: &[Freedom],
+    classes: &[Vec<u32>],
+    keep: f64,
+    sweeps: usize,
+    mut settled: Option<&mut Settled>,
+) -> usize {
+    let energy = Energy::quality(CornerMeasure::MeanRatio);
+    let mut changed = vec![true; m.hexes.len()];
+    let mut skipped = 0;
+    for _ in 0..sweeps {
+        let active = active_changed(m, adj, q, &changed, 1.0);
+        if let Some(s) = settled.as_deref() {
+            skipped += (0..m.positions.len())
+                .filter(|&v| active[v] && s.is_settled(v as u32))
+                .count();
+        }
+        let moved = sweep(
+            m,
+            adj,
+            q,
+            classes,
+            &active,
+            freedom,
+            None,
+            energy,
+            None,
+            keep,
+            0.0,
+            None,
+            settled.as_deref_mut(),
+        );
+        changed = hexes_touching(m, &moved);
+        if moved.is_empty() {
+            break;
+        }
+    }
+    skipped
+}
+
+/// A vertex whose trial was refused, with nothing moved around it since, is skipped by the
+/// next sweeps: the same moves, bit for bit, as trying it again, and some skipped. A phase
+/// at a lower floor tries again the vertices the old floor refused: without that, the mesh
+/// would differ.
+#[test]
+fn settled_vertices_are_skipped_without_changing_any_move() {
+    let start = jittered_block(6, 23, 0.45);
+    let adj = Adjacency::new(&start, Judge::Verdict);
+    let freedom = freedoms(&start, None, &OptimizeOptions::DEFAULT);
+    let movable: Vec<bool> = freedom.iter().map(|f| *f != Freedom::Fixed).collect();
+    let classes = colour(&start, &adj, &movable);
+    let q0 = adj.qualities(&start);
+    // The first phase's floor refuses every move that lowers a vertex's worst hex; the
+    // second's (0) takes any that keeps the hexes valid. The first runs to convergence, so
+    // that in the second only the vertices its floor refused can move.
+    let (high, low) = (1.0, 0.0);
+    let run = |new_floor: bool| {
+        let (mut m, mut q) = (start.clone(), q0.clone());
+        let mut s = Settled::new(start.positions.len());
+        let mut skipped = settled_sweeps(
+            &mut m,
+            &adj,
+            &mut q,
+            &freedom,
+            &classes,
+            high,
+            40,
+            Some(&mut s),
+        );
+        let floored = s.floored.iter().filter(|&&f| f).count();
+        if new_floor {
+            s.new_floor();
+        }
+        skipped += settled_sweeps(
+            &mut m,
+            &adj,
+            &mut q,
+            &freedom,
+            &classes,
+            low,
+            6,
+            Some(&mut s),
+        );
+        (m.positions, q, skipped, floored)
+    };
+    let plain = {
+        let (mut m, mut q) = (start.clone(), q0.clone());
+        settled_sweeps(&mut m, &adj, &mut q, &freedom, &classes, high, 40, None);
+        settled_sweeps(&mut m, &adj, &mut q, &freedom, &classes, low, 6, None);
+        (m.positions, q)
+    };
+    let (positions, q, skipped, floored) = run(true);
+    assert_eq!(positions, plain.0);
+    assert_eq!(q, plain.1);
+    assert_eq!(
+        q,
+        adj.qualities(&{
+            let mut m = start.clone();
+            m.positions = positions.clone();
+            m
+        })
+    );
+    assert!(skipped > 0, "no trial was skipped");
+    assert!(floored > 0, "the high floor refused nothing");
+    let (stale, ..) = run(false);
+    assert_ne!(
+        stale, plain.0,
+        "the floored vertices were never tried again"
+    );
 }
