@@ -9,11 +9,12 @@ use super::{
     CancelOnly, Clock, MeshOptions, MeshOutput, Observer, PipelineError, SURFACE_POSE_RETRIES,
     mesh_with_retries, pads_before_subdivision, pose,
 };
-use crate::extract::{ExtractError, extract_skeleton_with_target};
+use crate::extract::{ExtractError, ExtractOptions, ExtractStats, extract_skeleton_with_target};
 use crate::fit::{SurfaceTarget, boundary_distance, boundary_distance_to};
 use crate::pose::Pose;
 use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
+use std::sync::{Arc, Mutex};
 
 /// The Hausdorff distance between a surface job's mesh boundary and its surface, relative to
 /// the surface's bounding-box diagonal, that the padding retry aims at (issue 5's bound).
@@ -94,8 +95,9 @@ pub fn mesh_surface(
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
-    let first = mesh_surface_at_level(surface, skeleton, opts, observer)?;
-    retry_finer(first, surface, skeleton, opts, observer)
+    let posed = Posed::default();
+    let first = mesh_surface_at_level(surface, skeleton, &posed, opts, observer)?;
+    retry_finer(first, surface, skeleton, &posed, opts, observer)
 }
 
 /// [`mesh_surface`] at the subdivision levels of `opts`: the first run and its pose and
@@ -103,6 +105,7 @@ pub fn mesh_surface(
 fn mesh_surface_at_level(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
+    posed: &Posed,
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
@@ -113,12 +116,12 @@ fn mesh_surface_at_level(
     let retries = pose_retries(opts, SURFACE_POSE_RETRIES);
     let deferred = first_pose.is_none() && retries > 0;
     let mut best = match &first_pose {
-        Some(pose) => mesh_surface_in(surface, skeleton, opts, observer, pose)?,
-        None => mesh_surface_as_posed(surface, skeleton, opts, observer, !deferred)?,
+        Some(pose) => mesh_surface_in(surface, skeleton, posed, opts, observer, pose)?,
+        None => mesh_surface_as_posed(surface, skeleton, posed, opts, observer, !deferred)?,
     };
     let padding_later = |out: MeshOutput| {
         if deferred {
-            retry_padding_of(out, surface, skeleton, opts, observer)
+            retry_padding_of(out, surface, skeleton, posed, opts, observer)
         } else {
             Ok(out)
         }
@@ -138,7 +141,7 @@ fn mesh_surface_at_level(
         retries,
         observer,
         &wants_pose_retry,
-        &|pose, quiet| mesh_surface_in(surface, skeleton, opts, quiet, pose),
+        &|pose, quiet| mesh_surface_in(surface, skeleton, posed, opts, quiet, pose),
     )?;
     if !retried {
         return padding_later(best);
@@ -153,6 +156,7 @@ fn retry_finer(
     first: MeshOutput,
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
+    posed: &Posed,
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
@@ -178,7 +182,7 @@ fn retry_finer(
         ..opts.clone()
     };
     let quiet = CancelOnly(observer);
-    let finer = mesh_surface_at_level(surface, skeleton, &finer_opts, &quiet)?;
+    let finer = mesh_surface_at_level(surface, skeleton, posed, &finer_opts, &quiet)?;
     clock.stop();
     let faults = |out: &MeshOutput| {
         let r = &out.report;
@@ -231,6 +235,7 @@ fn retry_padding_of(
     out: MeshOutput,
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
+    posed: &Posed,
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
@@ -242,11 +247,11 @@ fn retry_padding_of(
     let Some(input) = skeleton.or(out.extracted.as_ref()).cloned() else {
         return Ok(out);
     };
-    let target = SurfaceTarget::new(surface)?;
+    let made = posed.made(surface, None, observer)?;
     let job = Job {
         input: &input,
         surface,
-        target: &target,
+        target: &made.target,
         observer,
     };
     // The extraction is the first run's, whichever run is kept.
@@ -278,6 +283,7 @@ fn wants_pose_retry(out: &MeshOutput) -> bool {
 fn mesh_surface_in(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
+    posed: &Posed,
     opts: &MeshOptions,
     observer: &dyn Observer,
     pose: &Pose,
@@ -288,6 +294,7 @@ fn mesh_surface_in(
     let out = mesh_surface_as_posed(
         &posed_surface,
         posed_skeleton.as_ref(),
+        posed,
         &opts,
         observer,
         true,
@@ -306,6 +313,7 @@ fn mesh_surface_in(
 fn mesh_surface_as_posed(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
+    posed: &Posed,
     opts: &MeshOptions,
     observer: &dyn Observer,
     retry_padding: bool,
@@ -316,20 +324,15 @@ fn mesh_surface_as_posed(
     if skeleton.is_none() {
         clock.start("extract")?;
     }
-    let target = SurfaceTarget::new(surface)?;
-    let (extracted, stats) = match skeleton {
-        Some(_) => (None, None),
-        None => {
-            let (sk, stats) =
-                extract_skeleton_with_target(surface, &target, &opts.extraction, &|| {
-                    observer.canceled()
-                })
-                .map_err(|e| match e {
-                    ExtractError::Canceled => PipelineError::Canceled { stage: "extract" },
-                    other => PipelineError::Extraction(other),
-                })?;
-            (Some(sk), Some(stats))
-        }
+    let made = posed.made(
+        surface,
+        skeleton.is_none().then_some(&opts.extraction),
+        observer,
+    )?;
+    let target = &made.target;
+    let (extracted, stats) = match &made.extraction {
+        Some((sk, stats)) => (Some(sk.clone()), Some(stats.clone())),
+        None => (None, None),
     };
     let input = match (skeleton, &extracted) {
         (Some(sk), _) | (None, Some(sk)) => sk,
@@ -337,12 +340,12 @@ fn mesh_surface_as_posed(
     };
     let padding_chosen = opts.padding.before_subdivision.is_some();
     let opts = opts.for_surface_job();
-    let mut out = mesh_with_retries(input, Some(&target), &opts, clock)?;
+    let mut out = mesh_with_retries(input, Some(target), &opts, clock)?;
     if retry_padding && !padding_chosen && pads_before_subdivision(&opts) {
         let job = Job {
             input,
             surface,
-            target: &target,
+            target,
             observer,
         };
         out = job.retry_padding(out, &opts)?;
@@ -350,6 +353,67 @@ fn mesh_surface_as_posed(
     out.report.extraction = stats;
     out.extracted = extracted;
     Ok(out)
+}
+
+/// The targets and extractions of the poses a surface job has been meshed in. Both are
+/// functions of the posed surface (and the extraction options) alone, so a later run in a pose
+/// met before — the finer level's runs, the padding retry — starts from them: santa.off's
+/// finer run made as given extracted again the skeleton of its first run.
+#[derive(Default)]
+struct Posed {
+    made: Mutex<Vec<Arc<PosedSurface>>>,
+}
+
+/// One pose's surface, with its target and, unless a skeleton was given, its extraction.
+struct PosedSurface {
+    surface: TriangleSurface,
+    target: SurfaceTarget,
+    extraction: Option<(Skeleton, ExtractStats)>,
+    options: ExtractOptions,
+}
+
+impl Posed {
+    /// The target of `surface`, and its skeleton extracted with `extraction` when asked for:
+    /// made before, or made now and kept.
+    fn made(
+        &self,
+        surface: &TriangleSurface,
+        extraction: Option<&ExtractOptions>,
+        observer: &dyn Observer,
+    ) -> Result<Arc<PosedSurface>, PipelineError> {
+        let fits = |p: &PosedSurface| {
+            p.surface == *surface
+                && extraction.is_none_or(|o| p.extraction.is_some() && p.options == *o)
+        };
+        let made = self.made.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(p) = made.iter().find(|p| fits(p)) {
+            tracing::debug!("pose met before: its target and extraction reused");
+            return Ok(Arc::clone(p));
+        }
+        drop(made);
+        let target = SurfaceTarget::new(surface)?;
+        let extraction_made = match extraction {
+            None => None,
+            Some(o) => Some(
+                extract_skeleton_with_target(surface, &target, o, &|| observer.canceled())
+                    .map_err(|e| match e {
+                        ExtractError::Canceled => PipelineError::Canceled { stage: "extract" },
+                        other => PipelineError::Extraction(other),
+                    })?,
+            ),
+        };
+        let p = Arc::new(PosedSurface {
+            surface: surface.clone(),
+            target,
+            extraction: extraction_made,
+            options: extraction.copied().unwrap_or_default(),
+        });
+        self.made
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(Arc::clone(&p));
+        Ok(p)
+    }
 }
 
 /// What a second run of a surface job needs.
@@ -437,6 +501,43 @@ mod tests {
         }
         // santa.off's first run (6 688 hexes, 564 padded first) and its finer run as given.
         assert_eq!(finer_hex_count(6688, 564, true, 2), 35456.0);
+    }
+
+    /// A pose met before gets the target and extraction made then (the same objects); another
+    /// surface, or other extraction options, get their own. The job's output is the same
+    /// whether the finer level's run extracts again or not (checked on santa.off and its two
+    /// rigid motions: the same bits).
+    #[test]
+    fn a_pose_met_before_reuses_its_target_and_extraction() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/capsule.off");
+        let (capsule, _) =
+            crate::surface::read_surface(path.as_ref(), &Default::default()).unwrap();
+        let mut moved = capsule.clone();
+        for p in &mut moved.positions {
+            p.x += 0.5;
+        }
+        let posed = Posed::default();
+        let silent = super::super::Silent;
+        let options = ExtractOptions::default();
+        let first = posed.made(&capsule, Some(&options), &silent).unwrap();
+        let (skeleton, _) = first.extraction.as_ref().unwrap();
+        assert!(skeleton.positions.len() >= 2);
+        let again = posed.made(&capsule, Some(&options), &silent).unwrap();
+        assert!(Arc::ptr_eq(&first, &again));
+        // A target alone (the padding retry's) is the one made with the extraction.
+        let target_only = posed.made(&capsule, None, &silent).unwrap();
+        assert!(Arc::ptr_eq(&first, &target_only));
+        let other = posed.made(&moved, Some(&options), &silent).unwrap();
+        assert!(!Arc::ptr_eq(&first, &other));
+        let (moved_skeleton, _) = other.extraction.as_ref().unwrap();
+        assert_ne!(moved_skeleton.positions, skeleton.positions);
+        let finer = ExtractOptions {
+            smoothing_iterations: options.smoothing_iterations + 1,
+            ..options
+        };
+        let refined = posed.made(&capsule, Some(&finer), &silent).unwrap();
+        assert!(!Arc::ptr_eq(&first, &refined));
+        assert_eq!(posed.made.lock().unwrap().len(), 3);
     }
 
     #[test]
