@@ -355,14 +355,19 @@ fn mesh_surface_as_posed(
     Ok(out)
 }
 
-/// The targets and extractions of the poses a surface job has been meshed in. Both are
-/// functions of the posed surface (and the extraction options) alone, so a later run in a pose
-/// met before — the finer level's runs, the padding retry — starts from them: santa.off's
-/// finer run made as given extracted again the skeleton of its first run.
+/// The targets and extractions of the first [`POSES_KEPT`] poses a surface job has been
+/// meshed in. Both are functions of the posed surface (and the extraction options) alone, so
+/// a later run in a pose met before — the finer level's runs, the padding retry — starts from
+/// them: santa.off's finer run made as given extracted again the skeleton of its first run.
 #[derive(Default)]
 struct Posed {
     made: Mutex<Vec<Arc<PosedSurface>>>,
 }
+
+/// How many poses' targets [`Posed`] keeps: the first run's and its canonical pose's (the
+/// default pose retry). A target (its BVH, normals and the posed surface) takes several times
+/// the surface's own memory, and a job with more pose retries would keep one per pose.
+const POSES_KEPT: usize = 2;
 
 /// One pose's surface, with its target and, unless a skeleton was given, its extraction.
 struct PosedSurface {
@@ -408,10 +413,10 @@ impl Posed {
             extraction: extraction_made,
             options: extraction.copied().unwrap_or_default(),
         });
-        self.made
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push(Arc::clone(&p));
+        let mut made = self.made.lock().unwrap_or_else(|e| e.into_inner());
+        if made.len() < POSES_KEPT {
+            made.push(Arc::clone(&p));
+        }
         Ok(p)
     }
 }
@@ -504,9 +509,9 @@ mod tests {
     }
 
     /// A pose met before gets the target and extraction made then (the same objects); another
-    /// surface, or other extraction options, get their own. The job's output is the same
-    /// whether the finer level's run extracts again or not (checked on santa.off and its two
-    /// rigid motions: the same bits).
+    /// surface, or other extraction options, get their own, and only the first
+    /// [`POSES_KEPT`] are kept. The job's output is the same whether the finer level's run
+    /// extracts again or not (checked on santa.off and its two rigid motions: the same bits).
     #[test]
     fn a_pose_met_before_reuses_its_target_and_extraction() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/capsule.off");
@@ -537,7 +542,17 @@ mod tests {
         };
         let refined = posed.made(&capsule, Some(&finer), &silent).unwrap();
         assert!(!Arc::ptr_eq(&first, &refined));
-        assert_eq!(posed.made.lock().unwrap().len(), 3);
+        assert_eq!(POSES_KEPT, 2);
+        assert_eq!(posed.made.lock().unwrap().len(), 2);
+        let again = posed.made(&capsule, Some(&finer), &silent).unwrap();
+        assert!(!Arc::ptr_eq(&refined, &again), "a third pose is not kept");
+        let (a, _) = refined.extraction.as_ref().unwrap();
+        let (b, _) = again.extraction.as_ref().unwrap();
+        assert_eq!(a.positions, b.positions);
+        assert!(Arc::ptr_eq(
+            &other,
+            &posed.made(&moved, None, &silent).unwrap()
+        ));
     }
 
     #[test]
