@@ -23,6 +23,7 @@
 pub mod allocator;
 mod bounds;
 pub mod connection;
+mod csr;
 mod eigen;
 pub mod extract;
 pub mod fit;

@@ -15,6 +15,7 @@
 use super::{
     AXES, Adjacency, Freedom, Move, apply, keeps_shape, live_min, pattern_search, qualities_at,
 };
+use crate::csr::csr;
 use crate::fit::{SurfaceTarget, Target, boundary_trimesh};
 use crate::hexmesh::HexMesh;
 use glam::DVec3;
@@ -172,27 +173,6 @@ impl Wall {
         }
         far
     }
-}
-
-/// Compressed rows: for `rows` rows, the values of the `(row, value)` pairs in row order.
-fn csr<T: Copy + Default>(
-    rows: usize,
-    pairs: impl Iterator<Item = (usize, T)> + Clone,
-) -> (Vec<u32>, Vec<T>) {
-    let mut offsets = vec![0u32; rows + 1];
-    for (r, _) in pairs.clone() {
-        offsets[r + 1] += 1;
-    }
-    for r in 0..rows {
-        offsets[r + 1] += offsets[r];
-    }
-    let mut next = offsets.clone();
-    let mut values = vec![T::default(); offsets[rows] as usize];
-    for (r, value) in pairs {
-        values[next[r] as usize] = value;
-        next[r] += 1;
-    }
-    (offsets, values)
 }
 
 /// The polish (module documentation) on the sliding vertices of `freedom`, with the live

@@ -181,24 +181,12 @@ impl Adjacency {
         }
     }
     fn new(mesh: &HexMesh, judge: Judge) -> Adjacency {
-        let n = mesh.positions.len();
-        let mut offsets = vec![0u32; n + 1];
-        for h in &mesh.hexes {
-            for &v in h {
-                offsets[v as usize + 1] += 1;
-            }
-        }
-        for v in 0..n {
-            offsets[v + 1] += offsets[v];
-        }
-        let mut fill = offsets.clone();
-        let mut entries = vec![(0u32, 0u8); offsets[n] as usize];
-        for (hi, h) in mesh.hexes.iter().enumerate() {
-            for (k, &v) in h.iter().enumerate() {
-                entries[fill[v as usize] as usize] = (hi as u32, k as u8);
-                fill[v as usize] += 1;
-            }
-        }
+        let corners = mesh.hexes.iter().enumerate().flat_map(|(hi, h)| {
+            h.iter()
+                .enumerate()
+                .map(move |(k, &v)| (v as usize, (hi as u32, k as u8)))
+        });
+        let (offsets, entries) = crate::csr::csr(mesh.positions.len(), corners);
         Adjacency {
             offsets,
             entries,

@@ -62,23 +62,12 @@ impl Skeleton {
 
     /// For each vertex, its incident edges (indices into `edges`), in edge order.
     pub fn incident_edges(&self) -> Incidence {
-        let n = self.positions.len();
-        let mut offsets = vec![0u32; n + 1];
-        for &[a, b] in &self.edges {
-            offsets[a as usize + 1] += 1;
-            offsets[b as usize + 1] += 1;
-        }
-        for v in 0..n {
-            offsets[v + 1] += offsets[v];
-        }
-        let mut fill = offsets.clone();
-        let mut edges = vec![0u32; offsets[n] as usize];
-        for (e, &[a, b]) in self.edges.iter().enumerate() {
-            for v in [a, b] {
-                edges[fill[v as usize] as usize] = e as u32;
-                fill[v as usize] += 1;
-            }
-        }
+        let ends = self
+            .edges
+            .iter()
+            .enumerate()
+            .flat_map(|(e, &[a, b])| [(a as usize, e as u32), (b as usize, e as u32)]);
+        let (offsets, edges) = crate::csr::csr(self.positions.len(), ends);
         Incidence { offsets, edges }
     }
 
