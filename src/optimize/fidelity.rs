@@ -13,7 +13,8 @@
 //! uncovered beside it.
 
 use super::{
-    AXES, Adjacency, Freedom, Move, apply, keeps_shape, live_min, pattern_search, qualities_at,
+    AXES, Adjacency, Freedom, Move, Settled, apply, keeps_shape, live_min, over_classes,
+    pattern_search, qualities_at,
 };
 use crate::csr::csr;
 use crate::fit::{SurfaceTarget, Target, boundary_trimesh};
@@ -206,7 +207,7 @@ pub(super) fn fit_farthest(
         .collect();
     // A vertex whose try failed is not tried again until a vertex of its hexes moves: its
     // trials would see the same quads and hexes.
-    let mut settled = vec![false; mesh.positions.len()];
+    let mut settled = Settled::new(mesh.positions.len());
     let mut moves = 0;
     for round in 0..FIDELITY_ROUNDS {
         if stop() {
@@ -215,41 +216,25 @@ pub(super) fn fit_farthest(
         let farthest = distances.iter().copied().fold(0.0, f64::max);
         let from = FARTHEST_SHARE * farthest;
         let mut moved = Vec::new();
-        for class in classes {
-            let live: &[f64] = q;
-            let mesh_now: &HexMesh = mesh;
-            let tried: Vec<(u32, Option<Move>)> = class
-                .par_iter()
-                .filter(|&&v| {
-                    let v = v as usize;
-                    freedom[v] == Freedom::Slide
-                        && !settled[v]
-                        && wall.of(v).iter().any(|&i| distances[i as usize] >= from)
-                })
-                .map(|&v| {
-                    let to = nearer(
-                        mesh_now,
-                        adj,
-                        live,
-                        &wall,
-                        v as usize,
-                        target,
-                        floor,
-                        max_stretch,
-                    );
-                    (v, to)
-                })
-                .collect();
-            for (v, to) in tried {
-                match to {
-                    Some(to) => {
-                        apply(mesh, adj, q, v, to);
-                        moved.push(v);
-                    }
-                    None => settled[v as usize] = true,
+        over_classes(
+            mesh,
+            q,
+            classes,
+            &mut settled,
+            |mesh, live, settled, v| {
+                let candidate = freedom[v] == Freedom::Slide
+                    && !settled.is_settled(v as u32)
+                    && wall.of(v).iter().any(|&i| distances[i as usize] >= from);
+                candidate.then(|| nearer(mesh, adj, live, &wall, v, target, floor, max_stretch))
+            },
+            |mesh, q, settled, v, to| match to {
+                Some(to) => {
+                    apply(mesh, adj, q, v, to);
+                    moved.push(v);
                 }
-            }
-        }
+                None => settled.settle(v, false),
+            },
+        );
         tracing::trace!(round, farthest, moved = moved.len(), "fidelity round");
         if moved.is_empty() {
             break;
@@ -260,11 +245,7 @@ pub(super) fn fit_farthest(
             for &i in wall.of(v as usize) {
                 touched[i as usize] = true;
             }
-            for &(h, _) in adj.of(v as usize) {
-                for &w in &mesh.hexes[h as usize] {
-                    settled[w as usize] = false;
-                }
-            }
+            settled.unsettle_around(mesh, adj, v);
         }
         let mesh_now: &HexMesh = mesh;
         distances

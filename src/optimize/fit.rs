@@ -5,7 +5,7 @@
 
 use super::{
     Adjacency, Freedom, Judge, Move, OptimizeOptions, apply, colour, freedoms, keeps_shape,
-    keeps_valid, live_min, local_min_sj, mean_edge, qualities_at,
+    keeps_valid, live_min, local_min_sj, mean_edge, over_classes, qualities_at,
 };
 use crate::fit::Target;
 use crate::hexmesh::{HEX_EDGES, HexMesh};
@@ -140,36 +140,36 @@ pub(super) fn close_gaps(
     max_stretch: f64,
 ) -> Vec<u32> {
     let mut moved = Vec::new();
-    for class in classes {
-        let live: &[f64] = q;
-        let updates: Vec<(u32, Move)> = class
-            .par_iter()
-            .filter(|&&v| freedom[v as usize] == Freedom::Slide)
-            .filter_map(|&v| {
-                let v = v as usize;
-                let x = mesh.positions[v];
-                let to = target.closest_point(x);
-                if (to - x).length() < GAP_TOLERANCE * mean_edge(mesh, adj, v) {
-                    return None;
-                }
-                let old = live_min(adj, v, live);
-                let mut after = Vec::new();
-                let (y, _) = approach(mesh, adj, v, to, &mut after, |least, after| {
-                    least >= old.min(GAP_FLOOR) && (old > 0.0 || keeps_valid(adj, v, live, after))
-                })
-                .filter(|&(y, _)| keeps_shape(mesh, adj, v, x, y, max_stretch))?;
-                let step = Move {
-                    to: y,
-                    qualities: after,
-                };
-                Some((v as u32, step))
+    over_classes(
+        mesh,
+        q,
+        classes,
+        &mut (),
+        |mesh, live, (), v| {
+            if freedom[v] != Freedom::Slide {
+                return None;
+            }
+            let x = mesh.positions[v];
+            let to = target.closest_point(x);
+            if (to - x).length() < GAP_TOLERANCE * mean_edge(mesh, adj, v) {
+                return None;
+            }
+            let old = live_min(adj, v, live);
+            let mut after = Vec::new();
+            let (y, _) = approach(mesh, adj, v, to, &mut after, |least, after| {
+                least >= old.min(GAP_FLOOR) && (old > 0.0 || keeps_valid(adj, v, live, after))
             })
-            .collect();
-        for (v, step) in updates {
+            .filter(|&(y, _)| keeps_shape(mesh, adj, v, x, y, max_stretch))?;
+            Some(Move {
+                to: y,
+                qualities: after,
+            })
+        },
+        |mesh, q, (), v, step| {
             apply(mesh, adj, q, v, step);
             moved.push(v);
-        }
-    }
+        },
+    );
     moved
 }
 

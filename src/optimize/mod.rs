@@ -897,27 +897,26 @@ fn sweep(
     untangling: Option<&Leash>,
     keep: f64,
     stretch: f64,
-    mut steps: Option<&mut [f64]>,
-    mut settled: Option<&mut Settled>,
+    steps: Option<&mut [f64]>,
+    settled: Option<&mut Settled>,
 ) -> Vec<u32> {
     let mut moved = Vec::new();
-    for class in classes {
-        let live: &[f64] = q;
-        let known = settled.as_deref();
-        let tried: Vec<(u32, Trial)> = class
-            .par_iter()
-            .filter(|&&v| active[v as usize] && !known.is_some_and(|s| s.is_settled(v)))
-            .map(|&v| {
-                let f = freedom[v as usize];
-                let start = steps.as_deref().map_or(FIRST_STEP, |s| s[v as usize]);
-                let tried = try_move(
-                    mesh, adj, live, v as usize, f, target, energy, untangling, keep, stretch,
-                    start,
-                );
-                (v, tried)
-            })
-            .collect();
-        for (v, result) in tried {
+    over_classes(
+        mesh,
+        q,
+        classes,
+        &mut (steps, settled),
+        |mesh, live, (steps, settled), v| {
+            let skip = settled.as_deref().is_some_and(|s| s.is_settled(v as u32));
+            if !active[v] || skip {
+                return None;
+            }
+            let start = steps.as_deref().map_or(FIRST_STEP, |s| s[v]);
+            Some(try_move(
+                mesh, adj, live, v, freedom[v], target, energy, untangling, keep, stretch, start,
+            ))
+        },
+        |mesh, q, (steps, settled), v, result| {
             let next = match result {
                 Trial::Moved(to, step) => {
                     apply(mesh, adj, q, v, to);
@@ -937,9 +936,34 @@ fn sweep(
             if let Some(s) = steps.as_deref_mut() {
                 s[v as usize] = next;
             }
+        },
+    );
+    moved
+}
+
+/// Tries vertices colour by colour: within a class, `trial` runs on each of its vertices in
+/// parallel (the vertices of a colour share no hex, so each sees the others' hexes as they
+/// were) and gives `None` for one it does not try; then `outcome` takes the class's results in
+/// its order, applying the moves and updating `state`, which the next class's trials read
+/// (remembered steps, settled vertices).
+pub(super) fn over_classes<S: Sync, T: Send>(
+    mesh: &mut HexMesh,
+    q: &mut [f64],
+    classes: &[Vec<u32>],
+    state: &mut S,
+    trial: impl Fn(&HexMesh, &[f64], &S, usize) -> Option<T> + Sync,
+    mut outcome: impl FnMut(&mut HexMesh, &mut [f64], &mut S, u32, T),
+) {
+    for class in classes {
+        let (now, live, known) = (&*mesh, &*q, &*state);
+        let results: Vec<(u32, T)> = class
+            .par_iter()
+            .filter_map(|&v| trial(now, live, known, v as usize).map(|t| (v, t)))
+            .collect();
+        for (v, t) in results {
+            outcome(mesh, q, state, v, t);
         }
     }
-    moved
 }
 
 /// The vertices whose last trial in a phase was turned down and around which nothing moved
@@ -1060,21 +1084,22 @@ fn polish(
     stretch: f64,
 ) -> usize {
     let mut moved = 0;
-    for class in classes {
-        let live: &[f64] = q;
-        let updates: Vec<(u32, Move)> = class
-            .par_iter()
-            .filter(|&&v| active[v as usize])
-            .filter_map(|&v| {
-                let f = freedom[v as usize];
-                polish_vertex(mesh, adj, live, v as usize, f, target, stretch).map(|to| (v, to))
-            })
-            .collect();
-        moved += updates.len();
-        for (v, to) in updates {
+    over_classes(
+        mesh,
+        q,
+        classes,
+        &mut (),
+        |mesh, live, (), v| {
+            if !active[v] {
+                return None;
+            }
+            polish_vertex(mesh, adj, live, v, freedom[v], target, stretch)
+        },
+        |mesh, q, (), v, to| {
             apply(mesh, adj, q, v, to);
-        }
-    }
+            moved += 1;
+        },
+    );
     moved
 }
 
