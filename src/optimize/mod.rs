@@ -363,20 +363,20 @@ fn try_move(
     stretch: f64,
     start: f64,
 ) -> Trial {
-    let mut floored = false;
-    let failed = |floored| Trial::Failed { floored };
+    // Refused before any trial: no floor involved.
+    const NOT_TRIED: Trial = Trial::Failed { floored: false };
     if freedom == Freedom::Fixed {
-        return failed(floored);
+        return NOT_TRIED;
     }
     let x = mesh.positions[v];
     let (e0, g) = vertex_energy(mesh, adj, v, x, energy);
     let len = mean_edge(mesh, adj, v);
     if !g.is_finite() || g.length_squared() == 0.0 || len == 0.0 {
-        return failed(floored);
+        return NOT_TRIED;
     }
     let dir = tangent(-g, freedom.normal(target, x, LAST_STEP * len)).normalize_or_zero();
     if dir == DVec3::ZERO {
-        return failed(floored);
+        return NOT_TRIED;
     }
     let old_min = if untangling.is_some() {
         f64::NEG_INFINITY
@@ -384,6 +384,7 @@ fn try_move(
         live_min(adj, v, q)
     };
     let mut after = Vec::with_capacity(adj.of(v).len());
+    let mut floored = false;
     let mut fraction = start;
     while fraction >= LAST_STEP {
         let step = fraction * len;
@@ -417,7 +418,7 @@ fn try_move(
         }
         fraction *= 0.5;
     }
-    failed(floored)
+    Trial::Failed { floored }
 }
 
 /// What [`try_move`] did with a vertex.
