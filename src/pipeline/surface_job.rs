@@ -95,9 +95,9 @@ pub fn mesh_surface(
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
     opts.check()?;
-    let posed = Posed::default();
-    let first = mesh_surface_at_level(surface, skeleton, &posed, opts, observer)?;
-    retry_finer(first, surface, skeleton, &posed, opts, observer)
+    let poses = PoseCache::default();
+    let first = mesh_surface_at_level(surface, skeleton, &poses, opts, observer)?;
+    retry_finer(first, surface, skeleton, &poses, opts, observer)
 }
 
 /// [`mesh_surface`] at the subdivision levels of `opts`: the first run and its pose and
@@ -105,7 +105,7 @@ pub fn mesh_surface(
 fn mesh_surface_at_level(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
-    posed: &Posed,
+    poses: &PoseCache,
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
@@ -116,12 +116,12 @@ fn mesh_surface_at_level(
     let retries = pose_retries(opts, SURFACE_POSE_RETRIES);
     let deferred = first_pose.is_none() && retries > 0;
     let mut best = match &first_pose {
-        Some(pose) => mesh_surface_in(surface, skeleton, posed, opts, observer, pose)?,
-        None => mesh_surface_as_posed(surface, skeleton, posed, opts, observer, !deferred)?,
+        Some(pose) => mesh_surface_in(surface, skeleton, poses, opts, observer, pose)?,
+        None => mesh_surface_as_posed(surface, skeleton, poses, opts, observer, !deferred)?,
     };
     let padding_later = |out: MeshOutput| {
         if deferred {
-            retry_padding_of(out, surface, skeleton, posed, opts, observer)
+            retry_padding_of(out, surface, skeleton, poses, opts, observer)
         } else {
             Ok(out)
         }
@@ -141,7 +141,7 @@ fn mesh_surface_at_level(
         retries,
         observer,
         &wants_pose_retry,
-        &|pose, quiet| mesh_surface_in(surface, skeleton, posed, opts, quiet, pose),
+        &|pose, quiet| mesh_surface_in(surface, skeleton, poses, opts, quiet, pose),
     )?;
     if !retried {
         return padding_later(best);
@@ -156,7 +156,7 @@ fn retry_finer(
     first: MeshOutput,
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
-    posed: &Posed,
+    poses: &PoseCache,
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
@@ -182,7 +182,7 @@ fn retry_finer(
         ..opts.clone()
     };
     let quiet = CancelOnly(observer);
-    let finer = mesh_surface_at_level(surface, skeleton, posed, &finer_opts, &quiet)?;
+    let finer = mesh_surface_at_level(surface, skeleton, poses, &finer_opts, &quiet)?;
     clock.stop();
     let faults = |out: &MeshOutput| {
         let r = &out.report;
@@ -235,7 +235,7 @@ fn retry_padding_of(
     out: MeshOutput,
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
-    posed: &Posed,
+    poses: &PoseCache,
     opts: &MeshOptions,
     observer: &dyn Observer,
 ) -> Result<MeshOutput, PipelineError> {
@@ -247,11 +247,11 @@ fn retry_padding_of(
     let Some(input) = skeleton.or(out.extracted.as_ref()).cloned() else {
         return Ok(out);
     };
-    let made = posed.made(surface, None, observer)?;
+    let posed = poses.target_of(surface, None, observer)?;
     let job = Job {
         input: &input,
         surface,
-        target: &made.target,
+        target: &posed.target,
         observer,
     };
     // The extraction is the first run's, whichever run is kept.
@@ -283,7 +283,7 @@ fn wants_pose_retry(out: &MeshOutput) -> bool {
 fn mesh_surface_in(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
-    posed: &Posed,
+    poses: &PoseCache,
     opts: &MeshOptions,
     observer: &dyn Observer,
     pose: &Pose,
@@ -294,7 +294,7 @@ fn mesh_surface_in(
     let out = mesh_surface_as_posed(
         &posed_surface,
         posed_skeleton.as_ref(),
-        posed,
+        poses,
         &opts,
         observer,
         true,
@@ -313,7 +313,7 @@ fn mesh_surface_in(
 fn mesh_surface_as_posed(
     surface: &TriangleSurface,
     skeleton: Option<&Skeleton>,
-    posed: &Posed,
+    poses: &PoseCache,
     opts: &MeshOptions,
     observer: &dyn Observer,
     retry_padding: bool,
@@ -324,13 +324,13 @@ fn mesh_surface_as_posed(
     if skeleton.is_none() {
         clock.start("extract")?;
     }
-    let made = posed.made(
+    let posed = poses.target_of(
         surface,
         skeleton.is_none().then_some(&opts.extraction),
         observer,
     )?;
-    let target = &made.target;
-    let (extracted, stats) = match &made.extraction {
+    let target = &posed.target;
+    let (extracted, stats) = match &posed.extraction {
         Some((sk, stats)) => (Some(sk.clone()), Some(stats.clone())),
         None => (None, None),
     };
@@ -360,11 +360,11 @@ fn mesh_surface_as_posed(
 /// a later run in a pose met before — the finer level's runs, the padding retry — starts from
 /// them: santa.off's finer run made as given extracted again the skeleton of its first run.
 #[derive(Default)]
-struct Posed {
-    made: Mutex<Vec<Arc<PosedSurface>>>,
+struct PoseCache {
+    kept: Mutex<Vec<Arc<PosedSurface>>>,
 }
 
-/// How many poses' targets [`Posed`] keeps: the first run's and its canonical pose's (the
+/// How many poses' targets [`PoseCache`] keeps: the first run's and its canonical pose's (the
 /// default pose retry). A target (its BVH, normals and the posed surface) takes several times
 /// the surface's own memory, and a job with more pose retries would keep one per pose.
 const POSES_KEPT: usize = 2;
@@ -377,10 +377,10 @@ struct PosedSurface {
     options: ExtractOptions,
 }
 
-impl Posed {
+impl PoseCache {
     /// The target of `surface`, and its skeleton extracted with `extraction` when asked for:
     /// made before, or made now and kept.
-    fn made(
+    fn target_of(
         &self,
         surface: &TriangleSurface,
         extraction: Option<&ExtractOptions>,
@@ -390,12 +390,12 @@ impl Posed {
             p.surface == *surface
                 && extraction.is_none_or(|o| p.extraction.is_some() && p.options == *o)
         };
-        let made = self.made.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(p) = made.iter().find(|p| fits(p)) {
+        let kept = self.kept.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(p) = kept.iter().find(|p| fits(p)) {
             tracing::debug!("pose met before: its target and extraction reused");
             return Ok(Arc::clone(p));
         }
-        drop(made);
+        drop(kept);
         let target = SurfaceTarget::new(surface)?;
         let extraction_made = match extraction {
             None => None,
@@ -413,9 +413,9 @@ impl Posed {
             extraction: extraction_made,
             options: extraction.copied().unwrap_or_default(),
         });
-        let mut made = self.made.lock().unwrap_or_else(|e| e.into_inner());
-        if made.len() < POSES_KEPT {
-            made.push(Arc::clone(&p));
+        let mut kept = self.kept.lock().unwrap_or_else(|e| e.into_inner());
+        if kept.len() < POSES_KEPT {
+            kept.push(Arc::clone(&p));
         }
         Ok(p)
     }
@@ -521,18 +521,18 @@ mod tests {
         for p in &mut moved.positions {
             p.x += 0.5;
         }
-        let posed = Posed::default();
+        let poses = PoseCache::default();
         let silent = super::super::Silent;
         let options = ExtractOptions::default();
-        let first = posed.made(&capsule, Some(&options), &silent).unwrap();
+        let first = poses.target_of(&capsule, Some(&options), &silent).unwrap();
         let (skeleton, _) = first.extraction.as_ref().unwrap();
         assert!(skeleton.positions.len() >= 2);
-        let again = posed.made(&capsule, Some(&options), &silent).unwrap();
+        let again = poses.target_of(&capsule, Some(&options), &silent).unwrap();
         assert!(Arc::ptr_eq(&first, &again));
         // A target alone (the padding retry's) is the one made with the extraction.
-        let target_only = posed.made(&capsule, None, &silent).unwrap();
+        let target_only = poses.target_of(&capsule, None, &silent).unwrap();
         assert!(Arc::ptr_eq(&first, &target_only));
-        let other = posed.made(&moved, Some(&options), &silent).unwrap();
+        let other = poses.target_of(&moved, Some(&options), &silent).unwrap();
         assert!(!Arc::ptr_eq(&first, &other));
         let (moved_skeleton, _) = other.extraction.as_ref().unwrap();
         assert_ne!(moved_skeleton.positions, skeleton.positions);
@@ -540,18 +540,18 @@ mod tests {
             smoothing_iterations: options.smoothing_iterations + 1,
             ..options
         };
-        let refined = posed.made(&capsule, Some(&finer), &silent).unwrap();
+        let refined = poses.target_of(&capsule, Some(&finer), &silent).unwrap();
         assert!(!Arc::ptr_eq(&first, &refined));
         assert_eq!(POSES_KEPT, 2);
-        assert_eq!(posed.made.lock().unwrap().len(), 2);
-        let again = posed.made(&capsule, Some(&finer), &silent).unwrap();
+        assert_eq!(poses.kept.lock().unwrap().len(), 2);
+        let again = poses.target_of(&capsule, Some(&finer), &silent).unwrap();
         assert!(!Arc::ptr_eq(&refined, &again), "a third pose is not kept");
         let (a, _) = refined.extraction.as_ref().unwrap();
         let (b, _) = again.extraction.as_ref().unwrap();
         assert_eq!(a.positions, b.positions);
         assert!(Arc::ptr_eq(
             &other,
-            &posed.made(&moved, None, &silent).unwrap()
+            &poses.target_of(&moved, None, &silent).unwrap()
         ));
     }
 
