@@ -685,8 +685,10 @@ pub fn optimize_until(
     }
     // Max-min polish of the worst hexes: a pattern search on the smallest scaled
     // Jacobian around each of their vertices, kept only when it rises.
+    // Returns the vertices it moved.
     let polish_phase =
         |mesh: &mut HexMesh, q: &mut Vec<f64>, freedom: &[Freedom], stats: &mut OptimizeStats| {
+            let mut all_moved = Vec::new();
             for _ in 0..opts.polish_sweeps {
                 if stats.stopped || stop() {
                     stats.stopped = true;
@@ -706,10 +708,13 @@ pub fn optimize_until(
                 );
                 stats.polish_sweeps += 1;
                 let now = minimum(q);
-                if moved == 0 || now < worst + 1e-4 {
+                let none = moved.is_empty();
+                all_moved.extend(moved);
+                if none || now < worst + 1e-4 {
                     break;
                 }
             }
+            all_moved
         };
     polish_phase(mesh, &mut q, &freedom, &mut stats);
     trace_phase("polish", stats.polish_sweeps, &q);
@@ -719,11 +724,12 @@ pub fn optimize_until(
     // The fidelity polish lets the vertices the finish holds on creases move too: they are
     // held so that the finish's measure, blind to the surface, does not round a sharp rim,
     // and the polish only brings the wall nearer to it.
-    let sliding = freedom.clone();
-    let freedom = match target {
-        Some(t) if opts.hold_creases => hold_creases(mesh, t, &freedom),
-        _ => freedom,
+    let held = match target {
+        Some(t) if opts.hold_creases => Some(hold_creases(mesh, t, &freedom)),
+        _ => None,
     };
+    let (sliding, freedom): (&[Freedom], &[Freedom]) =
+        (&freedom, held.as_deref().unwrap_or(&freedom));
     let keep = floor.max(opts.keep_threshold.min(floor + 0.05));
     let finish = Energy::quality(opts.finish_measure);
     let finish_phase = |mesh: &mut HexMesh,
@@ -741,7 +747,7 @@ pub fn optimize_until(
             }
             let remembered = opts.remember_steps.then_some(&mut *steps);
             let moved = sweep_changed(
-                mesh, q, &changed, &freedom, finish, keep, remembered, settled,
+                mesh, q, &changed, freedom, finish, keep, remembered, settled,
             );
             changed = hexes_touching(mesh, &moved);
             stats.quality_sweeps += 1;
@@ -773,10 +779,11 @@ pub fn optimize_until(
     // back the mean. The same energy, freedoms and steps: what the first round settled and
     // the polish did not touch stays settled.
     if opts.refinish_sweeps > 0 && !stats.stopped {
-        let before = mesh.positions.clone();
-        polish_phase(mesh, &mut q, &freedom, &mut stats);
+        let polished = polish_phase(mesh, &mut q, freedom, &mut stats);
         trace_phase("second polish", stats.polish_sweeps, &q);
-        finish_settled.unsettle_moved(mesh, &adj, &before);
+        for &v in &polished {
+            finish_settled.unsettle_around(mesh, &adj, v);
+        }
         let floor = minimum(&q);
         if floor != keep {
             finish_settled.new_floor();
@@ -801,7 +808,7 @@ pub fn optimize_until(
             &adj,
             &mut q,
             &classes,
-            &sliding,
+            sliding,
             target,
             opts.max_stretch,
             stop,
@@ -1007,16 +1014,6 @@ impl Settled {
         }
     }
 
-    /// After moves made outside the sweeps (`before` the positions then): the vertices
-    /// around each vertex that moved are to be tried again.
-    fn unsettle_moved(&mut self, mesh: &HexMesh, adj: &Adjacency, before: &[DVec3]) {
-        for (v, (a, b)) in before.iter().zip(&mesh.positions).enumerate() {
-            if a != b {
-                self.unsettle_around(mesh, adj, v as u32);
-            }
-        }
-    }
-
     /// The floor changes: the vertices it refused are to be tried again.
     fn new_floor(&mut self) {
         for (s, f) in self.settled.iter_mut().zip(&mut self.floored) {
@@ -1072,7 +1069,7 @@ fn active_changed(
 }
 
 /// One max-min polish sweep: a pattern search on the smallest scaled Jacobian around each
-/// active vertex. Returns the number of vertices moved.
+/// active vertex. Returns the vertices moved.
 #[allow(clippy::too_many_arguments)]
 fn polish(
     mesh: &mut HexMesh,
@@ -1083,8 +1080,8 @@ fn polish(
     freedom: &[Freedom],
     target: Option<&dyn Target>,
     stretch: f64,
-) -> usize {
-    let mut moved = 0;
+) -> Vec<u32> {
+    let mut moved = Vec::new();
     over_classes(
         mesh,
         q,
@@ -1098,7 +1095,7 @@ fn polish(
         },
         |mesh, q, (), v, to| {
             apply(mesh, adj, q, v, to);
-            moved += 1;
+            moved.push(v);
         },
     );
     moved

@@ -736,7 +736,7 @@ fn live_qualities_follow_every_move_bit_for_bit() {
             assert_eq!(q, adj.qualities(&m));
         }
     }
-    moves += polish(&mut m, &adj, &mut q, &classes, &all, &freedom, None, 0.0);
+    moves += polish(&mut m, &adj, &mut q, &classes, &all, &freedom, None, 0.0).len();
     assert_eq!(q, adj.qualities(&m));
     assert!(moves > 0);
     // The finish remembered steps: some below the first one.
