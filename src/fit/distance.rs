@@ -49,6 +49,15 @@ pub struct SurfaceDistance {
     pub surface_to_mesh_at: Option<[f64; 3]>,
 }
 
+/// The point at parameters (`u`, `v`) of the bilinear patch on the quad `p` (corners in
+/// order: `p[0]` at (0, 0), `p[1]` at (1, 0), `p[2]` at (1, 1)).
+pub(crate) fn bilinear(p: &[DVec3; 4], u: f64, v: f64) -> DVec3 {
+    p[0] * ((1.0 - u) * (1.0 - v))
+        + p[1] * (u * (1.0 - v))
+        + p[2] * (u * v)
+        + p[3] * ((1.0 - u) * v)
+}
+
 /// The boundary of a hex mesh as triangles (each boundary quad split along its shorter
 /// diagonal), over all the mesh's positions. Uses [`HexMesh::boundary_quads`], or the faces
 /// found from the hexes when that is empty.
@@ -141,14 +150,11 @@ pub fn boundary_distance_to(
     let mut mesh_samples = Vec::with_capacity(quads.len() * 6);
     let mut centre_sample = Vec::with_capacity(quads.len());
     for q in quads.iter() {
-        let [a, b, c, d] = q.map(|v| mesh.positions[v as usize]);
-        let bilinear = |u: f64, v: f64| {
-            a * ((1.0 - u) * (1.0 - v)) + b * (u * (1.0 - v)) + c * (u * v) + d * ((1.0 - u) * v)
-        };
+        let corners = q.map(|v| mesh.positions[v as usize]);
         centre_sample.push(mesh_samples.len());
-        mesh_samples.push(bilinear(0.5, 0.5));
+        mesh_samples.push(bilinear(&corners, 0.5, 0.5));
         for (u, v) in [(0.25, 0.25), (0.75, 0.25), (0.75, 0.75), (0.25, 0.75)] {
-            mesh_samples.push(bilinear(u, v));
+            mesh_samples.push(bilinear(&corners, u, v));
         }
         for &v in q {
             if vertex_sample[v as usize] == UNSAMPLED {

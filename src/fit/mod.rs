@@ -11,6 +11,7 @@ mod surface;
 mod tube;
 
 pub use crease::{CREASE_ANGLE_DEG, Creases};
+pub(crate) use distance::bilinear;
 pub use distance::{SurfaceDistance, boundary_distance, boundary_distance_to, boundary_trimesh};
 pub use surface::{SurfaceProjection, SurfaceTarget};
 pub use tube::TubeTarget;

@@ -17,11 +17,11 @@ use super::{
     pattern_search, qualities_at,
 };
 use crate::csr::csr;
-use crate::fit::{SurfaceTarget, Target, boundary_trimesh};
+use crate::fit::{Target, bilinear, boundary_trimesh};
 use crate::hexmesh::HexMesh;
 use glam::DVec3;
-use parry3d_f64::query::PointQuery;
-use parry3d_f64::shape::Triangle;
+use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
+use parry3d_f64::shape::{TriMesh, Triangle};
 use rayon::prelude::*;
 
 /// Rounds of the polish: each tries the vertices of the quads within [`FARTHEST_SHARE`] of the
@@ -43,13 +43,6 @@ const STEPS: [f64; 3] = [0.3, 0.1, 0.03];
 
 /// The bilinear inner points of a quad that the wall side measures.
 const UV: [f64; 3] = [0.25, 0.5, 0.75];
-
-fn bilinear(p: &[DVec3; 4], u: f64, v: f64) -> DVec3 {
-    p[0] * ((1.0 - u) * (1.0 - v))
-        + p[1] * (u * (1.0 - v))
-        + p[2] * (u * v)
-        + p[3] * ((1.0 - u) * v)
-}
 
 /// The wall quads (all four vertices sliding), which quads each vertex has, and the target's
 /// samples each quad is the nearest wall quad of.
@@ -86,20 +79,23 @@ impl Wall {
                 .enumerate()
                 .flat_map(|(i, q)| q.iter().map(move |&v| (v as usize, i as u32))),
         );
-        // The boundary as triangles, two per boundary quad in its order.
-        let nearest: Vec<Option<(usize, DVec3)>> = match SurfaceTarget::new(&boundary_trimesh(mesh))
-        {
-            Ok(boundary) => target
-                .coverage_samples()
-                .par_iter()
-                .map(|&(p, _)| {
-                    let quad = boundary.project(p).triangle as usize / 2;
-                    let w = *wall_index.get(quad)?;
-                    (w != u32::MAX).then_some((w as usize, p))
-                })
-                .collect(),
-            _ => Vec::new(),
-        };
+        // The boundary as triangles, two per boundary quad in its order, in a BVH.
+        let boundary = boundary_trimesh(mesh);
+        let nearest: Vec<Option<(usize, DVec3)>> =
+            match TriMesh::new(boundary.positions, boundary.triangles) {
+                Ok(boundary) => target
+                    .coverage_samples()
+                    .par_iter()
+                    .map(|&(p, _)| {
+                        let (_, (triangle, _)) =
+                            boundary.project_local_point_and_get_location(p, false);
+                        let quad = triangle as usize / 2;
+                        let w = *wall_index.get(quad)?;
+                        (w != u32::MAX).then_some((w as usize, p))
+                    })
+                    .collect(),
+                _ => Vec::new(),
+            };
         let (sample_offsets, samples) = csr(quads.len(), nearest.into_iter().flatten());
         Some(Wall {
             quads,
