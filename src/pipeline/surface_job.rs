@@ -10,7 +10,8 @@ use super::{
     mesh_with_retries, pads_before_subdivision, pose,
 };
 use crate::extract::{ExtractError, ExtractOptions, ExtractStats, extract_skeleton_with_target};
-use crate::fit::{SurfaceTarget, boundary_distance, boundary_distance_to};
+use crate::fit::{SurfaceDistance, SurfaceTarget, boundary_distance_to};
+use crate::hexmesh::HexMesh;
 use crate::pose::Pose;
 use crate::skeleton::Skeleton;
 use crate::surface::TriangleSurface;
@@ -127,7 +128,7 @@ fn mesh_surface_at_level(
         }
     };
     if best.report.surface_distance.is_none() {
-        best.report.surface_distance = Some(boundary_distance(&best.mesh, surface));
+        best.report.surface_distance = Some(poses.distance_to(&best.mesh, surface, observer)?);
     }
     let first_turn = first_turn(&mut best, first_pose.as_ref(), opts);
     if retries == 0 || !wants_pose_retry(&best) {
@@ -302,7 +303,7 @@ fn mesh_surface_in(
     let mut out = pose::output_from_canonical(pose, out);
     // The distances of the padding retry were measured in the canonical pose, relative to
     // its bounding box; the report's are the returned mesh's.
-    out.report.surface_distance = Some(boundary_distance(&out.mesh, surface));
+    out.report.surface_distance = Some(poses.distance_to(&out.mesh, surface, observer)?);
     Ok(out)
 }
 
@@ -365,7 +366,8 @@ struct PoseCache {
 }
 
 /// How many poses' targets [`PoseCache`] keeps: the first run's and its canonical pose's (the
-/// default pose retry). A target (its BVH, normals and the posed surface) takes several times
+/// default pose retry); every run's distances are measured against the surface as given, the
+/// first run's pose unless the job asks for the canonical one first. A target (its BVH, normals and the posed surface) takes several times
 /// the surface's own memory, and a job with more pose retries would keep one per pose.
 const POSES_KEPT: usize = 2;
 
@@ -419,6 +421,19 @@ impl PoseCache {
         }
         Ok(p)
     }
+
+    /// The distances between `mesh`'s wall and `surface`, measured against `surface`'s kept
+    /// target (a job's runs are all measured against its surface as given: the first run's
+    /// pose, by default).
+    fn distance_to(
+        &self,
+        mesh: &HexMesh,
+        surface: &TriangleSurface,
+        observer: &dyn Observer,
+    ) -> Result<SurfaceDistance, PipelineError> {
+        let posed = self.target_of(surface, None, observer)?;
+        Ok(boundary_distance_to(mesh, surface, &posed.target))
+    }
 }
 
 /// What a second run of a surface job needs.
@@ -439,7 +454,12 @@ impl Job<'_> {
         opts: &MeshOptions,
     ) -> Result<MeshOutput, PipelineError> {
         let bound = SURFACE_DISTANCE_BOUND;
-        let distance = boundary_distance_to(&first.mesh, self.surface, self.target);
+        // A run made as given whose padding retry was deferred was measured already, against
+        // this same surface; a run made in this pose was not.
+        let distance = match first.report.surface_distance {
+            Some(d) => d,
+            None => boundary_distance_to(&first.mesh, self.surface, self.target),
+        };
         let far = distance.hausdorff_relative;
         mark_chosen_distance(&mut first, far);
         first.report.surface_distance = Some(distance);
