@@ -576,6 +576,56 @@ mod tests {
     }
 
     #[test]
+    fn distances_against_the_kept_target_are_those_of_a_new_one() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/capsule.off");
+        let (capsule, _) =
+            crate::surface::read_surface(path.as_ref(), &Default::default()).unwrap();
+        let mesh = crate::hexmesh::two_cubes();
+        let poses = PoseCache::default();
+        let silent = super::super::Silent;
+        let made = poses.target_of(&capsule, None, &silent).unwrap();
+        let kept = poses.distance_to(&mesh, &capsule, &silent).unwrap();
+        assert_eq!(kept, crate::fit::boundary_distance(&mesh, &capsule));
+        assert!(kept.hausdorff.is_finite() && kept.hausdorff > 0.0);
+        // Measured against the target already kept: no other one is made.
+        assert_eq!(poses.kept.lock().unwrap().len(), 1);
+        assert!(Arc::ptr_eq(
+            &made,
+            &poses.target_of(&capsule, None, &silent).unwrap()
+        ));
+
+        // A run measured already (made as given, its padding retry deferred) keeps its
+        // distances through the padding retry instead of being measured again.
+        let opts = MeshOptions::DEFAULT;
+        let mut out = mesh_surface_as_posed(&capsule, None, &poses, &opts, &silent, false).unwrap();
+        assert!(out.report.surface_distance.is_none());
+        let measured = SurfaceDistance {
+            hausdorff_relative: 0.0,
+            ..kept
+        };
+        out.report.surface_distance = Some(measured);
+        let job = Job {
+            input: out.extracted.as_ref().unwrap(),
+            surface: &capsule,
+            target: &made.target,
+            observer: &silent,
+        };
+        let kept_run = job
+            .retry_padding(out.clone(), &opts.for_surface_job())
+            .unwrap();
+        assert_eq!(kept_run.report.surface_distance, Some(measured));
+        // Unmeasured, the retry measures it.
+        out.report.surface_distance = None;
+        let measured_now = job
+            .retry_padding(out.clone(), &opts.for_surface_job())
+            .unwrap();
+        assert_eq!(
+            measured_now.report.surface_distance,
+            Some(crate::fit::boundary_distance(&out.mesh, &capsule))
+        );
+    }
+
+    #[test]
     fn surface_jobs_fill_in_their_defaults_and_keep_what_is_set() {
         let o = MeshOptions::DEFAULT.for_surface_job();
         assert_eq!(o.padding.before_subdivision, Some(true));
