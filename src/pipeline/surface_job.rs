@@ -367,8 +367,9 @@ struct PoseCache {
 
 /// How many poses' targets [`PoseCache`] keeps: the first run's and its canonical pose's (the
 /// default pose retry); every run's distances are measured against the surface as given, the
-/// first run's pose unless the job asks for the canonical one first. A target (its BVH, normals and the posed surface) takes several times
-/// the surface's own memory, and a job with more pose retries would keep one per pose.
+/// first run's pose unless the job asks for the canonical one first. A target (its BVH,
+/// normals and the posed surface) takes several times the surface's own memory, and a job
+/// with more pose retries would keep one per pose.
 const POSES_KEPT: usize = 2;
 
 /// One pose's surface, with its target and, unless a skeleton was given, its extraction.
