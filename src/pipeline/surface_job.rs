@@ -332,7 +332,7 @@ fn mesh_surface_as_posed(
     )?;
     let target = &posed.target;
     let (extracted, stats) = match &posed.extraction {
-        Some((sk, stats)) => (Some(sk.clone()), Some(stats.clone())),
+        Some(e) => (Some(e.skeleton.clone()), Some(e.stats.clone())),
         None => (None, None),
     };
     let input = match (skeleton, &extracted) {
@@ -376,7 +376,14 @@ const POSES_KEPT: usize = 2;
 struct PosedSurface {
     surface: TriangleSurface,
     target: SurfaceTarget,
-    extraction: Option<(Skeleton, ExtractStats)>,
+    extraction: Option<Extraction>,
+}
+
+/// A skeleton extracted from a posed surface, what the extraction reported, and the options it
+/// ran with.
+struct Extraction {
+    skeleton: Skeleton,
+    stats: ExtractStats,
     options: ExtractOptions,
 }
 
@@ -390,8 +397,8 @@ impl PoseCache {
         observer: &dyn Observer,
     ) -> Result<Arc<PosedSurface>, PipelineError> {
         let fits = |p: &PosedSurface| {
-            p.surface == *surface
-                && extraction.is_none_or(|o| p.extraction.is_some() && p.options == *o)
+            let extracted_with = p.extraction.as_ref().map(|e| &e.options);
+            p.surface == *surface && extraction.is_none_or(|o| extracted_with == Some(o))
         };
         let kept = self.kept.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(p) = kept.iter().find(|p| fits(p)) {
@@ -400,21 +407,28 @@ impl PoseCache {
         }
         drop(kept);
         let target = SurfaceTarget::new(surface)?;
-        let extraction_made = match extraction {
+        let extraction = match extraction {
             None => None,
-            Some(o) => Some(
-                extract_skeleton_with_target(surface, &target, o, &|| observer.canceled())
+            Some(&options) => {
+                let (skeleton, stats) =
+                    extract_skeleton_with_target(surface, &target, &options, &|| {
+                        observer.canceled()
+                    })
                     .map_err(|e| match e {
                         ExtractError::Canceled => PipelineError::Canceled { stage: "extract" },
                         other => PipelineError::Extraction(other),
-                    })?,
-            ),
+                    })?;
+                Some(Extraction {
+                    skeleton,
+                    stats,
+                    options,
+                })
+            }
         };
         let p = Arc::new(PosedSurface {
             surface: surface.clone(),
             target,
-            extraction: extraction_made,
-            options: extraction.copied().unwrap_or_default(),
+            extraction,
         });
         let mut kept = self.kept.lock().unwrap_or_else(|e| e.into_inner());
         if kept.len() < POSES_KEPT {
@@ -546,7 +560,7 @@ mod tests {
         let silent = super::super::Silent;
         let options = ExtractOptions::default();
         let first = poses.target_of(&capsule, Some(&options), &silent).unwrap();
-        let (skeleton, _) = first.extraction.as_ref().unwrap();
+        let skeleton = &first.extraction.as_ref().unwrap().skeleton;
         assert!(skeleton.positions.len() >= 2);
         let again = poses.target_of(&capsule, Some(&options), &silent).unwrap();
         assert!(Arc::ptr_eq(&first, &again));
@@ -555,7 +569,7 @@ mod tests {
         assert!(Arc::ptr_eq(&first, &target_only));
         let other = poses.target_of(&moved, Some(&options), &silent).unwrap();
         assert!(!Arc::ptr_eq(&first, &other));
-        let (moved_skeleton, _) = other.extraction.as_ref().unwrap();
+        let moved_skeleton = &other.extraction.as_ref().unwrap().skeleton;
         assert_ne!(moved_skeleton.positions, skeleton.positions);
         let finer = ExtractOptions {
             smoothing_iterations: options.smoothing_iterations + 1,
@@ -567,8 +581,8 @@ mod tests {
         assert_eq!(poses.kept.lock().unwrap().len(), 2);
         let again = poses.target_of(&capsule, Some(&finer), &silent).unwrap();
         assert!(!Arc::ptr_eq(&refined, &again), "a third pose is not kept");
-        let (a, _) = refined.extraction.as_ref().unwrap();
-        let (b, _) = again.extraction.as_ref().unwrap();
+        let a = &refined.extraction.as_ref().unwrap().skeleton;
+        let b = &again.extraction.as_ref().unwrap().skeleton;
         assert_eq!(a.positions, b.positions);
         assert!(Arc::ptr_eq(
             &other,
