@@ -230,8 +230,8 @@ fn finer_hex_count_of(out: &MeshOutput, opts: &MeshOptions) -> f64 {
 }
 
 /// The padding retry of `out`, a run of `surface` made as given without it (see
-/// [`mesh_surface`]): on the skeleton it was meshed from, with the surface's target built
-/// again.
+/// [`mesh_surface`]): on the skeleton it was meshed from, against the surface's kept target,
+/// with the distances `out` was measured at.
 fn retry_padding_of(
     out: MeshOutput,
     surface: &TriangleSurface,
@@ -359,7 +359,8 @@ fn mesh_surface_as_posed(
 /// The targets and extractions of the first [`POSES_KEPT`] poses a surface job has been
 /// meshed in. Both are functions of the posed surface (and the extraction options) alone, so
 /// a later run in a pose met before — the finer level's runs, the padding retry — starts from
-/// them: santa.off's finer run made as given extracted again the skeleton of its first run.
+/// them (santa.off's finer run made as given extracted again the skeleton of its first run),
+/// and every run's distances are measured against the target of the surface as given.
 #[derive(Default)]
 struct PoseCache {
     kept: Mutex<Vec<Arc<PosedSurface>>>,
